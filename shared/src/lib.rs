@@ -1,1 +1,36 @@
+//! # octofarm-shared: the renderer every worker runs
+//!
+//! A Whitted-style ray tracer for NFF scenes, after a ~1990 thesis on
+//! threaded octrees. Module map:
+//!
+//! | module | owns |
+//! |---|---|
+//! | [`nff`] | NFF text -> [`Scene`]: tokens, grammar, errors with file:line:column, limits |
+//! | [`scene`] | the scene model: view, lights, materials, objects |
+//! | [`geometry`] | rays, boxes, shapes (sphere, triangle, polygon, cone) and their intersection |
+//! | [`camera`] | primary rays through pixels |
+//! | [`accel`] | which objects a ray is tested against (brute force, octrees) |
+//! | [`shade`] | Whitted shading: lights, shadows, reflection, refraction |
+//! | [`render`] | settings, the [`Renderer`], deterministic parallel rows |
+//! | [`counters`] | statistics in the thesis' terms |
+//! | [`image_out`] | PNG and PFM output |
+//! | [`bench`] | the primary-ray benchmark |
+//! | [`error`] | the crate's one error type |
 
+pub mod accel;
+pub mod bench;
+pub mod camera;
+pub mod counters;
+pub mod error;
+pub mod geometry;
+pub mod image_out;
+pub mod nff;
+pub mod render;
+pub mod scene;
+pub mod shade;
+
+pub use accel::AccelKind;
+pub use counters::Counters;
+pub use error::{Error, Result};
+pub use render::{RenderSettings, Renderer, RowBlock};
+pub use scene::Scene;

@@ -1,0 +1,97 @@
+//! The primary-ray benchmark (`octofarm bench`): cast one eye ray per pixel,
+//! no shading, and report throughput, hits and a checksum comparable with
+//! `../shared/tools/embree-bench`. Owns timing; must not shade.
+
+use crate::counters::Counters;
+use crate::render::Renderer;
+use rayon::prelude::*;
+use serde::Serialize;
+use std::time::Instant;
+
+/// What one benchmark run measured.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchResult {
+    /// Scene file name.
+    pub scene: String,
+    /// Accelerator that was built.
+    pub accel: String,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// Threads used.
+    pub threads: usize,
+    /// Rays per repetition (width * height).
+    pub rays: u64,
+    /// Rays that hit something.
+    pub hits: u64,
+    /// Sum of hit distances over hit pixels.
+    pub checksum: f64,
+    /// Accelerator build time, seconds.
+    pub build_s: f64,
+    /// Fastest repetition, seconds.
+    pub best_s: f64,
+    /// Median repetition, seconds.
+    pub median_s: f64,
+    /// Millions of rays per second at the best repetition.
+    pub mrays_per_s: f64,
+    /// Counters of one repetition.
+    pub counters: Counters,
+}
+
+/// Cast every primary ray `repeat` times in the current rayon pool.
+pub fn bench_primary(r: &Renderer, repeat: usize) -> BenchResult {
+    let (w, h) = (r.width(), r.height());
+    let objects = &r.scene().objects;
+    let cam = r.camera();
+    let mut times = Vec::new();
+    let mut last = (0u64, 0f64, Counters::default());
+    for _ in 0..repeat.max(1) {
+        let started = Instant::now();
+        // Rows are summed in order, so the checksum is the same for any thread count.
+        let per_row: Vec<(u64, f64, Counters)> = (0..h)
+            .into_par_iter()
+            .map(|j| {
+                let mut c = Counters::default();
+                let (mut hits, mut sum) = (0u64, 0f64);
+                for i in 0..w {
+                    let ray = cam.pixel_ray(i, j);
+                    if let Some(hit) = r.accel().intersect(objects, &ray, cam.hither, f64::INFINITY, &mut c) {
+                        hits += 1;
+                        sum += hit.t;
+                    }
+                }
+                (hits, sum, c)
+            })
+            .collect();
+        times.push(started.elapsed().as_secs_f64());
+        let mut total = (0u64, 0f64, Counters::default());
+        for (hits, sum, c) in per_row {
+            total.0 += hits;
+            total.1 += sum;
+            total.2.merge(&c);
+        }
+        total.2.rays_primary = w as u64 * h as u64;
+        total.2.hits = total.0;
+        last = total;
+    }
+    times.sort_by(f64::total_cmp);
+    let best = times[0];
+    let median = times[times.len() / 2];
+    let rays = w as u64 * h as u64;
+    BenchResult {
+        scene: r.scene().name.clone(),
+        accel: r.accel().name().to_string(),
+        width: w,
+        height: h,
+        threads: rayon::current_num_threads(),
+        rays,
+        hits: last.0,
+        checksum: last.1,
+        build_s: r.build_time().as_secs_f64(),
+        best_s: best,
+        median_s: median,
+        mrays_per_s: rays as f64 / best / 1e6,
+        counters: last.2,
+    }
+}

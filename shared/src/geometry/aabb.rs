@@ -1,0 +1,93 @@
+//! Axis-aligned boxes: bounds of shapes and the slab test. Must not know shapes.
+
+use super::Ray;
+use glam::DVec3;
+
+/// An axis-aligned box `[min, max]`; empty when any `min > max`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aabb {
+    /// Lower corner.
+    pub min: DVec3,
+    /// Upper corner.
+    pub max: DVec3,
+}
+
+impl Aabb {
+    /// The empty box (union identity).
+    pub const EMPTY: Aabb = Aabb { min: DVec3::splat(f64::INFINITY), max: DVec3::splat(f64::NEG_INFINITY) };
+
+    /// Box spanning two corners.
+    pub fn new(min: DVec3, max: DVec3) -> Self {
+        Aabb { min, max }
+    }
+
+    /// Smallest box holding both.
+    pub fn union(&self, o: &Aabb) -> Aabb {
+        Aabb { min: self.min.min(o.min), max: self.max.max(o.max) }
+    }
+
+    /// True when no point is inside.
+    pub fn is_empty(&self) -> bool {
+        self.min.cmpgt(self.max).any()
+    }
+
+    /// Box grown to hold `p`.
+    pub fn with_point(&self, p: DVec3) -> Aabb {
+        Aabb { min: self.min.min(p), max: self.max.max(p) }
+    }
+
+    /// Centre point.
+    pub fn center(&self) -> DVec3 {
+        (self.min + self.max) * 0.5
+    }
+
+    /// True when the boxes share any point (touching counts).
+    pub fn overlaps(&self, o: &Aabb) -> bool {
+        self.min.cmple(o.max).all() && o.min.cmple(self.max).all()
+    }
+
+    /// Parametric interval `[t0, t1]` of the ray inside the box, clipped to
+    /// `[tmin, tmax]`, or `None`. Zero direction components are handled
+    /// without `0 * inf` NaNs: such an axis constrains only when the origin is
+    /// outside the slab.
+    pub fn clip(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<(f64, f64)> {
+        let mut t0 = tmin;
+        let mut t1 = tmax;
+        for a in 0..3 {
+            let o = ray.origin[a];
+            let d = ray.dir[a];
+            if d == 0.0 {
+                if o < self.min[a] || o > self.max[a] {
+                    return None;
+                }
+                continue;
+            }
+            let inv = 1.0 / d;
+            let (mut near, mut far) = ((self.min[a] - o) * inv, (self.max[a] - o) * inv);
+            if near > far {
+                std::mem::swap(&mut near, &mut far);
+            }
+            t0 = t0.max(near);
+            t1 = t1.min(far);
+            if t0 > t1 {
+                return None;
+            }
+        }
+        Some((t0, t1))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn axis_parallel_ray_on_the_slab_boundary_has_no_nan() {
+        let b = Aabb::new(DVec3::ZERO, DVec3::ONE);
+        let r = Ray { origin: DVec3::new(-1.0, 0.0, 0.5), dir: DVec3::X };
+        let (t0, t1) = b.clip(&r, 0.0, f64::INFINITY).unwrap();
+        assert_eq!((t0, t1), (1.0, 2.0));
+        let miss = Ray { origin: DVec3::new(-1.0, 1.5, 0.5), dir: DVec3::X };
+        assert!(b.clip(&miss, 0.0, f64::INFINITY).is_none());
+    }
+}

@@ -1,0 +1,19 @@
+//! Geometry: rays, boxes and the closed set of shapes (sphere, polygon,
+//! triangle, cone). Owns ray/shape intersection and surface normals; must not
+//! shade, know materials, or choose which objects a ray is tested against.
+
+mod aabb;
+mod cone;
+mod polygon;
+mod ray;
+mod shape;
+mod sphere;
+mod triangle;
+
+pub use aabb::Aabb;
+pub use cone::Cone;
+pub use polygon::Polygon;
+pub use ray::{Ray, offset_origin};
+pub use shape::{Shape, ShapeKind, SurfaceHit};
+pub use sphere::Sphere;
+pub use triangle::Triangle;

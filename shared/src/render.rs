@@ -1,0 +1,191 @@
+//! Rendering rows of an image: the settings of a render, the [`Renderer`]
+//! that holds a scene with its built accelerator, and deterministic, parallel
+//! rendering of any run of scanlines (a farm task or a whole image). Owns
+//! pixel order and parallelism; must not parse, shade (see `shade`) or write files.
+
+use crate::accel::{Accel, AccelKind};
+use crate::camera::Camera;
+use crate::counters::Counters;
+use crate::error::{Error, Result};
+use crate::nff::limits::MAX_RESOLUTION;
+use crate::scene::Scene;
+use crate::shade::{ShadeParams, Tracer};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+use std::ops::Range;
+use std::time::{Duration, Instant};
+
+/// Everything that decides the pixels of a render besides the scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct RenderSettings {
+    /// Image width; `None` takes the scene's `resolution`.
+    pub width: Option<u32>,
+    /// Image height; `None` takes the scene's `resolution`.
+    pub height: Option<u32>,
+    /// Deepest ray-tree level (the eye ray is level 1). The thesis used 10.
+    pub max_depth: u32,
+    /// Weight under which secondary rays are not cast (0 = no cutoff).
+    pub cutoff: f64,
+    /// Ambient intensity; 0.2 matches SPD's POV-Ray export.
+    pub ambient: f64,
+    /// Which accelerator to build.
+    pub accel: AccelKind,
+    /// Render threads (0 = every core). Does not change any pixel.
+    pub threads: usize,
+}
+
+impl Default for RenderSettings {
+    fn default() -> Self {
+        RenderSettings { width: None, height: None, max_depth: 10, cutoff: 0.0, ambient: 0.2, accel: AccelKind::Auto, threads: 0 }
+    }
+}
+
+/// Largest `max_depth` accepted (deeper trees only recurse on numerical noise).
+pub const MAX_DEPTH_LIMIT: u32 = 64;
+
+impl RenderSettings {
+    /// Check the settings against their limits.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [("width", self.width), ("height", self.height)] {
+            if let Some(v) = v
+                && !(1..=MAX_RESOLUTION).contains(&v)
+            {
+                return Err(Error::Settings(format!("{name} {v} is outside 1..={MAX_RESOLUTION}")));
+            }
+        }
+        if !(1..=MAX_DEPTH_LIMIT).contains(&self.max_depth) {
+            return Err(Error::Settings(format!("max depth {} is outside 1..={MAX_DEPTH_LIMIT}", self.max_depth)));
+        }
+        if !(self.cutoff.is_finite() && (0.0..=1.0).contains(&self.cutoff)) {
+            return Err(Error::Settings(format!("cutoff {} is outside 0..=1", self.cutoff)));
+        }
+        if !(self.ambient.is_finite() && self.ambient >= 0.0) {
+            return Err(Error::Settings(format!("ambient {} must be a finite number >= 0", self.ambient)));
+        }
+        Ok(())
+    }
+}
+
+/// Pixels of a run of rows and what rendering them counted.
+#[derive(Debug, Clone, Default)]
+pub struct RowBlock {
+    /// Linear RGB, row-major, `rows * width` pixels.
+    pub pixels: Vec<[f32; 3]>,
+    /// Counters of rendering these rows.
+    pub counters: Counters,
+}
+
+/// A scene ready to render: its camera and built accelerator.
+pub struct Renderer {
+    scene: Scene,
+    accel: Accel,
+    camera: Camera,
+    params: ShadeParams,
+    build_time: Duration,
+}
+
+/// Pixels rendered together as one unit of parallel work.
+const PIXELS_PER_CHUNK: usize = 32;
+
+impl Renderer {
+    /// Check `settings` and build the accelerator over `scene`.
+    pub fn new(scene: Scene, settings: &RenderSettings) -> Result<Self> {
+        settings.validate()?;
+        let (sw, sh) = scene.view.resolution;
+        let (width, height) = match (settings.width, settings.height) {
+            (Some(w), Some(h)) => (w, h),
+            (Some(w), None) => (w, ((w as u64 * sh as u64) / sw as u64).max(1) as u32),
+            (None, Some(h)) => (((h as u64 * sw as u64) / sh as u64).max(1) as u32, h),
+            (None, None) => (sw, sh),
+        };
+        let started = Instant::now();
+        let accel = Accel::build(&scene, settings.accel);
+        let build_time = started.elapsed();
+        let camera = Camera::new(&scene.view, width, height);
+        let params = ShadeParams { max_depth: settings.max_depth, cutoff: settings.cutoff, ambient: settings.ambient };
+        Ok(Renderer { scene, accel, camera, params, build_time })
+    }
+
+    /// Image width.
+    pub fn width(&self) -> u32 {
+        self.camera.width()
+    }
+
+    /// Image height.
+    pub fn height(&self) -> u32 {
+        self.camera.height()
+    }
+
+    /// The scene.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    /// The built accelerator.
+    pub fn accel(&self) -> &Accel {
+        &self.accel
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> &Camera {
+        &self.camera
+    }
+
+    /// Time the accelerator took to build.
+    pub fn build_time(&self) -> Duration {
+        self.build_time
+    }
+
+    /// Render rows `rows` (clipped to the image) in the current rayon pool.
+    /// Each pixel depends only on its coordinates, so the result is the same
+    /// for any thread count and any split of the image into row runs.
+    pub fn render_rows(&self, rows: Range<u32>) -> RowBlock {
+        let rows = rows.start.min(self.height())..rows.end.min(self.height());
+        let w = self.width() as usize;
+        let first = rows.start as usize * w;
+        let mut pixels = vec![[0f32; 3]; rows.len() * w];
+        let tracer = Tracer::new(&self.scene, &self.accel, self.params);
+        let counters = pixels
+            .par_chunks_mut(PIXELS_PER_CHUNK)
+            .enumerate()
+            .map(|(k, chunk)| {
+                let mut c = Counters::default();
+                for (n, px) in chunk.iter_mut().enumerate() {
+                    let index = first + k * PIXELS_PER_CHUNK + n;
+                    let (i, j) = ((index % w) as u32, (index / w) as u32);
+                    *px = self.pixel(&tracer, i, j, &mut c);
+                }
+                c
+            })
+            .reduce(Counters::default, |mut a, b| {
+                a.merge(&b);
+                a
+            });
+        RowBlock { pixels, counters }
+    }
+
+    /// Colour of pixel `(i, j)`.
+    fn pixel(&self, tracer: &Tracer, i: u32, j: u32, c: &mut Counters) -> [f32; 3] {
+        let ray = self.camera.pixel_ray(i, j);
+        c.rays_primary += 1;
+        let col = tracer.trace(&ray, self.camera.hither, 1, 1.0, c);
+        [col.x as f32, col.y as f32, col.z as f32]
+    }
+
+    /// Primary-hit distance of every pixel in `rows` (0 for a miss), for depth images.
+    pub fn depth_rows(&self, rows: Range<u32>) -> Vec<f32> {
+        let w = self.width();
+        let objects = &self.scene.objects;
+        (rows.start * w..rows.end.min(self.height()) * w)
+            .into_par_iter()
+            .map(|index| {
+                let ray = self.camera.pixel_ray(index % w, index / w);
+                let mut c = Counters::default();
+                self.accel
+                    .intersect(objects, &ray, self.camera.hither, f64::INFINITY, &mut c)
+                    .map_or(0.0, |h| h.t as f32)
+            })
+            .collect()
+    }
+}

@@ -1,0 +1,186 @@
+//! Whitted shading: ambient, diffuse and Phong highlights per light with
+//! shadow rays, mirror reflection weighted by Ks, refraction weighted by T
+//! (Snell's law, total internal reflection reflects instead), the ray tree cut
+//! at a maximum depth or where a ray's weight in the pixel falls below the
+//! cutoff. Owns the shading model; must not choose pixels or build accelerators.
+
+use crate::accel::Accel;
+use crate::counters::Counters;
+use crate::geometry::{Ray, offset_origin};
+use crate::scene::Scene;
+use glam::DVec3;
+
+/// The shading parameters of a render.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShadeParams {
+    /// Deepest ray-tree level (the eye ray is level 1).
+    pub max_depth: u32,
+    /// Secondary rays whose weight in the pixel falls below this are not cast (0 = never cut).
+    pub cutoff: f64,
+    /// Ambient intensity (the term is `ambient * colour`; NFF has no Ka).
+    pub ambient: f64,
+}
+
+/// Mirror direction of `d` about unit normal `n`: `R = I - 2(N.I)N`.
+#[inline]
+pub fn reflect(d: DVec3, n: DVec3) -> DVec3 {
+    d - n * (2.0 * n.dot(d))
+}
+
+/// Refracted direction of unit `d` through unit normal `n` (facing against
+/// `d`) with `eta = n1 / n2`, or `None` at total internal reflection.
+/// Snell: `c1 = -N.I`, `c2 = sqrt(1 - eta^2 (1 - c1^2))`, `T = eta I + (eta c1 - c2) N`.
+#[inline]
+pub fn refract(d: DVec3, n: DVec3, eta: f64) -> Option<DVec3> {
+    let c1 = -n.dot(d);
+    let k = 1.0 - eta * eta * (1.0 - c1 * c1);
+    (k >= 0.0).then(|| (d * eta + n * (eta * c1 - k.sqrt())).normalize())
+}
+
+/// Traces rays through one scene with one accelerator.
+pub struct Tracer<'a> {
+    /// The scene.
+    pub scene: &'a Scene,
+    /// Its accelerator.
+    pub accel: &'a Accel,
+    /// Light positions and intensities (per channel).
+    pub lights: Vec<(DVec3, DVec3)>,
+    /// Shading parameters.
+    pub params: ShadeParams,
+}
+
+impl<'a> Tracer<'a> {
+    /// A tracer; lights without a colour get intensity 1/sqrt(#lights).
+    pub fn new(scene: &'a Scene, accel: &'a Accel, params: ShadeParams) -> Self {
+        let default = 1.0 / (scene.lights.len().max(1) as f64).sqrt();
+        let lights =
+            scene.lights.iter().map(|l| (l.position, l.color.unwrap_or(DVec3::splat(default)))).collect();
+        Tracer { scene, accel, lights, params }
+    }
+
+    /// Colour seen along `ray` beyond `tmin`; `depth` is this ray's level in
+    /// the tree (1 = eye ray), `weight` its share of the pixel.
+    pub fn trace(&self, ray: &Ray, tmin: f64, depth: u32, weight: f64, c: &mut Counters) -> DVec3 {
+        let objects = &self.scene.objects;
+        let Some(hit) = self.accel.intersect(objects, ray, tmin, f64::INFINITY, c) else {
+            return self.scene.background;
+        };
+        c.hits += 1;
+        let obj = &objects[hit.object as usize];
+        let m = &self.scene.materials[obj.material as usize];
+        let p = ray.at(hit.t);
+
+        // 1. Normals facing the incoming ray; `front` says which side was hit.
+        let (ng, ns) = obj.shape.normals(p, &hit.surface);
+        let front = ng.dot(ray.dir) < 0.0;
+        let ng = if front { ng } else { -ng };
+        let ns = if front { ns } else { -ns };
+        let n = if ns.dot(ray.dir) < 0.0 { ns } else { ng };
+
+        // 2. Ambient, then diffuse and highlight from each light that reaches p.
+        let mut color = m.color * self.params.ambient;
+        let r_view = reflect(ray.dir, n);
+        for &(light, intensity) in &self.lights {
+            let to_light = light - p;
+            let dist = to_light.length();
+            let l = to_light / dist;
+            let cos = n.dot(l);
+            if cos <= 0.0 {
+                c.shadow_skipped_backfacing += 1;
+                continue;
+            }
+            c.rays_shadow += 1;
+            let shadow = Ray { origin: offset_origin(p, ng, l), dir: l };
+            if self.accel.occluded(objects, &shadow, 0.0, dist, c) {
+                c.shadow_occluded += 1;
+                continue;
+            }
+            color += m.color * intensity * (m.kd * cos);
+            if m.ks > 0.0 {
+                let spec = r_view.dot(l);
+                if spec > 0.0 {
+                    color += intensity * (m.ks * spec.powf(m.shine));
+                }
+            }
+        }
+
+        // 3. Mirror reflection, weighted by Ks.
+        if m.ks > 0.0 && self.may_spawn(depth, weight * m.ks, c) {
+            let mut dir = r_view;
+            if dir.dot(ng) <= 0.0 {
+                // An interpolated normal can send the mirror ray into the surface.
+                dir = reflect(ray.dir, ng);
+            }
+            c.rays_reflected += 1;
+            let r = Ray { origin: offset_origin(p, ng, dir), dir };
+            color += self.trace(&r, 0.0, depth + 1, weight * m.ks, c) * m.ks;
+        }
+
+        // 4. Refraction, weighted by T; total internal reflection reflects instead.
+        if m.t > 0.0 && self.may_spawn(depth, weight * m.t, c) {
+            let eta = if front { 1.0 / m.ior } else { m.ior };
+            let dir = match refract(ray.dir, n, eta) {
+                Some(d) => {
+                    c.rays_refracted += 1;
+                    d
+                }
+                None => {
+                    c.rays_total_internal += 1;
+                    r_view
+                }
+            };
+            let r = Ray { origin: offset_origin(p, ng, dir), dir };
+            color += self.trace(&r, 0.0, depth + 1, weight * m.t, c) * m.t;
+        }
+        color
+    }
+
+    /// Whether a secondary ray of `weight` may leave a level-`depth` node.
+    #[inline]
+    fn may_spawn(&self, depth: u32, weight: f64, c: &mut Counters) -> bool {
+        if depth >= self.params.max_depth {
+            c.cut_by_depth += 1;
+            false
+        } else if weight < self.params.cutoff {
+            c.cut_by_weight += 1;
+            false
+        } else {
+            true
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn reflection_mirrors_about_the_normal() {
+        let d = DVec3::new(1.0, -1.0, 0.0).normalize();
+        let r = reflect(d, DVec3::Y);
+        assert!((r - DVec3::new(1.0, 1.0, 0.0).normalize()).length() < 1e-15);
+    }
+
+    #[test]
+    fn refraction_follows_snell() {
+        // 45 degrees into glass (n = 1.5): sin(t) = sin(45)/1.5.
+        let d = DVec3::new(1.0, -1.0, 0.0).normalize();
+        let t = refract(d, DVec3::Y, 1.0 / 1.5).unwrap();
+        let sin_t = (0.5f64).sqrt() / 1.5;
+        let expect = DVec3::new(sin_t, -(1.0 - sin_t * sin_t).sqrt(), 0.0);
+        assert!((t - expect).length() < 1e-15, "{t}");
+        // Head-on rays pass straight through.
+        assert!((refract(-DVec3::Y, DVec3::Y, 1.0 / 1.5).unwrap() - -DVec3::Y).length() < 1e-15);
+    }
+
+    #[test]
+    fn total_internal_reflection_beyond_the_critical_angle() {
+        // Leaving glass (eta = 1.5) at 45 degrees: sin 45 * 1.5 > 1.
+        let d = DVec3::new(1.0, 1.0, 0.0).normalize();
+        assert!(refract(d, -DVec3::Y, 1.5).is_none());
+        // Just under the critical angle (41.8 degrees) it still refracts.
+        let a = 41.0f64.to_radians();
+        let d = DVec3::new(a.sin(), a.cos(), 0.0);
+        assert!(refract(d, -DVec3::Y, 1.5).is_some());
+    }
+}
