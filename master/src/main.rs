@@ -1,1 +1,44 @@
-fn main(){}
+//! The `octofarm` command: render locally or on a farm, serve as a master,
+//! submit and watch jobs, benchmark. Thin: parses flags, calls libraries,
+//! maps errors to exit code 1.
+
+mod cmd_bench;
+mod cmd_local;
+mod render_opts;
+mod stats;
+
+use clap::{Parser, Subcommand};
+use std::process::ExitCode;
+
+/// octofarm: a network render farm for a Whitted-style ray tracer with
+/// threaded octrees. Renders NFF scenes (Eric Haines' Standard Procedural
+/// Databases) locally or across many machines.
+#[derive(Parser, Debug)]
+#[command(name = "octofarm", version, about, long_about = None, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Render a scene to PNG (in-process with --local).
+    Render(cmd_local::RenderArgs),
+    /// Primary-ray benchmark: Mrays/s, hits and checksum, as JSON with --json.
+    Bench(cmd_bench::BenchArgs),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match &cli.command {
+        Command::Render(a) => cmd_local::run(a),
+        Command::Bench(a) => cmd_bench::run(a),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -82,6 +82,13 @@ impl Accel {
         }
     }
 
+    /// Build statistics (name, value) for `--stats`: nodes, leaves, depth, memory.
+    pub fn build_stats(&self) -> Vec<(&'static str, String)> {
+        match self {
+            Accel::Brute(_) => Vec::new(),
+        }
+    }
+
     /// Nearest hit with `tmin < t < tmax`.
     #[inline]
     pub fn intersect(&self, objects: &[Object], ray: &Ray, tmin: f64, tmax: f64, c: &mut Counters) -> Option<Hit> {

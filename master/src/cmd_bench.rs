@@ -1,0 +1,52 @@
+//! `octofarm bench`: the primary-ray benchmark, one JSON object per run
+//! (comparable with `../shared/tools/embree-bench`). Owns its flags; must not shade.
+
+use crate::cmd_local::{load_scene, pool};
+use octofarm_shared::{AccelKind, RenderSettings, Renderer, Result, bench};
+use std::path::PathBuf;
+
+/// Arguments of `octofarm bench`.
+#[derive(clap::Args, Debug)]
+pub struct BenchArgs {
+    /// The NFF scene file.
+    pub scene: PathBuf,
+    /// Acceleration structure to measure.
+    #[arg(long, default_value_t = AccelKind::Auto, value_name = "A")]
+    pub accel: AccelKind,
+    /// Threads casting rays.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub threads: usize,
+    /// Repetitions; best and median are reported.
+    #[arg(long, default_value_t = 5, value_name = "N")]
+    pub repeat: usize,
+    /// Image size as WIDTHxHEIGHT (default: the scene's `resolution`).
+    #[arg(long, value_name = "WxH", value_parser = crate::render_opts::parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Print one JSON object (else a readable line).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Run the benchmark and print its result.
+pub fn run(args: &BenchArgs) -> Result<()> {
+    let scene = load_scene(&args.scene)?;
+    let settings = RenderSettings {
+        width: args.size.map(|s| s.0),
+        height: args.size.map(|s| s.1),
+        accel: args.accel,
+        threads: args.threads,
+        ..RenderSettings::default()
+    };
+    let pool = pool(Some(args.threads));
+    let r = pool.install(|| Renderer::new(scene, &settings))?;
+    let res = pool.install(|| bench::bench_primary(&r, args.repeat));
+    if args.json {
+        println!("{}", serde_json::to_string(&res).expect("json"));
+    } else {
+        println!(
+            "{}: {} {}x{} {} thread(s): {:.3} Mrays/s (best {:.4} s, median {:.4} s), {} hits, checksum {:.4}, build {:.3} s",
+            res.scene, res.accel, res.width, res.height, res.threads, res.mrays_per_s, res.best_s, res.median_s, res.hits, res.checksum, res.build_s
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,126 @@
+//! `octofarm render --local`: load a scene, render it in this process with
+//! rayon, write PNG / PFM / depth, print stats. Owns the local path only;
+//! must not talk to a master (see `cmd_farm`).
+
+use crate::render_opts::RenderOpts;
+use crate::stats::RenderReport;
+use indicatif::{ProgressBar, ProgressStyle};
+use octofarm_shared::{Renderer, Result, image_out, nff};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Arguments of `octofarm render`.
+#[derive(clap::Args, Debug)]
+pub struct RenderArgs {
+    /// The NFF scene file to render.
+    pub scene: PathBuf,
+    /// Where to write the image (PNG, 8-bit, clamped).
+    #[arg(short, long, value_name = "OUT.png")]
+    pub out: PathBuf,
+    /// Render in this process, without a master or workers.
+    #[arg(long)]
+    pub local: bool,
+    /// Render threads for --local (default: every core). Never changes a pixel.
+    #[arg(long, value_name = "N")]
+    pub threads: Option<usize>,
+    /// Local workers to start for a farm render (default: one per core).
+    #[arg(long, value_name = "N", conflicts_with = "local")]
+    pub workers: Option<usize>,
+    #[command(flatten)]
+    pub opts: RenderOpts,
+    /// Also write the linear float image as PFM.
+    #[arg(long, value_name = "FILE.pfm")]
+    pub pfm_out: Option<PathBuf>,
+    /// Write the primary-hit distance per pixel (greyscale PFM, 0 = miss).
+    #[arg(long, value_name = "FILE.pfm")]
+    pub depth_out: Option<PathBuf>,
+    /// Print counters and timings in the thesis' terms.
+    #[arg(long)]
+    pub stats: bool,
+    /// Write counters and timings as JSON.
+    #[arg(long, value_name = "FILE.json")]
+    pub stats_json: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Load a scene file, printing its warnings to stderr.
+pub fn load_scene(path: &Path) -> Result<octofarm_shared::Scene> {
+    let scene = nff::load(path)?;
+    for w in &scene.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(scene)
+}
+
+/// A rayon pool of `threads` threads (0 or None = every core).
+pub fn pool(threads: Option<usize>) -> rayon::ThreadPool {
+    rayon::ThreadPoolBuilder::new().num_threads(threads.unwrap_or(0)).build().expect("thread pool")
+}
+
+/// Render in-process and write the outputs.
+pub fn run(args: &RenderArgs) -> Result<()> {
+    let started = Instant::now();
+    let scene = load_scene(&args.scene)?;
+    let parse = started.elapsed();
+    let mut settings = args.opts.to_settings();
+    settings.threads = args.threads.unwrap_or(0);
+    let pool = pool(args.threads);
+    let renderer = pool.install(|| Renderer::new(scene, &settings))?;
+    let (w, h) = (renderer.width(), renderer.height());
+
+    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(h as u64) };
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} rendering [{bar:40}] {pos}/{len} rows  {elapsed} elapsed, ETA {eta}")
+            .expect("template")
+            .progress_chars("=> "),
+    );
+    let render_start = Instant::now();
+    let band = (h / 64).clamp(1, 16);
+    let mut pixels = Vec::with_capacity((w * h) as usize);
+    let mut counters = octofarm_shared::Counters::default();
+    pool.install(|| {
+        let mut y = 0;
+        while y < h {
+            let block = renderer.render_rows(y..(y + band).min(h));
+            pixels.extend_from_slice(&block.pixels);
+            counters.merge(&block.counters);
+            y += band;
+            bar.set_position(y.min(h) as u64);
+        }
+    });
+    let render = render_start.elapsed();
+    bar.finish_and_clear();
+
+    image_out::write_png(&args.out, w, h, &pixels)?;
+    if let Some(p) = &args.pfm_out {
+        image_out::write_pfm_rgb(p, w, h, &pixels)?;
+    }
+    if let Some(p) = &args.depth_out {
+        let depth = pool.install(|| renderer.depth_rows(0..h));
+        image_out::write_pfm_depth(p, w, h, &depth)?;
+    }
+    let report = RenderReport {
+        scene: &renderer.scene().name,
+        accel: renderer.accel().name(),
+        size: (w, h),
+        threads: pool.current_num_threads(),
+        parse,
+        build: renderer.build_time(),
+        render,
+        counters: &counters,
+        build_stats: renderer.accel().build_stats(),
+    };
+    if args.stats {
+        eprint!("{}", report.table());
+    }
+    if let Some(p) = &args.stats_json {
+        let text = serde_json::to_string_pretty(&report.json()).expect("json");
+        image_out::write_atomic(p, text.as_bytes())?;
+    }
+    if !args.quiet {
+        eprintln!("wrote {} ({w}x{h}) in {:.2} s", args.out.display(), started.elapsed().as_secs_f64());
+    }
+    Ok(())
+}

@@ -1,0 +1,55 @@
+//! The render options every command that renders shares (`render`, `submit`,
+//! `bench`, `report`), and their mapping onto [`RenderSettings`]. Owns flag
+//! names, help text and defaults; must not render.
+
+use octofarm_shared::{AccelKind, RenderSettings};
+
+/// Options that decide the pixels of a render.
+#[derive(clap::Args, Debug, Clone)]
+pub struct RenderOpts {
+    /// Image size as WIDTHxHEIGHT (default: the scene's `resolution`).
+    #[arg(long, value_name = "WxH", value_parser = parse_size)]
+    pub size: Option<(u32, u32)>,
+    /// Deepest ray-tree level; the eye ray is level 1 (the thesis used 10).
+    #[arg(long, default_value_t = 10, value_name = "N")]
+    pub max_depth: u32,
+    /// Do not cast secondary rays whose weight in the pixel is below X
+    /// (the thesis' adaptive depth control; 0 = never cut).
+    #[arg(long, default_value_t = 0.0, value_name = "X")]
+    pub cutoff: f64,
+    /// Ambient intensity: the ambient term is X times the surface colour
+    /// (NFF has no ambient coefficient; 0.2 matches SPD's POV-Ray export).
+    #[arg(long, default_value_t = 0.2, value_name = "X")]
+    pub ambient: f64,
+    /// Acceleration structure: auto (chosen from the scene), brute (test every object).
+    #[arg(long, default_value_t = AccelKind::Auto, value_name = "A")]
+    pub accel: AccelKind,
+}
+
+impl RenderOpts {
+    /// The settings these options describe (threads left at 0 = all cores).
+    pub fn to_settings(&self) -> RenderSettings {
+        RenderSettings {
+            width: self.size.map(|s| s.0),
+            height: self.size.map(|s| s.1),
+            max_depth: self.max_depth,
+            cutoff: self.cutoff,
+            ambient: self.ambient,
+            accel: self.accel,
+            ..RenderSettings::default()
+        }
+    }
+}
+
+/// Parse `WxH` (e.g. `512x512`).
+pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
+    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WIDTHxHEIGHT such as 512x512, found `{s}`"))?;
+    let side = |v: &str| -> Result<u32, String> {
+        let n: u32 = v.trim().parse().map_err(|_| format!("`{v}` is not a whole number of pixels"))?;
+        if n == 0 || n > octofarm_shared::nff::limits::MAX_RESOLUTION {
+            return Err(format!("{n} pixels is outside 1..={}", octofarm_shared::nff::limits::MAX_RESOLUTION));
+        }
+        Ok(n)
+    };
+    Ok((side(w)?, side(h)?))
+}
