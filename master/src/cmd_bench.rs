@@ -45,7 +45,17 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     } else {
         println!(
             "{}: {} {}x{} {} thread(s): {:.3} Mrays/s (best {:.4} s, median {:.4} s), {} hits, checksum {:.4}, build {:.3} s",
-            res.scene, res.accel, res.width, res.height, res.threads, res.mrays_per_s, res.best_s, res.median_s, res.hits, res.checksum, res.build_s
+            res.scene,
+            res.accel,
+            res.width,
+            res.height,
+            res.threads,
+            res.mrays_per_s,
+            res.best_s,
+            res.median_s,
+            res.hits,
+            res.checksum,
+            res.build_s
         );
     }
     Ok(())

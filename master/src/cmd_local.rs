@@ -56,7 +56,10 @@ pub fn load_scene(path: &Path) -> Result<octofarm_shared::Scene> {
 
 /// A rayon pool of `threads` threads (0 or None = every core).
 pub fn pool(threads: Option<usize>) -> rayon::ThreadPool {
-    rayon::ThreadPoolBuilder::new().num_threads(threads.unwrap_or(0)).build().expect("thread pool")
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.unwrap_or(0))
+        .build()
+        .expect("thread pool")
 }
 
 /// Render in-process and write the outputs.
@@ -70,11 +73,17 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let renderer = pool.install(|| Renderer::new(scene, &settings))?;
     let (w, h) = (renderer.width(), renderer.height());
 
-    let bar = if args.quiet { ProgressBar::hidden() } else { ProgressBar::new(h as u64) };
+    let bar = if args.quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(h as u64)
+    };
     bar.set_style(
-        ProgressStyle::with_template("{spinner} rendering [{bar:40}] {pos}/{len} rows  {elapsed} elapsed, ETA {eta}")
-            .expect("template")
-            .progress_chars("=> "),
+        ProgressStyle::with_template(
+            "{spinner} rendering [{bar:40}] {pos}/{len} rows  {elapsed} elapsed, ETA {eta}",
+        )
+        .expect("template")
+        .progress_chars("=> "),
     );
     let render_start = Instant::now();
     let band = (h / 64).clamp(1, 16);
@@ -120,7 +129,11 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         image_out::write_atomic(p, text.as_bytes())?;
     }
     if !args.quiet {
-        eprintln!("wrote {} ({w}x{h}) in {:.2} s", args.out.display(), started.elapsed().as_secs_f64());
+        eprintln!(
+            "wrote {} ({w}x{h}) in {:.2} s",
+            args.out.display(),
+            started.elapsed().as_secs_f64()
+        );
     }
     Ok(())
 }

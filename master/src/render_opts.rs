@@ -43,11 +43,19 @@ impl RenderOpts {
 
 /// Parse `WxH` (e.g. `512x512`).
 pub fn parse_size(s: &str) -> Result<(u32, u32), String> {
-    let (w, h) = s.split_once(['x', 'X']).ok_or_else(|| format!("expected WIDTHxHEIGHT such as 512x512, found `{s}`"))?;
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| format!("expected WIDTHxHEIGHT such as 512x512, found `{s}`"))?;
     let side = |v: &str| -> Result<u32, String> {
-        let n: u32 = v.trim().parse().map_err(|_| format!("`{v}` is not a whole number of pixels"))?;
+        let n: u32 = v
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{v}` is not a whole number of pixels"))?;
         if n == 0 || n > octofarm_shared::nff::limits::MAX_RESOLUTION {
-            return Err(format!("{n} pixels is outside 1..={}", octofarm_shared::nff::limits::MAX_RESOLUTION));
+            return Err(format!(
+                "{n} pixels is outside 1..={}",
+                octofarm_shared::nff::limits::MAX_RESOLUTION
+            ));
         }
         Ok(n)
     };

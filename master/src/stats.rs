@@ -39,7 +39,10 @@ impl RenderReport<'_> {
         row("threads", self.threads.to_string());
         row("parse time (s)", format!("{:.3}", self.parse.as_secs_f64()));
         row("build time (s)", format!("{:.3}", self.build.as_secs_f64()));
-        row("render time (s)", format!("{:.3}", self.render.as_secs_f64()));
+        row(
+            "render time (s)",
+            format!("{:.3}", self.render.as_secs_f64()),
+        );
         for (k, v) in &self.build_stats {
             row(k, v.clone());
         }
@@ -53,10 +56,17 @@ impl RenderReport<'_> {
 
     /// The JSON object `--stats-json` writes.
     pub fn json(&self) -> serde_json::Value {
-        let counters: serde_json::Map<String, serde_json::Value> =
-            self.counters.to_pairs().into_iter().map(|(k, v)| (k.to_string(), json!(v))).collect();
-        let build: serde_json::Map<String, serde_json::Value> =
-            self.build_stats.iter().map(|(k, v)| (k.to_string(), json!(v))).collect();
+        let counters: serde_json::Map<String, serde_json::Value> = self
+            .counters
+            .to_pairs()
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), json!(v)))
+            .collect();
+        let build: serde_json::Map<String, serde_json::Value> = self
+            .build_stats
+            .iter()
+            .map(|(k, v)| (k.to_string(), json!(v)))
+            .collect();
         json!({
             "scene": self.scene,
             "accel": self.accel,

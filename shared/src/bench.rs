@@ -56,7 +56,10 @@ pub fn bench_primary(r: &Renderer, repeat: usize) -> BenchResult {
                 let (mut hits, mut sum) = (0u64, 0f64);
                 for i in 0..w {
                     let ray = cam.pixel_ray(i, j);
-                    if let Some(hit) = r.accel().intersect(objects, &ray, cam.hither, f64::INFINITY, &mut c) {
+                    if let Some(hit) =
+                        r.accel()
+                            .intersect(objects, &ray, cam.hither, f64::INFINITY, &mut c)
+                    {
                         hits += 1;
                         sum += hit.t;
                     }

@@ -99,7 +99,11 @@ impl Counters {
 
     /// Rays of every kind.
     pub fn rays(&self) -> u64 {
-        self.rays_primary + self.rays_shadow + self.rays_reflected + self.rays_refracted + self.rays_total_internal
+        self.rays_primary
+            + self.rays_shadow
+            + self.rays_reflected
+            + self.rays_refracted
+            + self.rays_total_internal
     }
 }
 
@@ -109,11 +113,23 @@ mod tests {
 
     #[test]
     fn merge_adds_and_pairs_round_trip() {
-        let mut a = Counters { rays_primary: 2, tests_cone: 5, ..Default::default() };
-        let b = Counters { rays_primary: 3, exits_corner: 1, ..Default::default() };
+        let mut a = Counters {
+            rays_primary: 2,
+            tests_cone: 5,
+            ..Default::default()
+        };
+        let b = Counters {
+            rays_primary: 3,
+            exits_corner: 1,
+            ..Default::default()
+        };
         a.merge(&b);
         assert_eq!((a.rays_primary, a.tests_cone, a.exits_corner), (5, 5, 1));
-        let pairs: Vec<(String, u64)> = a.to_pairs().into_iter().map(|(k, v)| (k.to_string(), v)).collect();
+        let pairs: Vec<(String, u64)> = a
+            .to_pairs()
+            .into_iter()
+            .map(|(k, v)| (k.to_string(), v))
+            .collect();
         assert_eq!(Counters::from_pairs(&pairs), a);
         assert_eq!(Counters::NAMES.len(), pairs.len());
     }

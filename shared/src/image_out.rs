@@ -19,16 +19,26 @@ pub fn to_rgb8(pixels: &[[f32; 3]]) -> Vec<u8> {
 /// PNG file bytes of an image.
 pub fn encode_png(width: u32, height: u32, pixels: &[[f32; 3]]) -> Result<Vec<u8>> {
     let mut out = Vec::new();
-    let img = image::RgbImage::from_raw(width, height, to_rgb8(pixels))
-        .ok_or_else(|| Error::Settings(format!("{} pixels do not make a {width}x{height} image", pixels.len())))?;
+    let img = image::RgbImage::from_raw(width, height, to_rgb8(pixels)).ok_or_else(|| {
+        Error::Settings(format!(
+            "{} pixels do not make a {width}x{height} image",
+            pixels.len()
+        ))
+    })?;
     img.write_to(&mut std::io::Cursor::new(&mut out), image::ImageFormat::Png)?;
     Ok(out)
 }
 
 /// Write `bytes` to `path` atomically: a temporary file beside it, then rename.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
-    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
-    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let dir = path
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
     let tmp = dir.join(format!(".{name}.{}.tmp", std::process::id()));
     let write = || -> std::io::Result<()> {
         let mut f = std::fs::File::create(&tmp)?;
@@ -77,7 +87,17 @@ mod tests {
 
     #[test]
     fn channels_clamp_and_round() {
-        assert_eq!([to_u8(-1.0), to_u8(0.0), to_u8(0.5), to_u8(1.0), to_u8(7.0), to_u8(f32::NAN)], [0, 0, 128, 255, 255, 0]);
+        assert_eq!(
+            [
+                to_u8(-1.0),
+                to_u8(0.0),
+                to_u8(0.5),
+                to_u8(1.0),
+                to_u8(7.0),
+                to_u8(f32::NAN)
+            ],
+            [0, 0, 128, 255, 255, 0]
+        );
     }
 
     #[test]
@@ -85,7 +105,10 @@ mod tests {
         let bytes = encode_pfm(1, 2, 1, &[1.0, 2.0]);
         let header = b"Pf\n1 2\n-1.0\n";
         assert_eq!(&bytes[..header.len()], header);
-        assert_eq!(&bytes[header.len()..], [2.0f32.to_le_bytes(), 1.0f32.to_le_bytes()].concat());
+        assert_eq!(
+            &bytes[header.len()..],
+            [2.0f32.to_le_bytes(), 1.0f32.to_le_bytes()].concat()
+        );
     }
 
     #[test]

@@ -37,7 +37,15 @@ pub struct RenderSettings {
 
 impl Default for RenderSettings {
     fn default() -> Self {
-        RenderSettings { width: None, height: None, max_depth: 10, cutoff: 0.0, ambient: 0.2, accel: AccelKind::Auto, threads: 0 }
+        RenderSettings {
+            width: None,
+            height: None,
+            max_depth: 10,
+            cutoff: 0.0,
+            ambient: 0.2,
+            accel: AccelKind::Auto,
+            threads: 0,
+        }
     }
 }
 
@@ -51,17 +59,28 @@ impl RenderSettings {
             if let Some(v) = v
                 && !(1..=MAX_RESOLUTION).contains(&v)
             {
-                return Err(Error::Settings(format!("{name} {v} is outside 1..={MAX_RESOLUTION}")));
+                return Err(Error::Settings(format!(
+                    "{name} {v} is outside 1..={MAX_RESOLUTION}"
+                )));
             }
         }
         if !(1..=MAX_DEPTH_LIMIT).contains(&self.max_depth) {
-            return Err(Error::Settings(format!("max depth {} is outside 1..={MAX_DEPTH_LIMIT}", self.max_depth)));
+            return Err(Error::Settings(format!(
+                "max depth {} is outside 1..={MAX_DEPTH_LIMIT}",
+                self.max_depth
+            )));
         }
         if !(self.cutoff.is_finite() && (0.0..=1.0).contains(&self.cutoff)) {
-            return Err(Error::Settings(format!("cutoff {} is outside 0..=1", self.cutoff)));
+            return Err(Error::Settings(format!(
+                "cutoff {} is outside 0..=1",
+                self.cutoff
+            )));
         }
         if !(self.ambient.is_finite() && self.ambient >= 0.0) {
-            return Err(Error::Settings(format!("ambient {} must be a finite number >= 0", self.ambient)));
+            return Err(Error::Settings(format!(
+                "ambient {} must be a finite number >= 0",
+                self.ambient
+            )));
         }
         Ok(())
     }
@@ -103,8 +122,18 @@ impl Renderer {
         let accel = Accel::build(&scene, settings.accel);
         let build_time = started.elapsed();
         let camera = Camera::new(&scene.view, width, height);
-        let params = ShadeParams { max_depth: settings.max_depth, cutoff: settings.cutoff, ambient: settings.ambient };
-        Ok(Renderer { scene, accel, camera, params, build_time })
+        let params = ShadeParams {
+            max_depth: settings.max_depth,
+            cutoff: settings.cutoff,
+            ambient: settings.ambient,
+        };
+        Ok(Renderer {
+            scene,
+            accel,
+            camera,
+            params,
+            build_time,
+        })
     }
 
     /// Image width.

@@ -52,7 +52,14 @@ pub struct Material {
 impl Default for Material {
     /// White, fully diffuse: used for objects that come before any `f`.
     fn default() -> Self {
-        Material { color: DVec3::ONE, kd: 1.0, ks: 0.0, shine: 1.0, t: 0.0, ior: 1.0 }
+        Material {
+            color: DVec3::ONE,
+            kd: 1.0,
+            ks: 0.0,
+            shine: 1.0,
+            t: 0.0,
+            ior: 1.0,
+        }
     }
 }
 
@@ -87,7 +94,9 @@ pub struct Scene {
 impl Scene {
     /// Bounding box of every object (empty box for an empty scene).
     pub fn bounds(&self) -> Aabb {
-        self.objects.iter().fold(Aabb::EMPTY, |b, o| b.union(&o.shape.bounds()))
+        self.objects
+            .iter()
+            .fold(Aabb::EMPTY, |b, o| b.union(&o.shape.bounds()))
     }
 
     /// The material of object `i`.

@@ -53,9 +53,17 @@ impl<'a> Tracer<'a> {
     /// A tracer; lights without a colour get intensity 1/sqrt(#lights).
     pub fn new(scene: &'a Scene, accel: &'a Accel, params: ShadeParams) -> Self {
         let default = 1.0 / (scene.lights.len().max(1) as f64).sqrt();
-        let lights =
-            scene.lights.iter().map(|l| (l.position, l.color.unwrap_or(DVec3::splat(default)))).collect();
-        Tracer { scene, accel, lights, params }
+        let lights = scene
+            .lights
+            .iter()
+            .map(|l| (l.position, l.color.unwrap_or(DVec3::splat(default))))
+            .collect();
+        Tracer {
+            scene,
+            accel,
+            lights,
+            params,
+        }
     }
 
     /// Colour seen along `ray` beyond `tmin`; `depth` is this ray's level in
@@ -90,7 +98,10 @@ impl<'a> Tracer<'a> {
                 continue;
             }
             c.rays_shadow += 1;
-            let shadow = Ray { origin: offset_origin(p, ng, l), dir: l };
+            let shadow = Ray {
+                origin: offset_origin(p, ng, l),
+                dir: l,
+            };
             if self.accel.occluded(objects, &shadow, 0.0, dist, c) {
                 c.shadow_occluded += 1;
                 continue;
@@ -112,7 +123,10 @@ impl<'a> Tracer<'a> {
                 dir = reflect(ray.dir, ng);
             }
             c.rays_reflected += 1;
-            let r = Ray { origin: offset_origin(p, ng, dir), dir };
+            let r = Ray {
+                origin: offset_origin(p, ng, dir),
+                dir,
+            };
             color += self.trace(&r, 0.0, depth + 1, weight * m.ks, c) * m.ks;
         }
 
@@ -129,7 +143,10 @@ impl<'a> Tracer<'a> {
                     r_view
                 }
             };
-            let r = Ray { origin: offset_origin(p, ng, dir), dir };
+            let r = Ray {
+                origin: offset_origin(p, ng, dir),
+                dir,
+            };
             color += self.trace(&r, 0.0, depth + 1, weight * m.t, c) * m.t;
         }
         color

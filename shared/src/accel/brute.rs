@@ -17,20 +17,40 @@ impl Brute {
     }
 
     /// Nearest hit; ties keep the lowest object index.
-    pub fn intersect(&self, objects: &[Object], ray: &Ray, tmin: f64, tmax: f64, c: &mut Counters) -> Option<Hit> {
+    pub fn intersect(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> Option<Hit> {
         let mut best: Option<Hit> = None;
         let mut far = tmax;
         for (i, obj) in objects.iter().enumerate() {
             if let Some(s) = test_object(obj, ray, tmin, far, c) {
                 far = s.t;
-                best = Some(Hit { t: s.t, object: i as u32, surface: s });
+                best = Some(Hit {
+                    t: s.t,
+                    object: i as u32,
+                    surface: s,
+                });
             }
         }
         best
     }
 
     /// Any hit before `tmax`.
-    pub fn occluded(&self, objects: &[Object], ray: &Ray, tmin: f64, tmax: f64, c: &mut Counters) -> bool {
-        objects.iter().any(|o| test_object(o, ray, tmin, tmax, c).is_some())
+    pub fn occluded(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> bool {
+        objects
+            .iter()
+            .any(|o| test_object(o, ray, tmin, tmax, c).is_some())
     }
 }

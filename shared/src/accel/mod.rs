@@ -55,7 +55,10 @@ impl std::str::FromStr for AccelKind {
         match s {
             "auto" => Ok(AccelKind::Auto),
             "brute" => Ok(AccelKind::Brute),
-            _ => Err(format!("unknown accelerator `{s}`: expected one of {}", AccelKind::NAMES.join(", "))),
+            _ => Err(format!(
+                "unknown accelerator `{s}`: expected one of {}",
+                AccelKind::NAMES.join(", ")
+            )),
         }
     }
 }
@@ -91,7 +94,14 @@ impl Accel {
 
     /// Nearest hit with `tmin < t < tmax`.
     #[inline]
-    pub fn intersect(&self, objects: &[Object], ray: &Ray, tmin: f64, tmax: f64, c: &mut Counters) -> Option<Hit> {
+    pub fn intersect(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> Option<Hit> {
         match self {
             Accel::Brute(b) => b.intersect(objects, ray, tmin, tmax, c),
         }
@@ -99,7 +109,14 @@ impl Accel {
 
     /// True when anything is hit with `tmin < t < tmax` (stops at the first).
     #[inline]
-    pub fn occluded(&self, objects: &[Object], ray: &Ray, tmin: f64, tmax: f64, c: &mut Counters) -> bool {
+    pub fn occluded(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> bool {
         match self {
             Accel::Brute(b) => b.occluded(objects, ray, tmin, tmax, c),
         }
@@ -109,7 +126,13 @@ impl Accel {
 /// Test one object, counting the test by shape. Every accelerator tests
 /// objects through here, so counts are comparable across accelerators.
 #[inline]
-pub fn test_object(obj: &Object, ray: &Ray, tmin: f64, tmax: f64, c: &mut Counters) -> Option<SurfaceHit> {
+pub fn test_object(
+    obj: &Object,
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+    c: &mut Counters,
+) -> Option<SurfaceHit> {
     match obj.shape.kind() {
         ShapeKind::Sphere => c.tests_sphere += 1,
         ShapeKind::Triangle => c.tests_triangle += 1,

@@ -14,7 +14,10 @@ pub struct Aabb {
 
 impl Aabb {
     /// The empty box (union identity).
-    pub const EMPTY: Aabb = Aabb { min: DVec3::splat(f64::INFINITY), max: DVec3::splat(f64::NEG_INFINITY) };
+    pub const EMPTY: Aabb = Aabb {
+        min: DVec3::splat(f64::INFINITY),
+        max: DVec3::splat(f64::NEG_INFINITY),
+    };
 
     /// Box spanning two corners.
     pub fn new(min: DVec3, max: DVec3) -> Self {
@@ -23,7 +26,10 @@ impl Aabb {
 
     /// Smallest box holding both.
     pub fn union(&self, o: &Aabb) -> Aabb {
-        Aabb { min: self.min.min(o.min), max: self.max.max(o.max) }
+        Aabb {
+            min: self.min.min(o.min),
+            max: self.max.max(o.max),
+        }
     }
 
     /// True when no point is inside.
@@ -33,7 +39,10 @@ impl Aabb {
 
     /// Box grown to hold `p`.
     pub fn with_point(&self, p: DVec3) -> Aabb {
-        Aabb { min: self.min.min(p), max: self.max.max(p) }
+        Aabb {
+            min: self.min.min(p),
+            max: self.max.max(p),
+        }
     }
 
     /// Centre point.
@@ -84,10 +93,16 @@ mod tests {
     #[test]
     fn axis_parallel_ray_on_the_slab_boundary_has_no_nan() {
         let b = Aabb::new(DVec3::ZERO, DVec3::ONE);
-        let r = Ray { origin: DVec3::new(-1.0, 0.0, 0.5), dir: DVec3::X };
+        let r = Ray {
+            origin: DVec3::new(-1.0, 0.0, 0.5),
+            dir: DVec3::X,
+        };
         let (t0, t1) = b.clip(&r, 0.0, f64::INFINITY).unwrap();
         assert_eq!((t0, t1), (1.0, 2.0));
-        let miss = Ray { origin: DVec3::new(-1.0, 1.5, 0.5), dir: DVec3::X };
+        let miss = Ray {
+            origin: DVec3::new(-1.0, 1.5, 0.5),
+            dir: DVec3::X,
+        };
         assert!(b.clip(&miss, 0.0, f64::INFINITY).is_none());
     }
 }

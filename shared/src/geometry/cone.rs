@@ -27,7 +27,7 @@ impl Cone {
     /// A cone; `None` when the ends coincide or both radii are zero.
     pub fn new(base: DVec3, base_radius: f64, apex: DVec3, apex_radius: f64) -> Option<Self> {
         let h = (apex - base).length();
-        if !(h > 0.0) || !(base_radius > 0.0 || apex_radius > 0.0) {
+        if h.is_nan() || h <= 0.0 || (base_radius <= 0.0 && apex_radius <= 0.0) {
             return None;
         }
         Some(Cone {
@@ -44,9 +44,17 @@ impl Cone {
     /// Bounding box of the two end circles.
     pub fn bounds(&self) -> Aabb {
         // A circle of radius r about axis w reaches r * sqrt(1 - w_a^2) along axis a.
-        let reach = (DVec3::ONE - self.axis * self.axis).max(DVec3::ZERO).powf(0.5);
-        let b = Aabb::new(self.base - reach * self.base_radius, self.base + reach * self.base_radius);
-        b.union(&Aabb::new(self.apex - reach * self.apex_radius, self.apex + reach * self.apex_radius))
+        let reach = (DVec3::ONE - self.axis * self.axis)
+            .max(DVec3::ZERO)
+            .powf(0.5);
+        let b = Aabb::new(
+            self.base - reach * self.base_radius,
+            self.base + reach * self.base_radius,
+        );
+        b.union(&Aabb::new(
+            self.apex - reach * self.apex_radius,
+            self.apex + reach * self.apex_radius,
+        ))
     }
 
     /// Nearest hit in `(tmin, tmax)` on the side surface between the ends.
@@ -94,7 +102,9 @@ impl Cone {
         let s = q.dot(self.axis);
         let perp = q - self.axis * s;
         let r = self.base_radius + self.slope * s;
-        (perp - self.axis * (r * self.slope)).try_normalize().unwrap_or(self.axis)
+        (perp - self.axis * (r * self.slope))
+            .try_normalize()
+            .unwrap_or(self.axis)
     }
 }
 

@@ -26,7 +26,7 @@ pub struct Polygon {
 impl Polygon {
     /// The shape for an NFF polygon: a [`Triangle`] for 3 vertices, else a
     /// [`Polygon`]; `None` for zero-area (or collinear) input.
-    pub fn new(vertices: Vec<DVec3>, vertex_normals: Option<Vec<DVec3>>) -> Option<Shape> {
+    pub fn shape(vertices: Vec<DVec3>, vertex_normals: Option<Vec<DVec3>>) -> Option<Shape> {
         if vertices.len() == 3 {
             let ns = vertex_normals.map(|n| [n[0], n[1], n[2]]);
             return Triangle::new([vertices[0], vertices[1], vertices[2]], ns).map(Shape::Triangle);
@@ -36,25 +36,44 @@ impl Polygon {
         let mut perimeter2 = 0.0;
         for (i, a) in vertices.iter().enumerate() {
             let b = vertices[(i + 1) % vertices.len()];
-            n += DVec3::new((a.y - b.y) * (a.z + b.z), (a.z - b.z) * (a.x + b.x), (a.x - b.x) * (a.y + b.y));
+            n += DVec3::new(
+                (a.y - b.y) * (a.z + b.z),
+                (a.z - b.z) * (a.x + b.x),
+                (a.x - b.x) * (a.y + b.y),
+            );
             perimeter2 += (b - *a).length_squared();
         }
-        if !(n.length_squared() > 1e-24 * perimeter2 * perimeter2) {
+        if n.length_squared().is_nan() || n.length_squared() <= 1e-24 * perimeter2 * perimeter2 {
             return None;
         }
         let normal = n.normalize();
         let d = -normal.dot(vertices.iter().copied().sum::<DVec3>() / vertices.len() as f64);
         let drop = normal.abs().max_position();
         let axes = ((drop + 1) % 3, (drop + 2) % 3);
-        let projected = vertices.iter().map(|v| DVec2::new(v[axes.0], v[axes.1])).collect();
-        let vertex_normals =
-            vertex_normals.map(|ns| ns.into_iter().map(|m| m.try_normalize().unwrap_or(normal)).collect());
-        Some(Shape::Polygon(Polygon { vertices, normal, d, vertex_normals, axes, projected }))
+        let projected = vertices
+            .iter()
+            .map(|v| DVec2::new(v[axes.0], v[axes.1]))
+            .collect();
+        let vertex_normals = vertex_normals.map(|ns| {
+            ns.into_iter()
+                .map(|m| m.try_normalize().unwrap_or(normal))
+                .collect()
+        });
+        Some(Shape::Polygon(Polygon {
+            vertices,
+            normal,
+            d,
+            vertex_normals,
+            axes,
+            projected,
+        }))
     }
 
     /// Bounding box.
     pub fn bounds(&self) -> Aabb {
-        self.vertices.iter().fold(Aabb::EMPTY, |b, v| b.with_point(*v))
+        self.vertices
+            .iter()
+            .fold(Aabb::EMPTY, |b, v| b.with_point(*v))
     }
 
     /// Nearest hit in `(tmin, tmax)`.
@@ -71,7 +90,8 @@ impl Polygon {
         }
         // 2. Inside test on the projection of the hit point.
         let p = ray.at(t);
-        self.contains(DVec2::new(p[self.axes.0], p[self.axes.1])).then_some(t)
+        self.contains(DVec2::new(p[self.axes.0], p[self.axes.1]))
+            .then_some(t)
     }
 
     /// Crossing-count test: translate so `p` is the origin and count the edges
@@ -101,7 +121,9 @@ impl Polygon {
     /// Shading normal at `p`: interpolated over the fan triangle holding `p`
     /// for patches, the plane normal otherwise.
     pub fn shading_normal(&self, p: DVec3) -> DVec3 {
-        let Some(ns) = &self.vertex_normals else { return self.normal };
+        let Some(ns) = &self.vertex_normals else {
+            return self.normal;
+        };
         let q = DVec2::new(p[self.axes.0], p[self.axes.1]);
         let v = &self.projected;
         for i in 1..v.len() - 1 {
@@ -114,7 +136,9 @@ impl Polygon {
             let wc = (b - a).perp_dot(q - a) / area;
             let wa = 1.0 - wb - wc;
             if wa >= 0.0 && wb >= 0.0 && wc >= 0.0 {
-                return (ns[0] * wa + ns[i] * wb + ns[i + 1] * wc).try_normalize().unwrap_or(self.normal);
+                return (ns[0] * wa + ns[i] * wb + ns[i + 1] * wc)
+                    .try_normalize()
+                    .unwrap_or(self.normal);
             }
         }
         self.normal
@@ -126,7 +150,10 @@ mod tests {
     use super::*;
 
     fn poly(v: &[[f64; 2]]) -> Polygon {
-        match Polygon::new(v.iter().map(|p| DVec3::new(p[0], p[1], 0.0)).collect(), None) {
+        match Polygon::shape(
+            v.iter().map(|p| DVec3::new(p[0], p[1], 0.0)).collect(),
+            None,
+        ) {
             Some(Shape::Polygon(p)) => p,
             other => panic!("expected a polygon, got {other:?}"),
         }
@@ -139,7 +166,16 @@ mod tests {
     #[test]
     fn concave_polygon_notch_is_outside() {
         // A "U": the notch between the prongs is not part of the polygon.
-        let u = poly(&[[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [2.0, 3.0], [2.0, 1.0], [1.0, 1.0], [1.0, 3.0], [0.0, 3.0]]);
+        let u = poly(&[
+            [0.0, 0.0],
+            [3.0, 0.0],
+            [3.0, 3.0],
+            [2.0, 3.0],
+            [2.0, 1.0],
+            [1.0, 1.0],
+            [1.0, 3.0],
+            [0.0, 3.0],
+        ]);
         assert!(u.intersect(&down(1.5, 2.0), 0.0, f64::INFINITY).is_none());
         assert_eq!(u.intersect(&down(0.5, 2.0), 0.0, f64::INFINITY), Some(5.0));
         assert_eq!(u.intersect(&down(2.5, 2.5), 0.0, f64::INFINITY), Some(5.0));
@@ -150,7 +186,16 @@ mod tests {
     #[test]
     fn ray_level_with_a_vertex_counts_once() {
         // The horizontal through (2, 1) passes exactly through the notch vertices.
-        let u = poly(&[[0.0, 0.0], [3.0, 0.0], [3.0, 3.0], [2.0, 3.0], [2.0, 1.0], [1.0, 1.0], [1.0, 3.0], [0.0, 3.0]]);
+        let u = poly(&[
+            [0.0, 0.0],
+            [3.0, 0.0],
+            [3.0, 3.0],
+            [2.0, 3.0],
+            [2.0, 1.0],
+            [1.0, 1.0],
+            [1.0, 3.0],
+            [0.0, 3.0],
+        ]);
         assert!(u.intersect(&down(0.5, 1.0), 0.0, f64::INFINITY).is_some());
         assert!(u.intersect(&down(-0.5, 1.0), 0.0, f64::INFINITY).is_none());
     }
@@ -166,6 +211,6 @@ mod tests {
     #[test]
     fn collinear_polygon_is_degenerate() {
         let v = (0..5).map(|i| DVec3::new(i as f64, 0.0, 0.0)).collect();
-        assert!(Polygon::new(v, None).is_none());
+        assert!(Polygon::shape(v, None).is_none());
     }
 }

@@ -15,7 +15,10 @@ pub struct Ray {
 impl Ray {
     /// A ray from `origin` along `dir` (normalised here).
     pub fn new(origin: DVec3, dir: DVec3) -> Self {
-        Ray { origin, dir: dir.normalize() }
+        Ray {
+            origin,
+            dir: dir.normalize(),
+        }
     }
 
     /// The point at distance `t`.

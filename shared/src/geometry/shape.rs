@@ -68,7 +68,10 @@ impl Shape {
         let only_t = |t: f64| SurfaceHit { t, u: 0.0, v: 0.0 };
         match self {
             Shape::Sphere(s) => s.intersect(ray, tmin, tmax).map(only_t),
-            Shape::Triangle(tri) => tri.intersect(ray, tmin, tmax).map(|(t, u, v)| SurfaceHit { t, u, v }),
+            Shape::Triangle(tri) => {
+                tri.intersect(ray, tmin, tmax)
+                    .map(|(t, u, v)| SurfaceHit { t, u, v })
+            }
             Shape::Polygon(p) => p.intersect(ray, tmin, tmax).map(only_t),
             Shape::Cone(c) => c.intersect(ray, tmin, tmax).map(only_t),
         }

@@ -17,7 +17,11 @@ pub struct Sphere {
 impl Sphere {
     /// A sphere; `None` when the radius is zero or not finite (degenerate).
     pub fn new(center: DVec3, radius: f64) -> Option<Self> {
-        (radius > 0.0 && radius.is_finite()).then_some(Sphere { center, radius, radius2: radius * radius })
+        (radius > 0.0 && radius.is_finite()).then_some(Sphere {
+            center,
+            radius,
+            radius2: radius * radius,
+        })
     }
 
     /// Bounding box.
@@ -76,7 +80,10 @@ mod tests {
     #[test]
     fn ray_from_outside_hits_the_near_side() {
         let r = Ray::new(DVec3::new(0.0, 0.0, -5.0), DVec3::Z);
-        assert_eq!(s([0.0; 3], 1.0).intersect(&r, 0.0, f64::INFINITY), Some(4.0));
+        assert_eq!(
+            s([0.0; 3], 1.0).intersect(&r, 0.0, f64::INFINITY),
+            Some(4.0)
+        );
     }
 
     #[test]
@@ -102,7 +109,10 @@ mod tests {
         let ground = s([0.0, -1e6, 0.0], 1e6);
         let r = Ray::new(DVec3::new(3.0, 2.0, 0.0), -DVec3::Y);
         let t = ground.intersect(&r, 0.0, f64::INFINITY).unwrap();
-        assert!((t - (2.0 + 1e6 - (1e12f64 - 9.0).sqrt())).abs() < 1e-9, "t = {t}");
+        assert!(
+            (t - (2.0 + 1e6 - (1e12f64 - 9.0).sqrt())).abs() < 1e-9,
+            "t = {t}"
+        );
     }
 
     #[test]

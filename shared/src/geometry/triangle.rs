@@ -27,12 +27,21 @@ impl Triangle {
         let e2 = v[2] - v[0];
         let n = e1.cross(e2);
         // Zero area: the cross product vanishes against the edge lengths.
-        if !(n.length_squared() > 1e-24 * e1.length_squared() * e2.length_squared()) {
+        if n.length_squared().is_nan()
+            || n.length_squared() <= 1e-24 * e1.length_squared() * e2.length_squared()
+        {
             return None;
         }
         let normal = n.normalize();
-        let vertex_normals = vertex_normals.map(|ns| ns.map(|m| m.try_normalize().unwrap_or(normal)));
-        Some(Triangle { v0: v[0], e1, e2, normal, vertex_normals })
+        let vertex_normals =
+            vertex_normals.map(|ns| ns.map(|m| m.try_normalize().unwrap_or(normal)));
+        Some(Triangle {
+            v0: v[0],
+            e1,
+            e2,
+            normal,
+            vertex_normals,
+        })
     }
 
     /// The three vertices.
@@ -78,9 +87,9 @@ impl Triangle {
     pub fn shading_normal(&self, u: f64, v: f64) -> DVec3 {
         match &self.vertex_normals {
             None => self.normal,
-            Some([n0, n1, n2]) => {
-                (*n0 * (1.0 - u - v) + *n1 * u + *n2 * v).try_normalize().unwrap_or(self.normal)
-            }
+            Some([n0, n1, n2]) => (*n0 * (1.0 - u - v) + *n1 * u + *n2 * v)
+                .try_normalize()
+                .unwrap_or(self.normal),
         }
     }
 }

@@ -24,7 +24,13 @@ pub struct Lexer<'a> {
 impl<'a> Lexer<'a> {
     /// A lexer over `text`.
     pub fn new(text: &'a str) -> Self {
-        Lexer { text, pos: 0, line: 1, column: 1, peeked: None }
+        Lexer {
+            text,
+            pos: 0,
+            line: 1,
+            column: 1,
+            peeked: None,
+        }
     }
 
     /// Position just past the last character (for "unexpected end of file").
@@ -92,7 +98,11 @@ impl<'a> Lexer<'a> {
             }
             self.bump(c);
         }
-        Some(Token { text: &self.text[start..self.pos], line, column })
+        Some(Token {
+            text: &self.text[start..self.pos],
+            line,
+            column,
+        })
     }
 }
 

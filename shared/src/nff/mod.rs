@@ -64,7 +64,11 @@ pub fn parse_bytes(bytes: &[u8], file: &str) -> Result<Scene> {
         let line = before.iter().filter(|&&b| b == b'\n').count() as u32 + 1;
         let column = before.iter().rev().take_while(|&&b| b != b'\n').count() as u32 + 1;
         Error::Parse {
-            at: crate::error::Location { file: file.to_string(), line, column },
+            at: crate::error::Location {
+                file: file.to_string(),
+                line,
+                column,
+            },
             message: "invalid UTF-8: NFF is plain ASCII text".into(),
         }
     })?;

@@ -12,7 +12,12 @@ use glam::DVec3;
 
 /// Parse NFF text. `file` names the source in error messages.
 pub fn parse_str(text: &str, file: &str) -> Result<Scene> {
-    Parser { lexer: Lexer::new(text), file, degenerate: Degenerate::default() }.scene()
+    Parser {
+        lexer: Lexer::new(text),
+        file,
+        degenerate: Degenerate::default(),
+    }
+    .scene()
 }
 
 /// Degenerate objects skipped, reported as one warning line per kind.
@@ -31,17 +36,28 @@ struct Parser<'a> {
 
 impl<'a> Parser<'a> {
     fn at(&self, t: &Token) -> Location {
-        Location { file: self.file.to_string(), line: t.line, column: t.column }
+        Location {
+            file: self.file.to_string(),
+            line: t.line,
+            column: t.column,
+        }
     }
 
     fn error<T>(&self, t: &Token, message: impl Into<String>) -> Result<T> {
-        Err(Error::Parse { at: self.at(t), message: message.into() })
+        Err(Error::Parse {
+            at: self.at(t),
+            message: message.into(),
+        })
     }
 
     fn eof<T>(&self, expected: &str, entity: &Token) -> Result<T> {
         let (line, column) = self.lexer.end_position();
         Err(Error::Parse {
-            at: Location { file: self.file.to_string(), line, column },
+            at: Location {
+                file: self.file.to_string(),
+                line,
+                column,
+            },
             message: format!(
                 "unexpected end of file: expected {expected} for `{}` started at line {}, column {}",
                 entity.text, entity.line, entity.column
@@ -60,8 +76,14 @@ impl<'a> Parser<'a> {
         let t = self.token(what, entity)?;
         match t.text.parse::<f64>() {
             Ok(v) if v.is_finite() => Ok(v),
-            Ok(_) => self.error(&t, format!("expected a finite number for {what}, found `{}`", t.text)),
-            Err(_) => self.error(&t, format!("expected a number for {what}, found `{}`", t.text)),
+            Ok(_) => self.error(
+                &t,
+                format!("expected a finite number for {what}, found `{}`", t.text),
+            ),
+            Err(_) => self.error(
+                &t,
+                format!("expected a number for {what}, found `{}`", t.text),
+            ),
         }
     }
 
@@ -79,12 +101,17 @@ impl<'a> Parser<'a> {
                 self.error(&t, format!("{what} is {n}, over the limit of {max}"))
             }
             Ok(n) => Ok((n as usize, t)),
-            Err(_) => self.error(&t, format!("expected a whole number for {what}, found `{}`", t.text)),
+            Err(_) => self.error(
+                &t,
+                format!("expected a whole number for {what}, found `{}`", t.text),
+            ),
         }
     }
 
     fn next_is_number(&mut self) -> bool {
-        self.lexer.peek().is_some_and(|t| t.text.parse::<f64>().is_ok())
+        self.lexer
+            .peek()
+            .is_some_and(|t| t.text.parse::<f64>().is_ok())
     }
 
     fn scene(mut self) -> Result<Scene> {
@@ -119,8 +146,11 @@ impl<'a> Parser<'a> {
                         return self.error(&t, format!("more than {} lights", limits::MAX_LIGHTS));
                     }
                     let position = self.vec3("light position", &t)?;
-                    let color =
-                        if self.next_is_number() { Some(self.vec3("light colour", &t)?) } else { None };
+                    let color = if self.next_is_number() {
+                        Some(self.vec3("light colour", &t)?)
+                    } else {
+                        None
+                    };
                     lights.push(Light { position, color });
                 }
                 "f" => materials.push(self.material(&t)?),
@@ -128,11 +158,14 @@ impl<'a> Parser<'a> {
                     let center = self.vec3("sphere centre", &t)?;
                     let radius = self.number("sphere radius", &t)?;
                     match Sphere::new(center, radius.abs()) {
-                        Some(s) => objects.push(Object { shape: Shape::Sphere(s), material }),
+                        Some(s) => objects.push(Object {
+                            shape: Shape::Sphere(s),
+                            material,
+                        }),
                         None => {
                             let at = self.at(&t);
                             note(&mut self.degenerate.spheres, at)
-                        },
+                        }
                     }
                 }
                 "c" => {
@@ -141,18 +174,24 @@ impl<'a> Parser<'a> {
                     let apex = self.vec3("cone apex centre", &t)?;
                     let apex_r = self.number("cone apex radius", &t)?;
                     match Cone::new(base, base_r.abs(), apex, apex_r.abs()) {
-                        Some(c) => objects.push(Object { shape: Shape::Cone(c), material }),
+                        Some(c) => objects.push(Object {
+                            shape: Shape::Cone(c),
+                            material,
+                        }),
                         None => {
                             let at = self.at(&t);
                             note(&mut self.degenerate.cones, at)
-                        },
+                        }
                     }
                 }
                 "p" | "pp" => {
                     let patch = t.text == "pp";
                     let (n, nt) = self.count("vertex count", &t, limits::MAX_POLYGON_VERTICES)?;
                     if n < 3 {
-                        return self.error(&nt, format!("a polygon needs at least 3 vertices, found {n}"));
+                        return self.error(
+                            &nt,
+                            format!("a polygon needs at least 3 vertices, found {n}"),
+                        );
                     }
                     let mut vertices = Vec::new();
                     let mut normals = Vec::new();
@@ -163,19 +202,23 @@ impl<'a> Parser<'a> {
                         }
                     }
                     let normals = patch.then_some(normals);
-                    match Polygon::new(vertices, normals) {
+                    match Polygon::shape(vertices, normals) {
                         Some(shape) => objects.push(Object { shape, material }),
                         None => {
                             let at = self.at(&t);
                             note(&mut self.degenerate.polygons, at)
-                        },
+                        }
                     }
                 }
                 other => {
                     let msg = if other.parse::<f64>().is_ok() {
-                        format!("unexpected number `{other}`: expected an entity keyword (v b l f s c p pp)")
+                        format!(
+                            "unexpected number `{other}`: expected an entity keyword (v b l f s c p pp)"
+                        )
                     } else {
-                        format!("unknown keyword `{other}`: expected one of v b l f s c p pp or a # comment")
+                        format!(
+                            "unknown keyword `{other}`: expected one of v b l f s c p pp or a # comment"
+                        )
                     };
                     return self.error(&t, msg);
                 }
@@ -189,18 +232,33 @@ impl<'a> Parser<'a> {
             });
         };
         if let Some(at) = first_default_material {
-            warnings.push(format!("{at}: object before any `f` material: using white diffuse"));
+            warnings.push(format!(
+                "{at}: object before any `f` material: using white diffuse"
+            ));
         }
         for (kind, (n, at)) in [
-            ("polygons (zero area or collinear)", &self.degenerate.polygons),
+            (
+                "polygons (zero area or collinear)",
+                &self.degenerate.polygons,
+            ),
             ("spheres (zero radius)", &self.degenerate.spheres),
             ("cones (zero length or zero radii)", &self.degenerate.cones),
         ] {
             if let Some(at) = at {
-                warnings.push(format!("{at}: skipped {n} degenerate {kind}, the first here"));
+                warnings.push(format!(
+                    "{at}: skipped {n} degenerate {kind}, the first here"
+                ));
             }
         }
-        Ok(Scene { name: self.file.to_string(), view, background, lights, materials, objects, warnings })
+        Ok(Scene {
+            name: self.file.to_string(),
+            view,
+            background,
+            lights,
+            materials,
+            objects,
+            warnings,
+        })
     }
 
     fn view(&mut self, v: &Token) -> Result<View> {
@@ -224,7 +282,10 @@ impl<'a> Parser<'a> {
                 "angle" => {
                     let a = self.number("`angle` (degrees)", v)?;
                     if !(a > 0.0 && a < 180.0) {
-                        return self.error(&t, format!("`angle` must be between 0 and 180 degrees, found {a}"));
+                        return self.error(
+                            &t,
+                            format!("`angle` must be between 0 and 180 degrees, found {a}"),
+                        );
                     }
                     angle = Some(a);
                 }
@@ -234,12 +295,16 @@ impl<'a> Parser<'a> {
                     let (h, ht) = self.count("resolution height", v, u32::MAX as usize)?;
                     for (n, tok) in [(w, wt), (h, ht)] {
                         if n == 0 {
-                            return self.error(&tok, "resolution must be at least 1 pixel per side");
+                            return self
+                                .error(&tok, "resolution must be at least 1 pixel per side");
                         }
                         if n > limits::MAX_RESOLUTION as usize {
                             return self.error(
                                 &tok,
-                                format!("resolution {n} is over the limit of {} pixels per side", limits::MAX_RESOLUTION),
+                                format!(
+                                    "resolution {n} is over the limit of {} pixels per side",
+                                    limits::MAX_RESOLUTION
+                                ),
                             );
                         }
                     }
@@ -249,7 +314,11 @@ impl<'a> Parser<'a> {
         }
         let missing = |name: &str| -> Error {
             Error::Parse {
-                at: Location { file: self.file.to_string(), line: v.line, column: v.column },
+                at: Location {
+                    file: self.file.to_string(),
+                    line: v.line,
+                    column: v.column,
+                },
                 message: format!("`v` view is missing `{name}`"),
             }
         };
@@ -262,10 +331,22 @@ impl<'a> Parser<'a> {
         if forward.length_squared() == 0.0 {
             return self.error(v, "`v` view has `from` equal to `at`: no viewing direction");
         }
-        if forward.cross(up).length_squared() <= 1e-24 * forward.length_squared() * up.length_squared() {
-            return self.error(v, "`v` view has `up` parallel to the viewing direction (or zero)");
+        if forward.cross(up).length_squared()
+            <= 1e-24 * forward.length_squared() * up.length_squared()
+        {
+            return self.error(
+                v,
+                "`v` view has `up` parallel to the viewing direction (or zero)",
+            );
         }
-        Ok(View { from, at, up, angle_deg, hither: hither.unwrap_or(0.0), resolution })
+        Ok(View {
+            from,
+            at,
+            up,
+            angle_deg,
+            hither: hither.unwrap_or(0.0),
+            resolution,
+        })
     }
 
     fn material(&mut self, f: &Token) -> Result<Material> {
@@ -278,7 +359,14 @@ impl<'a> Parser<'a> {
         if t > 0.0 && ior <= 0.0 {
             return self.error(f, format!("a transmitting material (T = {t}) needs an index of refraction > 0, found {ior}"));
         }
-        Ok(Material { color, kd, ks, shine: shine.max(0.0), t, ior })
+        Ok(Material {
+            color,
+            kd,
+            ks,
+            shine: shine.max(0.0),
+            t,
+            ior,
+        })
     }
 }
 
