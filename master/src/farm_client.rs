@@ -1,0 +1,196 @@
+//! Client helpers for the `JobService`: connect, submit, follow, fetch, and the job summary
+//! in the thesis' terms. Used by the `octofarm` client commands and by the tests.
+//!
+//! Owns: client-side calls and formatting of a job. Must not touch: terminal handling
+//! (progress bars live in `cmd_farm`) or the server.
+
+use crate::farm_error::FarmError;
+use octofarm_proto::v1::job_service_client::JobServiceClient;
+use octofarm_proto::{MAX_MESSAGE_BYTES, v1};
+use octofarm_shared::RenderSettings;
+use std::fmt::Write as _;
+use tokio_stream::StreamExt;
+use tonic::transport::Channel;
+
+/// A connected job client.
+pub type JobClient = JobServiceClient<Channel>;
+
+/// The master URL when neither `--master` nor `OCTOFARM_MASTER` says.
+pub const DEFAULT_MASTER: &str = "http://127.0.0.1:50051";
+
+/// Connect to a master's client face.
+pub async fn connect(url: &str) -> Result<JobClient, FarmError> {
+    let channel = Channel::from_shared(url.to_string())
+        .map_err(|e| FarmError::Other(format!("bad master URL {url:?}: {e}")))?
+        .connect()
+        .await
+        .map_err(|e| FarmError::Other(format!("cannot reach the master at {url}: {e}")))?;
+    Ok(JobServiceClient::new(channel)
+        .max_decoding_message_size(MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(MAX_MESSAGE_BYTES))
+}
+
+/// Submit a scene; returns the queued job.
+pub async fn submit(
+    client: &mut JobClient,
+    scene: Vec<u8>,
+    scene_name: &str,
+    settings: &RenderSettings,
+    rows_per_task: u32,
+) -> Result<v1::Job, FarmError> {
+    let resp = client
+        .submit_job(v1::SubmitJobRequest {
+            scene,
+            scene_name: scene_name.to_string(),
+            settings: Some(settings.into()),
+            rows_per_task,
+        })
+        .await?
+        .into_inner();
+    resp.job
+        .ok_or_else(|| FarmError::Other("master sent no job".into()))
+}
+
+/// Follow a job until it reaches a final state, calling `on_progress` on every message.
+pub async fn wait(
+    client: &mut JobClient,
+    job_id: u64,
+    mut on_progress: impl FnMut(&v1::JobProgress),
+) -> Result<v1::Job, FarmError> {
+    let mut stream = client
+        .watch_job(v1::WatchJobRequest {
+            job_id,
+            include_pixels: false,
+        })
+        .await?
+        .into_inner();
+    while let Some(msg) = stream.next().await {
+        let msg = msg?;
+        on_progress(&msg);
+        if let Some(job) = msg.job
+            && job.state().is_final()
+        {
+            return Ok(job);
+        }
+    }
+    // The stream ended early (master shutting down): report the last known state.
+    Ok(client
+        .get_job(v1::GetJobRequest { job_id })
+        .await?
+        .into_inner())
+}
+
+/// The PNG of a finished job (FAILED_PRECONDITION if it is not finished).
+pub async fn fetch_image(client: &mut JobClient, job_id: u64) -> Result<Vec<u8>, FarmError> {
+    let mut stream = client
+        .fetch_image(v1::FetchImageRequest { job_id })
+        .await?
+        .into_inner();
+    let mut png = Vec::new();
+    while let Some(chunk) = stream.next().await {
+        let chunk = chunk?;
+        png.reserve(chunk.total_size as usize);
+        png.extend_from_slice(&chunk.data);
+    }
+    Ok(png)
+}
+
+/// The state's lowercase name.
+pub fn state_name(job: &v1::Job) -> &'static str {
+    match job.state() {
+        v1::JobState::Unspecified => "unknown",
+        v1::JobState::Queued => "queued",
+        v1::JobState::Running => "running",
+        v1::JobState::Assembling => "assembling",
+        v1::JobState::Finished => "finished",
+        v1::JobState::Cancelled => "cancelled",
+        v1::JobState::Failed => "failed",
+    }
+}
+
+/// One line per job for `octofarm jobs`.
+pub fn format_job_line(job: &v1::Job) -> String {
+    format!(
+        "{:>5}  {:<10}  {:>5}/{:<5}  {:>2} workers  {}x{}  {}",
+        job.job_id,
+        state_name(job),
+        job.rows_done,
+        job.rows_total,
+        job.active_workers,
+        job.width,
+        job.height,
+        job.scene_name
+    )
+}
+
+/// The job summary: wall time, per-worker rows/busy/share, EU, counters.
+pub fn format_summary(job: &v1::Job) -> String {
+    let mut out = String::new();
+    let s = job.summary.clone().unwrap_or_default();
+    let _ = writeln!(
+        out,
+        "job {} ({}, {}x{}): {}, {}/{} rows",
+        job.job_id,
+        job.scene_name,
+        job.width,
+        job.height,
+        state_name(job),
+        job.rows_done,
+        job.rows_total
+    );
+    if !job.error.is_empty() {
+        let _ = writeln!(out, "error: {}", job.error);
+    }
+    let _ = writeln!(
+        out,
+        "wall time T(N): {:.3} s, {:.1} rows/s",
+        s.wall_ms as f64 / 1000.0,
+        s.rows_per_second
+    );
+    for w in &s.workers {
+        let busy_share = if s.wall_ms > 0 {
+            w.busy_ms as f64 / s.wall_ms as f64 * 100.0
+        } else {
+            0.0
+        };
+        let _ = writeln!(
+            out,
+            "  worker {:>3} {:<20} {:>6} rows ({:>5.1} %)  busy {:.3} s ({:.0} % of wall)",
+            w.worker_id,
+            w.name,
+            w.rows,
+            w.share * 100.0,
+            w.busy_ms as f64 / 1000.0,
+            busy_share
+        );
+    }
+    if s.effective_utilisation > 0.0 {
+        let _ = writeln!(
+            out,
+            "effective utilisation EU = T(1)/(T(N)*N) = {:.1} % (N = {}, T(1) estimated as the sum of busy times = {:.3} s)",
+            s.effective_utilisation * 100.0,
+            s.workers.len(),
+            s.t1_estimate_ms as f64 / 1000.0
+        );
+    }
+    if s.expired_leases + s.late_results + s.failed_tasks > 0 {
+        let _ = writeln!(
+            out,
+            "expired leases {}, late results dropped {}, failed tasks {}",
+            s.expired_leases, s.late_results, s.failed_tasks
+        );
+    }
+    let counters: Vec<String> = s
+        .counters
+        .iter()
+        .filter(|c| c.value > 0)
+        .map(|c| format!("{} {}", c.name, c.value))
+        .collect();
+    if !counters.is_empty() {
+        let _ = writeln!(out, "counters: {}", counters.join(", "));
+    }
+    if !job.image_path.is_empty() {
+        let _ = writeln!(out, "image: {}", job.image_path);
+    }
+    out
+}

@@ -1,0 +1,90 @@
+//! Scheduler snapshots to wire messages (the master's half of the conversions; the
+//! settings/counters/pixels half is in `octofarm_proto::convert`).
+//!
+//! Owns: `JobView` -> `v1::Job`, states, assignments. Must not touch: scheduling decisions.
+
+use crate::farm_scheduler::{Assignment, JobState, JobView};
+use octofarm_proto::convert::counters_to_wire;
+use octofarm_proto::v1;
+use std::time::Duration;
+
+impl From<JobState> for v1::JobState {
+    fn from(s: JobState) -> Self {
+        match s {
+            JobState::Queued => v1::JobState::Queued,
+            JobState::Running => v1::JobState::Running,
+            JobState::Assembling => v1::JobState::Assembling,
+            JobState::Finished => v1::JobState::Finished,
+            JobState::Cancelled => v1::JobState::Cancelled,
+            JobState::Failed => v1::JobState::Failed,
+        }
+    }
+}
+
+fn ms(d: Duration) -> u64 {
+    d.as_millis() as u64
+}
+
+impl From<&JobView> for v1::Job {
+    fn from(v: &JobView) -> Self {
+        let workers = v
+            .shares
+            .iter()
+            .map(|s| v1::WorkerShare {
+                worker_id: s.worker_id,
+                name: s.name.clone(),
+                rows: s.rows,
+                tasks: s.tasks,
+                busy_ms: ms(s.busy),
+                share: f64::from(s.rows) / f64::from(v.height.max(1)),
+            })
+            .collect();
+        v1::Job {
+            job_id: v.id,
+            scene_name: v.scene_name.clone(),
+            scene_hash: v.scene_hash.clone(),
+            settings: Some((&v.settings).into()),
+            width: v.width,
+            height: v.height,
+            state: v1::JobState::from(v.state).into(),
+            rows_done: v.rows_done,
+            rows_total: v.height,
+            rows_per_task: v.rows_per_task,
+            active_workers: v.active_workers,
+            error: v.error.clone().unwrap_or_default(),
+            image_path: v
+                .image_path
+                .as_ref()
+                .map(|p| p.display().to_string())
+                .unwrap_or_default(),
+            summary: Some(v1::JobSummary {
+                queued_ms: ms(v.queued_for),
+                wall_ms: ms(v.wall),
+                rows_per_second: v.rows_per_second(),
+                workers,
+                counters: counters_to_wire(&v.counters),
+                t1_estimate_ms: ms(v.t1_estimate()),
+                effective_utilisation: v.effective_utilisation().unwrap_or(0.0),
+                late_results: v.late_results,
+                expired_leases: v.expired_leases,
+                failed_tasks: v.failed_tasks,
+            }),
+        }
+    }
+}
+
+/// A leased task on the wire.
+pub fn task_to_wire(a: &Assignment, lease_timeout: Duration) -> v1::Task {
+    v1::Task {
+        lease_id: a.lease_id,
+        job_id: a.job_id,
+        scene_hash: a.scene_hash.clone(),
+        scene_name: a.scene_name.clone(),
+        settings: Some((&a.settings).into()),
+        width: a.width,
+        height: a.height,
+        y0: a.y0,
+        y1: a.y1,
+        lease_timeout_ms: ms(lease_timeout),
+    }
+}

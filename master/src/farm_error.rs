@@ -1,0 +1,115 @@
+//! The master library's one error enum, and its mapping to gRPC `Status` (the only place).
+//!
+//! Owns: every failure the scheduler, the service and the client helpers report. Must not
+//! touch: retry policy or printing — callers decide.
+
+use crate::farm_scheduler::{JobId, LeaseId, WorkerId};
+
+/// Everything that can go wrong on the master side (and in the client helpers).
+#[derive(Debug, thiserror::Error)]
+pub enum FarmError {
+    /// No job with this id.
+    #[error("no job {0} on this master")]
+    UnknownJob(JobId),
+    /// A worker id this master never issued (it may have restarted).
+    #[error("unknown worker {0}: register again")]
+    UnknownWorker(WorkerId),
+    /// A lease id this master never issued.
+    #[error("unknown lease {0}")]
+    UnknownLease(LeaseId),
+    /// The lease was issued to another worker.
+    #[error("lease {lease} belongs to another worker")]
+    NotYourLease {
+        /// The lease concerned.
+        lease: LeaseId,
+    },
+    /// A result with the wrong number of pixels.
+    #[error("result has {got} pixels, the task needs {expected}")]
+    WrongLength {
+        /// Pixels the task covers.
+        expected: usize,
+        /// Pixels sent.
+        got: usize,
+    },
+    /// The scene does not parse (the parser's "file:line:col: message").
+    #[error("{0}")]
+    InvalidScene(String),
+    /// Bad render settings or request fields.
+    #[error("{0}")]
+    InvalidSettings(String),
+    /// The scene is larger than the master accepts.
+    #[error("scene of {size} bytes is over the {limit}-byte limit")]
+    SceneTooLarge {
+        /// Bytes sent.
+        size: usize,
+        /// Bytes accepted.
+        limit: usize,
+    },
+    /// The job has no image (yet).
+    #[error("job {job} is {state}, not finished: no image to fetch")]
+    NotFinished {
+        /// The job.
+        job: JobId,
+        /// Its state's name.
+        state: &'static str,
+    },
+    /// No job has a scene with this hash.
+    #[error("no scene with hash {0}")]
+    UnknownScene(String),
+    /// The master is shutting down.
+    #[error("the master is shutting down")]
+    ShuttingDown,
+    /// A gRPC call failed (client helpers).
+    #[error("{}", .0.message())]
+    Rpc(#[from] tonic::Status),
+    /// Connecting or serving failed.
+    #[error("transport: {0}")]
+    Transport(#[from] tonic::transport::Error),
+    /// A wire message did not convert.
+    #[error("{0}")]
+    Convert(#[from] octofarm_proto::ConvertError),
+    /// Reading or writing a file.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: std::path::PathBuf,
+        /// What happened.
+        source: std::io::Error,
+    },
+    /// The renderer library failed (image encoding, reading a scene).
+    #[error("{0}")]
+    Render(#[from] octofarm_shared::Error),
+    /// A worker run inside this process failed.
+    #[error("worker: {0}")]
+    Worker(#[from] octofarm_worker::WorkerError),
+    /// Anything else, with its explanation.
+    #[error("{0}")]
+    Other(String),
+}
+
+impl From<FarmError> for tonic::Status {
+    fn from(e: FarmError) -> Self {
+        use tonic::Status;
+        let msg = e.to_string();
+        match e {
+            FarmError::UnknownJob(_)
+            | FarmError::UnknownWorker(_)
+            | FarmError::UnknownLease(_)
+            | FarmError::UnknownScene(_) => Status::not_found(msg),
+            FarmError::NotYourLease { .. } => Status::permission_denied(msg),
+            FarmError::WrongLength { .. }
+            | FarmError::InvalidScene(_)
+            | FarmError::InvalidSettings(_)
+            | FarmError::Convert(_) => Status::invalid_argument(msg),
+            FarmError::SceneTooLarge { .. } => Status::resource_exhausted(msg),
+            FarmError::NotFinished { .. } => Status::failed_precondition(msg),
+            FarmError::ShuttingDown => Status::unavailable(msg),
+            FarmError::Rpc(s) => s,
+            FarmError::Transport(_)
+            | FarmError::Io { .. }
+            | FarmError::Render(_)
+            | FarmError::Worker(_)
+            | FarmError::Other(_) => Status::internal(msg),
+        }
+    }
+}

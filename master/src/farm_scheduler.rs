@@ -1,0 +1,1120 @@
+//! The farm's scheduler: jobs, tasks, leases, workers — plain synchronous code.
+//!
+//! Owns: the FIFO job queue, cutting a job into scanline tasks, leasing them to workers,
+//! lease expiry (with an injected [`Clock`]), dropping late duplicates, keeping a failing
+//! worker off a job, assembling pixels, and each job's summary (thesis ch. IV: per-worker
+//! rows and busy time, effective utilisation). Must not touch: sockets, tokio, protobuf,
+//! parsing or rendering — the service (`farm_service`) converts and delegates to this.
+//!
+//! Job states, as in the `.proto`:
+//!
+//! | state      | meaning                                     | next states                   |
+//! |------------|---------------------------------------------|-------------------------------|
+//! | Queued     | accepted, no task leased yet                | Running, Cancelled            |
+//! | Running    | at least one task leased or done            | Assembling, Cancelled, Failed |
+//! | Assembling | every row is in; the PNG is being written   | Finished, Failed              |
+//! | Finished   | the image is written and can be fetched     | (final)                       |
+//! | Cancelled  | a client cancelled it; its leases revoked   | (final)                       |
+//! | Failed     | it cannot finish (see `error`)              | (final)                       |
+//!
+//! Task states: Pending (in the job's queue) -> Leased (one live lease) -> Done; a lease that
+//! expires, is released or fails puts the task back at the front of the queue.
+
+use crate::farm_error::FarmError;
+use octofarm_shared::{Counters, RenderSettings};
+use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Duration;
+
+/// A job's id, unique on one master run.
+pub type JobId = u64;
+/// A worker's id, valid until the master restarts.
+pub type WorkerId = u64;
+/// A lease's id, never reused on one master run.
+pub type LeaseId = u64;
+
+/// Time since some fixed start; the scheduler never reads a clock itself.
+pub trait Clock: Send + Sync {
+    /// The current time as an offset from the clock's start.
+    fn now(&self) -> Duration;
+}
+
+/// Tokio's clock (honours paused time in tests).
+#[derive(Debug, Clone)]
+pub struct TokioClock {
+    /// The instant `now()` counts from.
+    start: tokio::time::Instant,
+}
+
+impl Default for TokioClock {
+    fn default() -> Self {
+        TokioClock {
+            start: tokio::time::Instant::now(),
+        }
+    }
+}
+
+impl Clock for TokioClock {
+    fn now(&self) -> Duration {
+        self.start.elapsed()
+    }
+}
+
+/// A clock that moves only when told to (unit tests).
+#[derive(Debug, Clone, Default)]
+pub struct ManualClock {
+    /// Milliseconds since start, shared between clones.
+    ms: Arc<AtomicU64>,
+}
+
+impl ManualClock {
+    /// Move the clock forward.
+    pub fn advance(&self, d: Duration) {
+        self.ms.fetch_add(d.as_millis() as u64, Ordering::SeqCst);
+    }
+}
+
+impl Clock for ManualClock {
+    fn now(&self) -> Duration {
+        Duration::from_millis(self.ms.load(Ordering::SeqCst))
+    }
+}
+
+/// Scheduling policy.
+#[derive(Debug, Clone)]
+pub struct SchedulerConfig {
+    /// A lease not extended for this long expires and its task is requeued.
+    pub lease_timeout: Duration,
+    /// Scanlines per task when a submit does not say (thesis: 1).
+    pub rows_per_task: u32,
+    /// Failed tasks after which a worker is kept off a job.
+    pub max_worker_failures: u32,
+    /// Failures of one task after which its job fails.
+    pub max_task_failures: u32,
+}
+
+impl Default for SchedulerConfig {
+    fn default() -> Self {
+        SchedulerConfig {
+            lease_timeout: Duration::from_secs(10),
+            rows_per_task: 1,
+            max_worker_failures: 3,
+            max_task_failures: 5,
+        }
+    }
+}
+
+/// See the state table in the module doc.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum JobState {
+    /// Accepted, nothing leased yet.
+    Queued,
+    /// Some task leased or done.
+    Running,
+    /// All rows in, image being written.
+    Assembling,
+    /// Image written.
+    Finished,
+    /// Cancelled by a client.
+    Cancelled,
+    /// Cannot finish.
+    Failed,
+}
+
+impl JobState {
+    /// Finished, Cancelled or Failed.
+    pub fn is_final(self) -> bool {
+        matches!(
+            self,
+            JobState::Finished | JobState::Cancelled | JobState::Failed
+        )
+    }
+
+    /// Lowercase name for messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            JobState::Queued => "queued",
+            JobState::Running => "running",
+            JobState::Assembling => "assembling",
+            JobState::Finished => "finished",
+            JobState::Cancelled => "cancelled",
+            JobState::Failed => "failed",
+        }
+    }
+}
+
+/// What a client submits, already parsed and checked by the service.
+#[derive(Debug, Clone)]
+pub struct Submission {
+    /// Name for listings and parser messages.
+    pub scene_name: String,
+    /// The scene text.
+    pub scene: Arc<Vec<u8>>,
+    /// Content hash of `scene`.
+    pub scene_hash: String,
+    /// Settings, with width and height made explicit.
+    pub settings: RenderSettings,
+    /// Image width (>= 1).
+    pub width: u32,
+    /// Image height (>= 1).
+    pub height: u32,
+    /// Scanlines per task; `None` = the scheduler's default.
+    pub rows_per_task: Option<u32>,
+}
+
+/// A leased task as handed to a worker.
+#[derive(Debug, Clone)]
+pub struct Assignment {
+    /// The new lease.
+    pub lease_id: LeaseId,
+    /// Its job.
+    pub job_id: JobId,
+    /// Scene content hash.
+    pub scene_hash: String,
+    /// Scene name.
+    pub scene_name: String,
+    /// The job's settings.
+    pub settings: RenderSettings,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// First scanline.
+    pub y0: u32,
+    /// One past the last scanline.
+    pub y1: u32,
+}
+
+/// Result of a lease request.
+#[derive(Debug, Clone)]
+pub enum LeaseOutcome {
+    /// Render this.
+    Task(Assignment),
+    /// Nothing for this worker now.
+    NoTask,
+}
+
+/// Result of handing in pixels.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Completion {
+    /// The rows went into the image; `job_complete` when they were its last.
+    Accepted {
+        /// The job the rows belong to.
+        job_id: JobId,
+        /// First row.
+        y0: u32,
+        /// One past the last row.
+        y1: u32,
+        /// All rows are in: the caller must write the image.
+        job_complete: bool,
+    },
+    /// Not used (late duplicate or job no longer running), with why.
+    Dropped(&'static str),
+}
+
+/// Why a worker gives a lease back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ReleaseReason {
+    /// The worker is stopping; not held against it.
+    Returned,
+    /// Rendering failed; counted against the worker.
+    Failed,
+}
+
+/// One worker's part in a job.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Share {
+    /// Worker id.
+    pub worker_id: WorkerId,
+    /// Worker name.
+    pub name: String,
+    /// Rows accepted from it.
+    pub rows: u32,
+    /// Tasks accepted from it.
+    pub tasks: u32,
+    /// Rendering time it reported.
+    pub busy: Duration,
+}
+
+/// A read-only snapshot of a job.
+#[derive(Debug, Clone)]
+pub struct JobView {
+    /// Id.
+    pub id: JobId,
+    /// Scene name.
+    pub scene_name: String,
+    /// Scene hash.
+    pub scene_hash: String,
+    /// Settings (explicit size).
+    pub settings: RenderSettings,
+    /// Image width.
+    pub width: u32,
+    /// Image height.
+    pub height: u32,
+    /// State.
+    pub state: JobState,
+    /// Rows done.
+    pub rows_done: u32,
+    /// Scanlines per task.
+    pub rows_per_task: u32,
+    /// Workers holding a live lease on it.
+    pub active_workers: u32,
+    /// Why it failed.
+    pub error: Option<String>,
+    /// Where the PNG was written.
+    pub image_path: Option<PathBuf>,
+    /// Time since submit.
+    pub queued_for: Duration,
+    /// T(N): first lease to last row (or to now while running).
+    pub wall: Duration,
+    /// Per-worker shares, by worker id.
+    pub shares: Vec<Share>,
+    /// Merged counters.
+    pub counters: Counters,
+    /// Late duplicate results dropped.
+    pub late_results: u32,
+    /// Leases that expired.
+    pub expired_leases: u32,
+    /// Tasks reported failed.
+    pub failed_tasks: u32,
+}
+
+impl JobView {
+    /// T(1) estimate: the sum of the workers' busy times.
+    pub fn t1_estimate(&self) -> Duration {
+        self.shares.iter().map(|s| s.busy).sum()
+    }
+
+    /// EU = T(1) / (T(N) * N), N = workers that contributed; `None` before any row.
+    pub fn effective_utilisation(&self) -> Option<f64> {
+        let n = self.shares.len() as f64;
+        let wall = self.wall.as_secs_f64();
+        (n > 0.0 && wall > 0.0).then(|| self.t1_estimate().as_secs_f64() / (wall * n))
+    }
+
+    /// Rows per second over the wall time.
+    pub fn rows_per_second(&self) -> f64 {
+        let wall = self.wall.as_secs_f64();
+        if wall > 0.0 {
+            f64::from(self.rows_done) / wall
+        } else {
+            0.0
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum TaskState {
+    Pending,
+    Leased(LeaseId),
+    Done,
+}
+
+#[derive(Debug)]
+struct Task {
+    y0: u32,
+    y1: u32,
+    state: TaskState,
+    failures: u32,
+}
+
+#[derive(Debug)]
+struct Job {
+    id: JobId,
+    sub: Submission,
+    rows_per_task: u32,
+    state: JobState,
+    error: Option<String>,
+    tasks: Vec<Task>,
+    /// Task indices waiting for a worker; requeued tasks go to the front.
+    pending: VecDeque<usize>,
+    pixels: Vec<[f32; 3]>,
+    rows_done: u32,
+    counters: Counters,
+    shares: BTreeMap<WorkerId, Share>,
+    failures: HashMap<WorkerId, u32>,
+    banned: HashSet<WorkerId>,
+    submitted_at: Duration,
+    first_lease_at: Option<Duration>,
+    last_row_at: Option<Duration>,
+    late_results: u32,
+    expired_leases: u32,
+    failed_tasks: u32,
+    image_path: Option<PathBuf>,
+    png: Option<Arc<Vec<u8>>>,
+}
+
+#[derive(Debug)]
+struct Lease {
+    job: JobId,
+    task: usize,
+    worker: WorkerId,
+    expires: Duration,
+    /// False once expired, released, revoked or completed: kept to recognise late results.
+    live: bool,
+}
+
+#[derive(Debug)]
+struct Worker {
+    name: String,
+}
+
+/// The scheduler. Every method takes the time from its clock; none blocks.
+pub struct Scheduler {
+    config: SchedulerConfig,
+    clock: Arc<dyn Clock>,
+    jobs: BTreeMap<JobId, Job>,
+    leases: HashMap<LeaseId, Lease>,
+    workers: HashMap<WorkerId, Worker>,
+    next_job: JobId,
+    next_worker: WorkerId,
+    next_lease: LeaseId,
+}
+
+impl Scheduler {
+    /// An empty farm.
+    pub fn new(config: SchedulerConfig, clock: Arc<dyn Clock>) -> Self {
+        Scheduler {
+            config,
+            clock,
+            jobs: BTreeMap::new(),
+            leases: HashMap::new(),
+            workers: HashMap::new(),
+            next_job: 1,
+            next_worker: 1,
+            next_lease: 1,
+        }
+    }
+
+    /// The policy in force.
+    pub fn config(&self) -> &SchedulerConfig {
+        &self.config
+    }
+
+    /// Queue a job (FIFO behind the others) and cut it into tasks.
+    pub fn submit(&mut self, sub: Submission) -> Result<JobId, FarmError> {
+        if sub.width == 0 || sub.height == 0 {
+            return Err(FarmError::InvalidSettings(format!(
+                "image size {}x{} is empty",
+                sub.width, sub.height
+            )));
+        }
+        let rows_per_task = sub
+            .rows_per_task
+            .filter(|&r| r > 0)
+            .unwrap_or(self.config.rows_per_task)
+            .max(1);
+        let tasks: Vec<Task> = (0..sub.height)
+            .step_by(rows_per_task as usize)
+            .map(|y0| Task {
+                y0,
+                y1: (y0 + rows_per_task).min(sub.height),
+                state: TaskState::Pending,
+                failures: 0,
+            })
+            .collect();
+        let id = self.next_job;
+        self.next_job += 1;
+        let pixels = vec![[0.0; 3]; sub.width as usize * sub.height as usize];
+        self.jobs.insert(
+            id,
+            Job {
+                id,
+                pending: (0..tasks.len()).collect(),
+                tasks,
+                rows_per_task,
+                state: JobState::Queued,
+                error: None,
+                pixels,
+                rows_done: 0,
+                counters: Counters::default(),
+                shares: BTreeMap::new(),
+                failures: HashMap::new(),
+                banned: HashSet::new(),
+                submitted_at: self.clock.now(),
+                first_lease_at: None,
+                last_row_at: None,
+                late_results: 0,
+                expired_leases: 0,
+                failed_tasks: 0,
+                image_path: None,
+                png: None,
+                sub,
+            },
+        );
+        Ok(id)
+    }
+
+    /// A worker joins; returns its id.
+    pub fn register(&mut self, name: &str) -> WorkerId {
+        let id = self.next_worker;
+        self.next_worker += 1;
+        self.workers.insert(
+            id,
+            Worker {
+                name: name.to_string(),
+            },
+        );
+        id
+    }
+
+    fn known_worker(&self, worker: WorkerId) -> Result<&Worker, FarmError> {
+        self.workers
+            .get(&worker)
+            .ok_or(FarmError::UnknownWorker(worker))
+    }
+
+    /// Lease the oldest job's next task this worker may take, or nothing.
+    pub fn lease(&mut self, worker: WorkerId) -> Result<LeaseOutcome, FarmError> {
+        self.known_worker(worker)?;
+        self.expire_due();
+        let now = self.clock.now();
+        let Some(job) = self.jobs.values_mut().find(|j| {
+            matches!(j.state, JobState::Queued | JobState::Running)
+                && !j.pending.is_empty()
+                && !j.banned.contains(&worker)
+        }) else {
+            return Ok(LeaseOutcome::NoTask);
+        };
+        let Some(task_ix) = job.pending.pop_front() else {
+            return Ok(LeaseOutcome::NoTask);
+        };
+        let lease_id = self.next_lease;
+        self.next_lease += 1;
+        job.state = JobState::Running;
+        job.first_lease_at.get_or_insert(now);
+        let task = &mut job.tasks[task_ix];
+        task.state = TaskState::Leased(lease_id);
+        self.leases.insert(
+            lease_id,
+            Lease {
+                job: job.id,
+                task: task_ix,
+                worker,
+                expires: now + self.config.lease_timeout,
+                live: true,
+            },
+        );
+        Ok(LeaseOutcome::Task(Assignment {
+            lease_id,
+            job_id: job.id,
+            scene_hash: job.sub.scene_hash.clone(),
+            scene_name: job.sub.scene_name.clone(),
+            settings: job.sub.settings.clone(),
+            width: job.sub.width,
+            height: job.sub.height,
+            y0: task.y0,
+            y1: task.y1,
+        }))
+    }
+
+    /// Extend the worker's live leases among `leases`; returns those that are not (revoked).
+    pub fn heartbeat(
+        &mut self,
+        worker: WorkerId,
+        leases: &[LeaseId],
+    ) -> Result<Vec<LeaseId>, FarmError> {
+        self.known_worker(worker)?;
+        self.expire_due();
+        let expires = self.clock.now() + self.config.lease_timeout;
+        let mut revoked = Vec::new();
+        for id in leases {
+            match self.leases.get_mut(id) {
+                Some(l) if l.live && l.worker == worker => l.expires = expires,
+                _ => revoked.push(*id),
+            }
+        }
+        Ok(revoked)
+    }
+
+    /// Put expired leases' tasks back in their queues; returns the jobs touched.
+    pub fn expire_due(&mut self) -> Vec<JobId> {
+        let now = self.clock.now();
+        let mut touched = Vec::new();
+        for (&id, lease) in self.leases.iter_mut() {
+            if !lease.live || lease.expires > now {
+                continue;
+            }
+            lease.live = false;
+            if let Some(job) = self.jobs.get_mut(&lease.job) {
+                job.expired_leases += 1;
+                requeue(job, lease.task, id);
+                touched.push(job.id);
+            }
+        }
+        touched.sort_unstable();
+        touched.dedup();
+        touched
+    }
+
+    /// Hand in a task's pixels. Errors leave the image untouched.
+    pub fn complete(
+        &mut self,
+        worker: WorkerId,
+        lease_id: LeaseId,
+        pixels: &[[f32; 3]],
+        counters: &Counters,
+        busy: Duration,
+    ) -> Result<Completion, FarmError> {
+        let worker_name = self.known_worker(worker)?.name.clone();
+        let now = self.clock.now();
+        let lease = self
+            .leases
+            .get_mut(&lease_id)
+            .ok_or(FarmError::UnknownLease(lease_id))?;
+        if lease.worker != worker {
+            return Err(FarmError::NotYourLease { lease: lease_id });
+        }
+        let job = self
+            .jobs
+            .get_mut(&lease.job)
+            .ok_or(FarmError::UnknownJob(lease.job))?;
+        let task_ix = lease.task;
+        let (y0, y1) = (job.tasks[task_ix].y0, job.tasks[task_ix].y1);
+        let expected = (y1 - y0) as usize * job.sub.width as usize;
+        if pixels.len() != expected {
+            return Err(FarmError::WrongLength {
+                expected,
+                got: pixels.len(),
+            });
+        }
+        lease.live = false;
+        if job.tasks[task_ix].state == TaskState::Done {
+            job.late_results += 1;
+            return Ok(Completion::Dropped("late duplicate: the task is already done"));
+        }
+        if job.state != JobState::Running {
+            return Ok(Completion::Dropped("the job is no longer running"));
+        }
+        // A late result for a requeued (or re-leased) task is still the right pixels:
+        // take it and revoke whoever holds the task now.
+        if let TaskState::Leased(other) = job.tasks[task_ix].state
+            && other != lease_id
+            && let Some(o) = self.leases.get_mut(&other)
+        {
+            o.live = false;
+        }
+        job.pending.retain(|&t| t != task_ix);
+        job.tasks[task_ix].state = TaskState::Done;
+        let w = job.sub.width as usize;
+        job.pixels[y0 as usize * w..y1 as usize * w].copy_from_slice(pixels);
+        job.rows_done += y1 - y0;
+        job.counters.merge(counters);
+        job.last_row_at = Some(now);
+        let share = job.shares.entry(worker).or_insert_with(|| Share {
+            worker_id: worker,
+            name: worker_name,
+            ..Share::default()
+        });
+        share.rows += y1 - y0;
+        share.tasks += 1;
+        share.busy += busy;
+        let job_complete = job.rows_done == job.sub.height;
+        if job_complete {
+            job.state = JobState::Assembling;
+        }
+        Ok(Completion::Accepted {
+            job_id: job.id,
+            y0,
+            y1,
+            job_complete,
+        })
+    }
+
+    /// Give a lease back without a result.
+    pub fn release(
+        &mut self,
+        worker: WorkerId,
+        lease_id: LeaseId,
+        reason: ReleaseReason,
+        message: &str,
+    ) -> Result<JobId, FarmError> {
+        self.known_worker(worker)?;
+        let lease = self
+            .leases
+            .get_mut(&lease_id)
+            .ok_or(FarmError::UnknownLease(lease_id))?;
+        if lease.worker != worker {
+            return Err(FarmError::NotYourLease { lease: lease_id });
+        }
+        let job_id = lease.job;
+        if !lease.live {
+            return Ok(job_id);
+        }
+        lease.live = false;
+        let task_ix = lease.task;
+        let Some(job) = self.jobs.get_mut(&job_id) else {
+            return Ok(job_id);
+        };
+        requeue(job, task_ix, lease_id);
+        if reason == ReleaseReason::Failed {
+            job.failed_tasks += 1;
+            let fails = job.failures.entry(worker).or_insert(0);
+            *fails += 1;
+            if *fails >= self.config.max_worker_failures {
+                job.banned.insert(worker);
+            }
+            let task = &mut job.tasks[task_ix];
+            task.failures += 1;
+            if task.failures >= self.config.max_task_failures && !job.state.is_final() {
+                job.state = JobState::Failed;
+                job.error = Some(format!(
+                    "rows {}..{} failed {} times; last: {message}",
+                    task.y0, task.y1, task.failures
+                ));
+                job.pending.clear();
+                self.revoke_job_leases(job_id);
+            }
+        }
+        Ok(job_id)
+    }
+
+    fn revoke_job_leases(&mut self, job: JobId) {
+        for l in self.leases.values_mut().filter(|l| l.job == job) {
+            l.live = false;
+        }
+    }
+
+    /// Cancel a job (no-op on a final one); returns its snapshot.
+    pub fn cancel(&mut self, job_id: JobId) -> Result<JobView, FarmError> {
+        let job = self
+            .jobs
+            .get_mut(&job_id)
+            .ok_or(FarmError::UnknownJob(job_id))?;
+        if !job.state.is_final() {
+            job.state = JobState::Cancelled;
+            job.pending.clear();
+            self.revoke_job_leases(job_id);
+        }
+        self.job(job_id)
+    }
+
+    /// The pixels of a job in `Assembling`, for writing its image.
+    pub fn image_input(&self, job_id: JobId) -> Result<(u32, u32, Vec<[f32; 3]>), FarmError> {
+        let job = self
+            .jobs
+            .get(&job_id)
+            .ok_or(FarmError::UnknownJob(job_id))?;
+        Ok((job.sub.width, job.sub.height, job.pixels.clone()))
+    }
+
+    /// The image was written: the job is Finished (or Failed with `Err`).
+    pub fn image_written(
+        &mut self,
+        job_id: JobId,
+        result: Result<(Option<PathBuf>, Arc<Vec<u8>>), String>,
+    ) -> Result<(), FarmError> {
+        let job = self
+            .jobs
+            .get_mut(&job_id)
+            .ok_or(FarmError::UnknownJob(job_id))?;
+        if job.state != JobState::Assembling {
+            return Ok(());
+        }
+        match result {
+            Ok((path, png)) => {
+                job.state = JobState::Finished;
+                job.image_path = path;
+                job.png = Some(png);
+            }
+            Err(e) => {
+                job.state = JobState::Failed;
+                job.error = Some(format!("writing the image failed: {e}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// The PNG of a Finished job.
+    pub fn image(&self, job_id: JobId) -> Result<Arc<Vec<u8>>, FarmError> {
+        let job = self
+            .jobs
+            .get(&job_id)
+            .ok_or(FarmError::UnknownJob(job_id))?;
+        match (&job.png, job.state) {
+            (Some(png), JobState::Finished) => Ok(png.clone()),
+            _ => Err(FarmError::NotFinished {
+                job: job_id,
+                state: job.state.name(),
+            }),
+        }
+    }
+
+    /// The scene bytes for a content hash, if any job has it.
+    pub fn scene(&self, hash: &str) -> Option<Arc<Vec<u8>>> {
+        self.jobs
+            .values()
+            .find(|j| j.sub.scene_hash == hash)
+            .map(|j| j.sub.scene.clone())
+    }
+
+    /// Runs of finished rows with their pixels (for a watcher's first message).
+    pub fn finished_rows(&self, job_id: JobId) -> Vec<(u32, u32, Vec<[f32; 3]>)> {
+        let Some(job) = self.jobs.get(&job_id) else {
+            return Vec::new();
+        };
+        let w = job.sub.width as usize;
+        let mut runs: Vec<(u32, u32)> = Vec::new();
+        for t in job.tasks.iter().filter(|t| t.state == TaskState::Done) {
+            match runs.last_mut() {
+                Some(last) if last.1 == t.y0 => last.1 = t.y1,
+                _ => runs.push((t.y0, t.y1)),
+            }
+        }
+        runs.into_iter()
+            .map(|(y0, y1)| (y0, y1, job.pixels[y0 as usize * w..y1 as usize * w].to_vec()))
+            .collect()
+    }
+
+    /// Pixels of rows `y0..y1` of a job (for watch events).
+    pub fn rows(&self, job_id: JobId, y0: u32, y1: u32) -> Vec<[f32; 3]> {
+        self.jobs
+            .get(&job_id)
+            .map(|j| {
+                let w = j.sub.width as usize;
+                j.pixels[y0 as usize * w..y1 as usize * w].to_vec()
+            })
+            .unwrap_or_default()
+    }
+
+    /// A snapshot of one job.
+    pub fn job(&self, job_id: JobId) -> Result<JobView, FarmError> {
+        let job = self
+            .jobs
+            .get(&job_id)
+            .ok_or(FarmError::UnknownJob(job_id))?;
+        Ok(self.view(job))
+    }
+
+    /// Snapshots of every job, oldest first.
+    pub fn jobs(&self) -> Vec<JobView> {
+        self.jobs.values().map(|j| self.view(j)).collect()
+    }
+
+    fn view(&self, job: &Job) -> JobView {
+        let now = self.clock.now();
+        let active: HashSet<WorkerId> = self
+            .leases
+            .values()
+            .filter(|l| l.live && l.job == job.id)
+            .map(|l| l.worker)
+            .collect();
+        let end = if job.state.is_final() || job.state == JobState::Assembling {
+            job.last_row_at.unwrap_or(now)
+        } else {
+            now
+        };
+        JobView {
+            id: job.id,
+            scene_name: job.sub.scene_name.clone(),
+            scene_hash: job.sub.scene_hash.clone(),
+            settings: job.sub.settings.clone(),
+            width: job.sub.width,
+            height: job.sub.height,
+            state: job.state,
+            rows_done: job.rows_done,
+            rows_per_task: job.rows_per_task,
+            active_workers: active.len() as u32,
+            error: job.error.clone(),
+            image_path: job.image_path.clone(),
+            queued_for: now.saturating_sub(job.submitted_at),
+            wall: job
+                .first_lease_at
+                .map(|t| end.saturating_sub(t))
+                .unwrap_or_default(),
+            shares: job.shares.values().cloned().collect(),
+            counters: job.counters.clone(),
+            late_results: job.late_results,
+            expired_leases: job.expired_leases,
+            failed_tasks: job.failed_tasks,
+        }
+    }
+}
+
+/// Put a task back at the front of its job's queue, unless it is done or held by another
+/// lease, or the job no longer runs.
+fn requeue(job: &mut Job, task_ix: usize, lease_id: LeaseId) {
+    let task = &mut job.tasks[task_ix];
+    if task.state == TaskState::Leased(lease_id) {
+        task.state = TaskState::Pending;
+        if matches!(job.state, JobState::Queued | JobState::Running) {
+            job.pending.push_front(task_ix);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const W: u32 = 4;
+    const H: u32 = 3;
+
+    fn farm() -> (Scheduler, ManualClock) {
+        let clock = ManualClock::default();
+        let config = SchedulerConfig {
+            lease_timeout: Duration::from_secs(5),
+            ..SchedulerConfig::default()
+        };
+        (Scheduler::new(config, Arc::new(clock.clone())), clock)
+    }
+
+    fn submission(height: u32) -> Submission {
+        Submission {
+            scene_name: "t.nff".into(),
+            scene: Arc::new(b"scene".to_vec()),
+            scene_hash: "h".into(),
+            settings: RenderSettings::default(),
+            width: W,
+            height,
+            rows_per_task: None,
+        }
+    }
+
+    fn row(v: f32, rows: u32) -> Vec<[f32; 3]> {
+        vec![[v; 3]; (W * rows) as usize]
+    }
+
+    fn lease(s: &mut Scheduler, w: WorkerId) -> Assignment {
+        match s.lease(w).unwrap() {
+            LeaseOutcome::Task(a) => a,
+            LeaseOutcome::NoTask => panic!("expected a task"),
+        }
+    }
+
+    fn done(s: &mut Scheduler, w: WorkerId, a: &Assignment) -> Completion {
+        let px = row(a.y0 as f32, a.y1 - a.y0);
+        s.complete(w, a.lease_id, &px, &Counters::default(), Duration::from_millis(10))
+            .unwrap()
+    }
+
+    #[test]
+    fn one_scanline_per_task_in_order_then_assembling() {
+        // Proves: the default task is one scanline, handed out top to bottom, and the last
+        // row moves the job to Assembling.
+        let (mut s, _) = farm();
+        let job = s.submit(submission(H)).unwrap();
+        let w = s.register("w");
+        for y in 0..H {
+            let a = lease(&mut s, w);
+            assert_eq!((a.y0, a.y1), (y, y + 1));
+            let c = done(&mut s, w, &a);
+            assert_eq!(
+                c,
+                Completion::Accepted {
+                    job_id: job,
+                    y0: y,
+                    y1: y + 1,
+                    job_complete: y == H - 1
+                }
+            );
+        }
+        assert_eq!(s.job(job).unwrap().state, JobState::Assembling);
+        let (_, _, px) = s.image_input(job).unwrap();
+        assert_eq!(px[(W * 2) as usize], [2.0; 3]);
+        assert!(matches!(s.lease(w).unwrap(), LeaseOutcome::NoTask));
+    }
+
+    #[test]
+    fn rows_per_task_cuts_runs_and_clips_the_last() {
+        // Proves: --rows-per-task N makes runs of N rows; the last run is clipped.
+        let (mut s, _) = farm();
+        let mut sub = submission(5);
+        sub.rows_per_task = Some(2);
+        s.submit(sub).unwrap();
+        let w = s.register("w");
+        let spans: Vec<_> = (0..3).map(|_| lease(&mut s, w)).map(|a| (a.y0, a.y1)).collect();
+        assert_eq!(spans, vec![(0, 2), (2, 4), (4, 5)]);
+    }
+
+    #[test]
+    fn jobs_run_fifo() {
+        // Proves: the older job's tasks are leased first; the second starts when the first
+        // has nothing pending.
+        let (mut s, _) = farm();
+        let j1 = s.submit(submission(1)).unwrap();
+        let j2 = s.submit(submission(1)).unwrap();
+        let w = s.register("w");
+        assert_eq!(lease(&mut s, w).job_id, j1);
+        assert_eq!(lease(&mut s, w).job_id, j2);
+    }
+
+    #[test]
+    fn an_expired_lease_goes_back_to_the_queue_and_the_late_result_is_dropped() {
+        // Proves: without heartbeat a lease expires after the timeout, the task is leased to
+        // another worker, and once that one completes it the first result is a duplicate.
+        let (mut s, clock) = farm();
+        let job = s.submit(submission(1)).unwrap();
+        let (a, b) = (s.register("a"), s.register("b"));
+        let la = lease(&mut s, a);
+        assert!(matches!(s.lease(b).unwrap(), LeaseOutcome::NoTask));
+        clock.advance(Duration::from_secs(4));
+        assert!(s.heartbeat(a, &[la.lease_id]).unwrap().is_empty());
+        clock.advance(Duration::from_secs(4));
+        assert!(matches!(s.lease(b).unwrap(), LeaseOutcome::NoTask), "heartbeat extended it");
+        clock.advance(Duration::from_secs(2));
+        let lb = lease(&mut s, b);
+        assert_eq!((lb.y0, lb.y1), (0, 1));
+        assert_eq!(s.heartbeat(a, &[la.lease_id]).unwrap(), vec![la.lease_id]);
+        assert!(matches!(done(&mut s, b, &lb), Completion::Accepted { job_complete: true, .. }));
+        assert!(matches!(done(&mut s, a, &la), Completion::Dropped(_)));
+        let v = s.job(job).unwrap();
+        assert_eq!((v.expired_leases, v.late_results), (1, 1));
+        assert_eq!(v.shares.len(), 1);
+    }
+
+    #[test]
+    fn a_late_result_before_the_retry_is_taken_and_the_retry_is_revoked() {
+        // Proves: pixels are deterministic, so an expired lease's result still counts if it
+        // arrives first; the new holder's lease is revoked.
+        let (mut s, clock) = farm();
+        s.submit(submission(1)).unwrap();
+        let (a, b) = (s.register("a"), s.register("b"));
+        let la = lease(&mut s, a);
+        clock.advance(Duration::from_secs(6));
+        let lb = lease(&mut s, b);
+        assert!(matches!(done(&mut s, a, &la), Completion::Accepted { .. }));
+        assert_eq!(s.heartbeat(b, &[lb.lease_id]).unwrap(), vec![lb.lease_id]);
+        assert!(matches!(done(&mut s, b, &lb), Completion::Dropped(_)));
+    }
+
+    #[test]
+    fn bad_results_are_refused_and_the_image_is_unaffected() {
+        // Proves: wrong length, unknown lease, another worker's lease and unknown worker are
+        // errors, and none of them writes pixels or counts rows.
+        let (mut s, _) = farm();
+        let job = s.submit(submission(1)).unwrap();
+        let (a, b) = (s.register("a"), s.register("b"));
+        let la = lease(&mut s, a);
+        let c = Counters::default();
+        let d = Duration::ZERO;
+        assert!(matches!(
+            s.complete(a, la.lease_id, &row(9.0, 2), &c, d),
+            Err(FarmError::WrongLength { expected: 4, got: 8 })
+        ));
+        assert!(matches!(
+            s.complete(a, 999, &row(9.0, 1), &c, d),
+            Err(FarmError::UnknownLease(999))
+        ));
+        assert!(matches!(
+            s.complete(b, la.lease_id, &row(9.0, 1), &c, d),
+            Err(FarmError::NotYourLease { .. })
+        ));
+        assert!(matches!(
+            s.complete(77, la.lease_id, &row(9.0, 1), &c, d),
+            Err(FarmError::UnknownWorker(77))
+        ));
+        let v = s.job(job).unwrap();
+        assert_eq!(v.rows_done, 0);
+        assert!(s.image_input(job).unwrap().2.iter().all(|p| *p == [0.0; 3]));
+        assert!(matches!(done(&mut s, a, &la), Completion::Accepted { .. }));
+    }
+
+    #[test]
+    fn a_repeatedly_failing_worker_is_kept_off_the_job() {
+        // Proves: after max_worker_failures failed tasks a worker gets no more tasks of that
+        // job, and the failed task goes to another worker.
+        let (mut s, _) = farm();
+        let job = s.submit(submission(2)).unwrap();
+        let (bad, good) = (s.register("bad"), s.register("good"));
+        for _ in 0..3 {
+            let l = lease(&mut s, bad);
+            assert_eq!(l.y0, 0);
+            s.release(bad, l.lease_id, ReleaseReason::Failed, "boom").unwrap();
+        }
+        assert!(matches!(s.lease(bad).unwrap(), LeaseOutcome::NoTask));
+        let l = lease(&mut s, good);
+        assert_eq!(l.y0, 0, "the failed task goes first");
+        assert_eq!(s.job(job).unwrap().failed_tasks, 3);
+        assert_eq!(s.job(job).unwrap().state, JobState::Running);
+    }
+
+    #[test]
+    fn a_task_failing_everywhere_fails_the_job() {
+        // Proves: a task that fails max_task_failures times fails its job with the message.
+        let (mut s, _) = farm();
+        let job = s.submit(submission(1)).unwrap();
+        for i in 0..5 {
+            let w = s.register(&format!("w{i}"));
+            let l = lease(&mut s, w);
+            s.release(w, l.lease_id, ReleaseReason::Failed, "no luck").unwrap();
+        }
+        let v = s.job(job).unwrap();
+        assert_eq!(v.state, JobState::Failed);
+        assert!(v.error.unwrap().contains("no luck"));
+    }
+
+    #[test]
+    fn returned_leases_are_requeued_without_blame() {
+        // Proves: a stopping worker's returned lease is requeued and not counted as failure.
+        let (mut s, _) = farm();
+        let job = s.submit(submission(1)).unwrap();
+        let w = s.register("w");
+        for _ in 0..5 {
+            let l = lease(&mut s, w);
+            s.release(w, l.lease_id, ReleaseReason::Returned, "").unwrap();
+        }
+        assert_eq!(s.job(job).unwrap().failed_tasks, 0);
+        assert_eq!(lease(&mut s, w).y0, 0);
+    }
+
+    #[test]
+    fn cancel_revokes_leases_and_drops_pending_tasks() {
+        // Proves: cancelling stops the job: no more tasks, held leases revoked, results dropped.
+        let (mut s, _) = farm();
+        let job = s.submit(submission(H)).unwrap();
+        let w = s.register("w");
+        let l = lease(&mut s, w);
+        assert_eq!(s.cancel(job).unwrap().state, JobState::Cancelled);
+        assert!(matches!(s.lease(w).unwrap(), LeaseOutcome::NoTask));
+        assert_eq!(s.heartbeat(w, &[l.lease_id]).unwrap(), vec![l.lease_id]);
+        assert!(matches!(done(&mut s, w, &l), Completion::Dropped(_)));
+        assert_eq!(s.cancel(job).unwrap().state, JobState::Cancelled);
+        assert!(matches!(s.image(job), Err(FarmError::NotFinished { .. })));
+    }
+
+    #[test]
+    fn summary_computes_effective_utilisation() {
+        // Proves: EU = sum(busy) / (wall * N) with the per-worker shares.
+        let (mut s, clock) = farm();
+        let job = s.submit(submission(2)).unwrap();
+        let (a, b) = (s.register("a"), s.register("b"));
+        let la = lease(&mut s, a);
+        let lb = lease(&mut s, b);
+        clock.advance(Duration::from_millis(100));
+        let c = Counters::default();
+        s.complete(a, la.lease_id, &row(0.0, 1), &c, Duration::from_millis(90))
+            .unwrap();
+        s.complete(b, lb.lease_id, &row(0.0, 1), &c, Duration::from_millis(70))
+            .unwrap();
+        let v = s.job(job).unwrap();
+        assert_eq!(v.wall, Duration::from_millis(100));
+        assert_eq!(v.t1_estimate(), Duration::from_millis(160));
+        assert!((v.effective_utilisation().unwrap() - 0.8).abs() < 1e-9);
+        assert_eq!(v.shares[0].rows + v.shares[1].rows, 2);
+    }
+
+    #[test]
+    fn unknown_worker_must_register() {
+        // Proves: a worker id this master never issued (e.g. after a restart) is refused.
+        let (mut s, _) = farm();
+        assert!(matches!(s.lease(42), Err(FarmError::UnknownWorker(42))));
+        assert!(matches!(s.heartbeat(42, &[]), Err(FarmError::UnknownWorker(42))));
+    }
+
+    #[test]
+    fn finished_rows_are_merged_into_runs() {
+        // Proves: a watcher's first message gets contiguous runs of finished rows.
+        let (mut s, _) = farm();
+        let job = s.submit(submission(4)).unwrap();
+        let w = s.register("w");
+        let ls: Vec<_> = (0..4).map(|_| lease(&mut s, w)).collect();
+        for i in [0, 1, 3] {
+            done(&mut s, w, &ls[i]);
+        }
+        let runs: Vec<_> = s.finished_rows(job).into_iter().map(|(a, b, _)| (a, b)).collect();
+        assert_eq!(runs, vec![(0, 2), (3, 4)]);
+    }
+}

@@ -1,0 +1,570 @@
+//! The master's gRPC transport: `JobService` and `WorkerService` over the [`Scheduler`],
+//! plus health checking and reflection, served by [`run`] on a bound listener until a
+//! shutdown future resolves (mini-redis style).
+//!
+//! Owns: request conversion, long-polling leases, watch streams, chunked scene/image
+//! streams, the lease-expiry ticker, writing finished images to the data dir. Must not
+//! touch: scheduling decisions (all in `farm_scheduler`) or rendering (the master never
+//! renders; it only parses a submitted scene to check it and learn its size).
+
+use crate::farm_convert::task_to_wire;
+use crate::farm_error::FarmError;
+use crate::farm_scheduler::{
+    Clock, Completion, JobId, LeaseOutcome, ReleaseReason, Scheduler, SchedulerConfig,
+    Submission, TokioClock,
+};
+use octofarm_proto::convert::{counters_from_wire, pixels_from_wire, pixels_to_wire};
+use octofarm_proto::v1::job_service_server::{JobService, JobServiceServer};
+use octofarm_proto::v1::worker_service_server::{WorkerService, WorkerServiceServer};
+use octofarm_proto::{CHUNK_BYTES, MAX_MESSAGE_BYTES, scene_hash, v1};
+use octofarm_shared::{RenderSettings, Scene, nff};
+use std::future::Future;
+use std::path::PathBuf;
+use std::pin::Pin;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+use tokio::net::TcpListener;
+use tokio::sync::{Notify, broadcast, mpsc, watch};
+use tokio_stream::Stream;
+use tokio_stream::wrappers::{ReceiverStream, TcpListenerStream};
+use tonic::{Request, Response, Status};
+
+/// Longest a LeaseTask call is held waiting for work.
+pub const MAX_LEASE_WAIT: Duration = Duration::from_secs(5);
+
+/// How the master runs.
+#[derive(Debug, Clone)]
+pub struct MasterConfig {
+    /// Where finished images are written as `job-<id>.png`; `None` = in memory only.
+    pub data_dir: Option<PathBuf>,
+    /// Scheduling policy (lease timeout, rows per task, failure limits).
+    pub scheduler: SchedulerConfig,
+    /// Largest scene accepted at submit, in bytes.
+    pub max_scene_bytes: usize,
+}
+
+impl Default for MasterConfig {
+    fn default() -> Self {
+        MasterConfig {
+            data_dir: Some(PathBuf::from("octofarm-data")),
+            scheduler: SchedulerConfig::default(),
+            max_scene_bytes: MAX_MESSAGE_BYTES - (1 << 20),
+        }
+    }
+}
+
+/// Something changed in a job; watchers re-read it. `rows` = rows newly finished.
+#[derive(Debug, Clone, Copy)]
+struct Event {
+    job: JobId,
+    rows: Option<(u32, u32)>,
+}
+
+/// State shared by both services and the background tasks.
+struct Farm {
+    sched: Mutex<Scheduler>,
+    config: MasterConfig,
+    events: broadcast::Sender<Event>,
+    work: Notify,
+    shutdown: watch::Receiver<bool>,
+}
+
+impl Farm {
+    fn sched(&self) -> MutexGuard<'_, Scheduler> {
+        // A panic while holding the lock is a bug; the data is still consistent enough to
+        // report on, so keep serving.
+        self.sched.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn publish(&self, job: JobId, rows: Option<(u32, u32)>) {
+        let _ = self.events.send(Event { job, rows });
+    }
+
+    fn shutting_down(&self) -> bool {
+        *self.shutdown.borrow()
+    }
+
+    /// Write a finished job's image (PNG) and mark it Finished (or Failed).
+    async fn assemble(self: &Arc<Self>, job: JobId) {
+        let input = self.sched().image_input(job);
+        let farm = self.clone();
+        let result = tokio::task::spawn_blocking(move || -> Result<_, String> {
+            let (w, h, px) = input.map_err(|e| e.to_string())?;
+            let png = octofarm_shared::image_out::encode_png(w, h, &px).map_err(|e| e.to_string())?;
+            let path = match &farm.config.data_dir {
+                Some(dir) => {
+                    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+                    let path = dir.join(format!("job-{job}.png"));
+                    octofarm_shared::image_out::write_atomic(&path, &png)
+                        .map_err(|e| e.to_string())?;
+                    Some(path)
+                }
+                None => None,
+            };
+            Ok((path, Arc::new(png)))
+        })
+        .await
+        .unwrap_or_else(|e| Err(format!("image task panicked: {e}")));
+        let _ = self.sched().image_written(job, result);
+        self.publish(job, None);
+    }
+}
+
+/// The parsed, checked form of a submit.
+fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Submission, FarmError> {
+    if req.scene.is_empty() {
+        return Err(FarmError::InvalidSettings("the scene is empty".into()));
+    }
+    if req.scene.len() > max {
+        return Err(FarmError::SceneTooLarge {
+            size: req.scene.len(),
+            limit: max,
+        });
+    }
+    let name = if req.scene_name.is_empty() {
+        "scene.nff".to_string()
+    } else {
+        req.scene_name
+    };
+    let scene = nff::parse_bytes(&req.scene, &name).map_err(|e| FarmError::InvalidScene(e.to_string()))?;
+    let mut settings = RenderSettings::try_from(&req.settings.unwrap_or_default())?;
+    settings
+        .validate()
+        .map_err(|e| FarmError::InvalidSettings(e.to_string()))?;
+    let (width, height) = output_size(&scene, &settings);
+    settings.width = Some(width);
+    settings.height = Some(height);
+    Ok(Submission {
+        scene_hash: scene_hash(&req.scene),
+        scene: Arc::new(req.scene),
+        scene_name: name,
+        settings,
+        width,
+        height,
+        rows_per_task: (req.rows_per_task > 0).then_some(req.rows_per_task),
+    })
+}
+
+/// The image size `Renderer::new` will use: settings, else the scene's resolution with the
+/// aspect kept when only one side is given. (Mirrors `octofarm_shared::Renderer::new`, so the
+/// master learns the size without building an accelerator; workers check they agree.)
+pub fn output_size(scene: &Scene, s: &RenderSettings) -> (u32, u32) {
+    let (sw, sh) = scene.view.resolution;
+    let (sw, sh) = (u64::from(sw.max(1)), u64::from(sh.max(1)));
+    match (s.width, s.height) {
+        (Some(w), Some(h)) => (w, h),
+        (Some(w), None) => (w, ((u64::from(w) * sh) / sw).max(1) as u32),
+        (None, Some(h)) => (((u64::from(h) * sw) / sh).max(1) as u32, h),
+        (None, None) => (sw as u32, sh as u32),
+    }
+}
+
+type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
+
+/// Stream `bytes` as chunks built by `make`.
+fn chunked<T: Send + 'static>(
+    bytes: Arc<Vec<u8>>,
+    make: fn(Vec<u8>, u64) -> T,
+) -> BoxStream<T> {
+    let total = bytes.len() as u64;
+    let chunks: Vec<Result<T, Status>> = if bytes.is_empty() {
+        vec![Ok(make(Vec::new(), 0))]
+    } else {
+        bytes
+            .chunks(CHUNK_BYTES)
+            .map(|c| Ok(make(c.to_vec(), total)))
+            .collect()
+    };
+    Box::pin(tokio_stream::iter(chunks))
+}
+
+/// The client face.
+struct Jobs(Arc<Farm>);
+
+#[tonic::async_trait]
+impl JobService for Jobs {
+    async fn submit_job(
+        &self,
+        req: Request<v1::SubmitJobRequest>,
+    ) -> Result<Response<v1::SubmitJobResponse>, Status> {
+        if self.0.shutting_down() {
+            return Err(FarmError::ShuttingDown.into());
+        }
+        let max = self.0.config.max_scene_bytes;
+        let req = req.into_inner();
+        let sub = tokio::task::spawn_blocking(move || check_submit(req, max))
+            .await
+            .map_err(|e| Status::internal(e.to_string()))??;
+        let (id, view) = {
+            let mut s = self.0.sched();
+            let id = s.submit(sub)?;
+            (id, s.job(id)?)
+        };
+        self.0.work.notify_waiters();
+        self.0.publish(id, None);
+        Ok(Response::new(v1::SubmitJobResponse {
+            job_id: id,
+            job: Some((&view).into()),
+        }))
+    }
+
+    async fn get_job(&self, req: Request<v1::GetJobRequest>) -> Result<Response<v1::Job>, Status> {
+        let view = self.0.sched().job(req.into_inner().job_id)?;
+        Ok(Response::new((&view).into()))
+    }
+
+    async fn list_jobs(
+        &self,
+        _req: Request<v1::ListJobsRequest>,
+    ) -> Result<Response<v1::ListJobsResponse>, Status> {
+        let jobs = self.0.sched().jobs().iter().map(Into::into).collect();
+        Ok(Response::new(v1::ListJobsResponse { jobs }))
+    }
+
+    type WatchJobStream = BoxStream<v1::JobProgress>;
+
+    async fn watch_job(
+        &self,
+        req: Request<v1::WatchJobRequest>,
+    ) -> Result<Response<Self::WatchJobStream>, Status> {
+        let v1::WatchJobRequest {
+            job_id,
+            include_pixels,
+        } = req.into_inner();
+        // Subscribe before the snapshot so no change falls between them.
+        let mut events = self.0.events.subscribe();
+        let first = snapshot(&self.0, job_id, include_pixels)?;
+        let (tx, rx) = mpsc::channel(16);
+        let farm = self.0.clone();
+        tokio::spawn(async move {
+            let mut shutdown = farm.shutdown.clone();
+            let mut done = first.job.as_ref().is_some_and(is_final);
+            if tx.send(Ok(first)).await.is_err() {
+                return;
+            }
+            while !done {
+                let msg = tokio::select! {
+                    ev = events.recv() => match ev {
+                        Ok(Event { job, rows }) if job == job_id => progress(&farm, job_id, include_pixels.then_some(rows).flatten()),
+                        Ok(_) => continue,
+                        // Missed events: send everything again.
+                        Err(broadcast::error::RecvError::Lagged(_)) => snapshot(&farm, job_id, include_pixels),
+                        Err(broadcast::error::RecvError::Closed) => Err(FarmError::ShuttingDown.into()),
+                    },
+                    _ = shutdown.wait_for(|s| *s) => Err(FarmError::ShuttingDown.into()),
+                };
+                done = match &msg {
+                    Ok(p) => p.job.as_ref().is_some_and(is_final),
+                    Err(_) => true,
+                };
+                if tx.send(msg).await.is_err() {
+                    return;
+                }
+            }
+        });
+        Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
+    }
+
+    async fn cancel_job(
+        &self,
+        req: Request<v1::CancelJobRequest>,
+    ) -> Result<Response<v1::Job>, Status> {
+        let id = req.into_inner().job_id;
+        let view = self.0.sched().cancel(id)?;
+        self.0.publish(id, None);
+        Ok(Response::new((&view).into()))
+    }
+
+    type FetchImageStream = BoxStream<v1::ImageChunk>;
+
+    async fn fetch_image(
+        &self,
+        req: Request<v1::FetchImageRequest>,
+    ) -> Result<Response<Self::FetchImageStream>, Status> {
+        let png = self.0.sched().image(req.into_inner().job_id)?;
+        Ok(Response::new(chunked(png, |data, total_size| v1::ImageChunk {
+            data,
+            total_size,
+        })))
+    }
+}
+
+fn is_final(j: &v1::Job) -> bool {
+    j.state().is_final()
+}
+
+/// The job now, with every finished row if pixels are wanted.
+fn snapshot(farm: &Farm, job: JobId, pixels: bool) -> Result<v1::JobProgress, Status> {
+    let s = farm.sched();
+    let view = s.job(job)?;
+    let rows = if pixels {
+        s.finished_rows(job)
+            .into_iter()
+            .map(|(y0, y1, px)| v1::RowBlock {
+                y0,
+                y1,
+                pixels: pixels_to_wire(&px),
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    Ok(v1::JobProgress {
+        job: Some((&view).into()),
+        rows,
+    })
+}
+
+/// The job now, with rows `y0..y1` if given.
+fn progress(farm: &Farm, job: JobId, rows: Option<(u32, u32)>) -> Result<v1::JobProgress, Status> {
+    let s = farm.sched();
+    let view = s.job(job)?;
+    let rows = rows
+        .map(|(y0, y1)| v1::RowBlock {
+            y0,
+            y1,
+            pixels: pixels_to_wire(&s.rows(job, y0, y1)),
+        })
+        .into_iter()
+        .collect();
+    Ok(v1::JobProgress {
+        job: Some((&view).into()),
+        rows,
+    })
+}
+
+/// The worker face.
+struct Workers(Arc<Farm>);
+
+#[tonic::async_trait]
+impl WorkerService for Workers {
+    async fn register(
+        &self,
+        req: Request<v1::RegisterRequest>,
+    ) -> Result<Response<v1::RegisterResponse>, Status> {
+        if self.0.shutting_down() {
+            return Err(FarmError::ShuttingDown.into());
+        }
+        let req = req.into_inner();
+        if req.threads == 0 {
+            return Err(FarmError::InvalidSettings("threads must be at least 1".into()).into());
+        }
+        let mut s = self.0.sched();
+        let worker_id = s.register(&req.name);
+        let timeout = s.config().lease_timeout;
+        Ok(Response::new(v1::RegisterResponse {
+            worker_id,
+            lease_timeout_ms: timeout.as_millis() as u64,
+            heartbeat_interval_ms: (timeout / 3).as_millis().max(1) as u64,
+        }))
+    }
+
+    async fn lease_task(
+        &self,
+        req: Request<v1::LeaseTaskRequest>,
+    ) -> Result<Response<v1::LeaseTaskResponse>, Status> {
+        use v1::lease_task_response::Outcome;
+        let req = req.into_inner();
+        let wait = Duration::from_millis(u64::from(req.wait_ms)).min(MAX_LEASE_WAIT);
+        let deadline = tokio::time::Instant::now() + wait;
+        let mut shutdown = self.0.shutdown.clone();
+        let outcome = loop {
+            if *shutdown.borrow() {
+                break Outcome::Stop(v1::Stop {
+                    reason: "the master is shutting down".into(),
+                });
+            }
+            // Register interest before looking, so a submit in between wakes us.
+            let notified = self.0.work.notified();
+            tokio::pin!(notified);
+            notified.as_mut().enable();
+            let leased = {
+                let mut s = self.0.sched();
+                let timeout = s.config().lease_timeout;
+                match s.lease(req.worker_id)? {
+                    LeaseOutcome::Task(a) => Some(task_to_wire(&a, timeout)),
+                    LeaseOutcome::NoTask => None,
+                }
+            };
+            if let Some(task) = leased {
+                self.0.publish(task.job_id, None);
+                break Outcome::Task(task);
+            }
+            tokio::select! {
+                _ = &mut notified => continue,
+                _ = tokio::time::sleep_until(deadline) => break Outcome::NoTask(v1::NoTask {
+                    retry_after_ms: if wait.is_zero() { 200 } else { 0 },
+                }),
+                _ = shutdown.changed() => continue,
+            }
+        };
+        Ok(Response::new(v1::LeaseTaskResponse {
+            outcome: Some(outcome),
+        }))
+    }
+
+    async fn heartbeat(
+        &self,
+        req: Request<v1::HeartbeatRequest>,
+    ) -> Result<Response<v1::HeartbeatResponse>, Status> {
+        let req = req.into_inner();
+        let revoked = self.0.sched().heartbeat(req.worker_id, &req.lease_ids)?;
+        Ok(Response::new(v1::HeartbeatResponse { revoked }))
+    }
+
+    async fn complete_task(
+        &self,
+        req: Request<v1::CompleteTaskRequest>,
+    ) -> Result<Response<v1::CompleteTaskResponse>, Status> {
+        let req = req.into_inner();
+        let pixels = pixels_from_wire(&req.pixels).map_err(FarmError::from)?;
+        let counters = counters_from_wire(&req.counters);
+        let completion = self.0.sched().complete(
+            req.worker_id,
+            req.lease_id,
+            &pixels,
+            &counters,
+            Duration::from_millis(req.render_ms),
+        )?;
+        let reply = match completion {
+            Completion::Accepted {
+                job_id,
+                y0,
+                y1,
+                job_complete,
+            } => {
+                self.0.publish(job_id, Some((y0, y1)));
+                if job_complete {
+                    self.0.assemble(job_id).await;
+                }
+                v1::CompleteTaskResponse {
+                    accepted: true,
+                    reason: String::new(),
+                }
+            }
+            Completion::Dropped(why) => v1::CompleteTaskResponse {
+                accepted: false,
+                reason: why.to_string(),
+            },
+        };
+        Ok(Response::new(reply))
+    }
+
+    async fn release_task(
+        &self,
+        req: Request<v1::ReleaseTaskRequest>,
+    ) -> Result<Response<v1::ReleaseTaskResponse>, Status> {
+        let req = req.into_inner();
+        let reason = match req.reason() {
+            v1::ReleaseReason::Returned => ReleaseReason::Returned,
+            _ => ReleaseReason::Failed,
+        };
+        let job = self
+            .0
+            .sched()
+            .release(req.worker_id, req.lease_id, reason, &req.message)?;
+        self.0.work.notify_waiters();
+        self.0.publish(job, None);
+        Ok(Response::new(v1::ReleaseTaskResponse {}))
+    }
+
+    type FetchSceneStream = BoxStream<v1::SceneChunk>;
+
+    async fn fetch_scene(
+        &self,
+        req: Request<v1::FetchSceneRequest>,
+    ) -> Result<Response<Self::FetchSceneStream>, Status> {
+        let hash = req.into_inner().scene_hash;
+        let scene = self
+            .0
+            .sched()
+            .scene(&hash)
+            .ok_or(FarmError::UnknownScene(hash))?;
+        Ok(Response::new(chunked(scene, |data, total_size| v1::SceneChunk {
+            data,
+            total_size,
+        })))
+    }
+}
+
+/// Serve the farm on `listener` until `shutdown` resolves, then drain: long polls answer
+/// Stop, watch streams end, in-flight calls finish.
+pub async fn run(
+    config: MasterConfig,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> Result<(), FarmError> {
+    run_with_clock(config, listener, shutdown, Arc::new(TokioClock::default())).await
+}
+
+/// [`run`] with a chosen clock.
+pub async fn run_with_clock(
+    config: MasterConfig,
+    listener: TcpListener,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+    clock: Arc<dyn Clock>,
+) -> Result<(), FarmError> {
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let lease_timeout = config.scheduler.lease_timeout;
+    let farm = Arc::new(Farm {
+        sched: Mutex::new(Scheduler::new(config.scheduler.clone(), clock)),
+        config,
+        events: broadcast::channel(1024).0,
+        work: Notify::new(),
+        shutdown: stop_rx,
+    });
+
+    // Lease expiry: tick a few times per timeout, requeue, wake waiting workers.
+    let ticker = {
+        let farm = farm.clone();
+        let period = (lease_timeout / 4).clamp(Duration::from_millis(10), Duration::from_secs(1));
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(period);
+            loop {
+                tick.tick().await;
+                let touched = farm.sched().expire_due();
+                if !touched.is_empty() {
+                    farm.work.notify_waiters();
+                    for job in touched {
+                        farm.publish(job, None);
+                    }
+                }
+            }
+        })
+    };
+
+    let (health, health_service) = tonic_health::server::health_reporter();
+    health
+        .set_serving::<JobServiceServer<Jobs>>()
+        .await;
+    health
+        .set_serving::<WorkerServiceServer<Workers>>()
+        .await;
+    let reflection = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(octofarm_proto::FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| FarmError::Other(format!("reflection: {e}")))?;
+
+    let jobs = JobServiceServer::new(Jobs(farm.clone()))
+        .max_decoding_message_size(MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let workers = WorkerServiceServer::new(Workers(farm.clone()))
+        .max_decoding_message_size(MAX_MESSAGE_BYTES)
+        .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let signal = async move {
+        shutdown.await;
+        let _ = stop_tx.send(true);
+        farm.work.notify_waiters();
+    };
+    let served = tonic::transport::Server::builder()
+        .add_service(health_service)
+        .add_service(reflection)
+        .add_service(jobs)
+        .add_service(workers)
+        .serve_with_incoming_shutdown(TcpListenerStream::new(listener), signal)
+        .await;
+    ticker.abort();
+    served?;
+    Ok(())
+}

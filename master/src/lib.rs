@@ -1,0 +1,30 @@
+//! # octofarm-master: the farm's master service
+//!
+//! A processor farm after the thesis (ch. IV): the master cuts each job into scanline
+//! tasks, workers pull them over gRPC (`octofarm.v1`), the master assembles the image.
+//! The master never renders. The `octofarm` binary (`main.rs`) is thin: it parses flags and
+//! calls into this library.
+//!
+//! Module map:
+//!
+//! | module | owns |
+//! |---|---|
+//! | [`farm_scheduler`] | jobs, tasks, leases, expiry, summaries: synchronous, injected clock |
+//! | [`farm_service`] | gRPC services, health, reflection, [`farm_service::run`] on a bound listener |
+//! | [`farm_convert`] | scheduler snapshots -> wire messages |
+//! | [`farm_client`] | client calls and the job summary text |
+//! | [`farm_local`] | a private master + N in-process workers for `octofarm render --workers N` |
+//! | [`farm_error`] | the crate's one error enum and its gRPC `Status` mapping |
+//!
+//! Must not touch: the renderer's internals (`octofarm-shared`), the worker's loop
+//! (`octofarm-worker`).
+
+pub mod farm_client;
+pub mod farm_convert;
+pub mod farm_error;
+pub mod farm_local;
+pub mod farm_scheduler;
+pub mod farm_service;
+
+pub use farm_error::FarmError;
+pub use farm_service::{MasterConfig, run};

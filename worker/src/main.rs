@@ -1,0 +1,74 @@
+//! `octofarm-worker`: parse flags, run the worker library until SIGTERM or ctrl-c.
+//! Owns: flags and signals only; the loop is `octofarm_worker::run`.
+
+use clap::Parser;
+use std::process::ExitCode;
+
+/// A render worker for an octofarm master: pulls scanline tasks and renders them.
+#[derive(Parser, Debug)]
+#[command(name = "octofarm-worker", version)]
+struct Args {
+    /// The master's URL.
+    #[arg(long, env = "OCTOFARM_MASTER", value_name = "URL")]
+    master: String,
+    /// Render threads (0 = every core).
+    #[arg(long, env = "OCTOFARM_THREADS", default_value_t = 0, value_name = "N")]
+    threads: usize,
+    /// Name shown in job summaries (default: the host name).
+    #[arg(long, env = "OCTOFARM_NAME", value_name = "NAME")]
+    name: Option<String>,
+}
+
+/// Resolves on ctrl-c or SIGTERM.
+async fn signalled() {
+    let ctrl_c = tokio::signal::ctrl_c();
+    #[cfg(unix)]
+    {
+        let mut term = match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(t) => t,
+            Err(_) => {
+                let _ = ctrl_c.await;
+                return;
+            }
+        };
+        tokio::select! {
+            _ = ctrl_c => {}
+            _ = term.recv() => {}
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = ctrl_c.await;
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    let mut config = octofarm_worker::WorkerConfig::new(&args.master);
+    config.threads = args.threads;
+    if let Some(name) = args.name {
+        config.name = name;
+    }
+    let rt = match tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+    {
+        Ok(rt) => rt,
+        Err(e) => {
+            eprintln!("octofarm-worker: error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
+    match rt.block_on(octofarm_worker::run(config, signalled())) {
+        Ok(report) => {
+            eprintln!(
+                "octofarm-worker: stopped after {} tasks ({} rows)",
+                report.tasks_accepted, report.rows
+            );
+            ExitCode::SUCCESS
+        }
+        Err(e) => {
+            eprintln!("octofarm-worker: error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,37 @@
+//! The worker binary's command line (this test also makes cargo build the binary that the
+//! workspace's end-to-end tests spawn).
+
+use std::process::Command;
+
+fn worker() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_octofarm-worker"))
+}
+
+#[test]
+fn help_names_every_flag() {
+    // Proves: --help documents --master, --threads and --name and exits 0.
+    let out = worker().arg("--help").output().unwrap();
+    assert!(out.status.success());
+    let text = String::from_utf8_lossy(&out.stdout);
+    for flag in ["--master", "--threads", "--name"] {
+        assert!(text.contains(flag), "{flag} missing from:\n{text}");
+    }
+}
+
+#[test]
+fn missing_master_is_a_usage_error() {
+    // Proves: without --master (and no OCTOFARM_MASTER) the worker refuses to start.
+    let out = worker().env_remove("OCTOFARM_MASTER").output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--master"));
+}
+
+#[test]
+fn bad_thread_count_is_a_usage_error() {
+    // Proves: a non-numeric --threads is refused with exit code 2.
+    let out = worker()
+        .args(["--master", "http://127.0.0.1:1", "--threads", "many"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+}
