@@ -17,7 +17,9 @@ pub struct ShadeParams {
     pub max_depth: u32,
     /// Secondary rays whose weight in the pixel falls below this are not cast (0 = never cut).
     pub cutoff: f64,
-    /// Ambient intensity (the term is `ambient * colour`; NFF has no Ka).
+    /// Ambient intensity (the term is `ambient * Kd * colour`: NFF has no Ka,
+    /// so the diffuse weight stands in for it, and a clear T = 1, Kd = 0
+    /// object adds nothing of its own).
     pub ambient: f64,
 }
 
@@ -47,6 +49,9 @@ pub struct Tracer<'a> {
     pub lights: Vec<(DVec3, DVec3)>,
     /// Shading parameters.
     pub params: ShadeParams,
+    /// Whether any material transmits: shadow rays then pass through
+    /// transmitting objects, filtered by their T, instead of stopping at them.
+    filter_shadows: bool,
 }
 
 impl<'a> Tracer<'a> {
@@ -58,11 +63,13 @@ impl<'a> Tracer<'a> {
             .iter()
             .map(|l| (l.position, l.color.unwrap_or(DVec3::splat(default))))
             .collect();
+        let filter_shadows = scene.materials.iter().any(|m| m.t > 0.0);
         Tracer {
             scene,
             accel,
             lights,
             params,
+            filter_shadows,
         }
     }
 
@@ -86,7 +93,7 @@ impl<'a> Tracer<'a> {
         let n = if ns.dot(ray.dir) < 0.0 { ns } else { ng };
 
         // 2. Ambient, then diffuse and highlight from each light that reaches p.
-        let mut color = m.color * self.params.ambient;
+        let mut color = m.color * (self.params.ambient * m.kd);
         let r_view = reflect(ray.dir, n);
         for &(light, intensity) in &self.lights {
             let to_light = light - p;
@@ -102,10 +109,12 @@ impl<'a> Tracer<'a> {
                 origin: offset_origin(p, ng, l),
                 dir: l,
             };
-            if self.accel.occluded(objects, &shadow, 0.0, dist, c) {
+            let pass = self.light_passing(&shadow, dist, c);
+            if pass == 0.0 {
                 c.shadow_occluded += 1;
                 continue;
             }
+            let intensity = intensity * pass;
             color += m.color * intensity * (m.kd * cos);
             if m.ks > 0.0 {
                 let spec = r_view.dot(l);
@@ -150,6 +159,34 @@ impl<'a> Tracer<'a> {
             color += self.trace(&r, 0.0, depth + 1, weight * m.t, c) * m.t;
         }
         color
+    }
+
+    /// Fraction of a light's intensity that arrives along shadow ray `ray`
+    /// (light at distance `dist`): 0 behind an opaque object, the product of
+    /// the T of every transmitting surface crossed otherwise (no bending:
+    /// Whitted's shadows are straight). Opaque-only scenes take the any-hit
+    /// early exit.
+    #[inline]
+    fn light_passing(&self, ray: &Ray, dist: f64, c: &mut Counters) -> f64 {
+        let objects = &self.scene.objects;
+        if !self.filter_shadows {
+            return if self.accel.occluded(objects, ray, 0.0, dist, c) {
+                0.0
+            } else {
+                1.0
+            };
+        }
+        let mut pass = 1.0;
+        let mut from = 0.0;
+        while let Some(hit) = self.accel.intersect(objects, ray, from, dist, c) {
+            pass *= self.scene.material_of(hit.object).t;
+            if pass == 0.0 {
+                break;
+            }
+            // Same ray, past this surface: t > hit.t excludes it exactly.
+            from = hit.t;
+        }
+        pass
     }
 
     /// Whether a secondary ray of `weight` may leave a level-`depth` node.
