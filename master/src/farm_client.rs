@@ -22,6 +22,7 @@ pub const DEFAULT_MASTER: &str = "http://127.0.0.1:50051";
 pub async fn connect(url: &str) -> Result<JobClient, FarmError> {
     let channel = Channel::from_shared(url.to_string())
         .map_err(|e| FarmError::Other(format!("bad master URL {url:?}: {e}")))?
+        .tcp_nodelay(true)
         .connect()
         .await
         .map_err(|e| FarmError::Other(format!("cannot reach the master at {url}: {e}")))?;

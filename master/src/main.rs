@@ -3,6 +3,7 @@
 //! maps errors to exit code 1.
 
 mod cmd_bench;
+mod cmd_farm;
 mod cmd_local;
 mod render_opts;
 mod stats;
@@ -26,13 +27,16 @@ enum Command {
     Render(cmd_local::RenderArgs),
     /// Primary-ray benchmark: Mrays/s, hits and checksum, as JSON with --json.
     Bench(cmd_bench::BenchArgs),
+    #[command(flatten)]
+    Farm(cmd_farm::FarmCommand),
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
-    let result = match &cli.command {
-        Command::Render(a) => cmd_local::run(a),
-        Command::Bench(a) => cmd_bench::run(a),
+    let result: Result<(), Box<dyn std::error::Error>> = match &cli.command {
+        Command::Render(a) => cmd_local::run(a).map_err(Into::into),
+        Command::Bench(a) => cmd_bench::run(a).map_err(Into::into),
+        Command::Farm(c) => cmd_farm::run(c).map_err(Into::into),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -1,0 +1,345 @@
+//! The farm commands of `octofarm`: `serve`, `submit`, `jobs`, `watch`, `fetch`, `cancel`,
+//! and the farm path of `render` ([`render_on_local_farm`]).
+//!
+//! Owns: their flags, progress bars and printing. Thin: every call goes to the
+//! `octofarm_master` library (`farm_service::run`, `farm_client`, `farm_local`). Must not
+//! touch: the local render path (`cmd_local`) or scheduling.
+
+use crate::render_opts::RenderOpts;
+use indicatif::{ProgressBar, ProgressStyle};
+use octofarm_master::farm_client::{self, DEFAULT_MASTER};
+use octofarm_master::farm_local::{self, LocalFarm};
+use octofarm_master::farm_scheduler::SchedulerConfig;
+use octofarm_master::{FarmError, MasterConfig};
+use octofarm_proto::v1;
+use octofarm_shared::RenderSettings;
+use std::future::Future;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+/// The farm subcommands (flatten into the top-level `Command` enum).
+#[derive(clap::Subcommand, Debug)]
+pub enum FarmCommand {
+    /// Run a master: serve the farm's gRPC API until ctrl-c / SIGTERM.
+    Serve(ServeArgs),
+    /// Submit a scene to a master; prints the job id (or waits with --wait).
+    Submit(SubmitArgs),
+    /// List the master's jobs, oldest first.
+    Jobs(JobsArgs),
+    /// Follow a job with a progress bar until it ends; prints its summary.
+    Watch(JobArgs),
+    /// Download a finished job's image.
+    Fetch(FetchArgs),
+    /// Cancel a job.
+    Cancel(JobArgs),
+}
+
+/// Where the master is.
+#[derive(clap::Args, Debug, Clone)]
+pub struct MasterArg {
+    /// The master's URL.
+    #[arg(long, env = "OCTOFARM_MASTER", default_value = DEFAULT_MASTER, value_name = "URL")]
+    pub master: String,
+}
+
+/// Arguments of `octofarm serve`.
+#[derive(clap::Args, Debug)]
+pub struct ServeArgs {
+    /// Address to listen on (use 0.0.0.0:50051 to accept workers from other hosts).
+    #[arg(long, default_value = "127.0.0.1:50051", value_name = "ADDR")]
+    pub listen: SocketAddr,
+    /// Where finished images are written, as job-<id>.png.
+    #[arg(long, default_value = "./octofarm-data", value_name = "DIR")]
+    pub data_dir: PathBuf,
+    /// Scanlines per task (the thesis used one).
+    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
+    pub rows_per_task: u32,
+    /// Seconds without a heartbeat after which a lease expires and its task is requeued.
+    #[arg(long, default_value_t = 10.0, value_name = "SECS")]
+    pub lease_timeout: f64,
+}
+
+/// Arguments of `octofarm submit`.
+#[derive(clap::Args, Debug)]
+pub struct SubmitArgs {
+    /// The NFF scene file.
+    pub scene: PathBuf,
+    #[command(flatten)]
+    pub master: MasterArg,
+    #[command(flatten)]
+    pub opts: RenderOpts,
+    /// Scanlines per task (default: the master's).
+    #[arg(long, value_name = "N")]
+    pub rows_per_task: Option<u32>,
+    /// Wait for the job to end, with a progress bar.
+    #[arg(long)]
+    pub wait: bool,
+    /// With --wait: where to write the image.
+    #[arg(short, long, value_name = "OUT.png", requires = "wait")]
+    pub out: Option<PathBuf>,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Arguments of `octofarm jobs`.
+#[derive(clap::Args, Debug)]
+pub struct JobsArgs {
+    #[command(flatten)]
+    pub master: MasterArg,
+}
+
+/// A job on a master (`watch`, `cancel`).
+#[derive(clap::Args, Debug)]
+pub struct JobArgs {
+    /// The job id (as `submit` printed it).
+    pub job: u64,
+    #[command(flatten)]
+    pub master: MasterArg,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+/// Arguments of `octofarm fetch`.
+#[derive(clap::Args, Debug)]
+pub struct FetchArgs {
+    /// The job id.
+    pub job: u64,
+    /// Where to write the PNG.
+    #[arg(short, long, value_name = "OUT.png")]
+    pub out: PathBuf,
+    /// Wait for the job to finish first (otherwise an unfinished job is an error).
+    #[arg(long)]
+    pub wait: bool,
+    #[command(flatten)]
+    pub master: MasterArg,
+    /// No progress bar.
+    #[arg(long, short)]
+    pub quiet: bool,
+}
+
+fn block_on<T>(f: impl Future<Output = Result<T, FarmError>>) -> Result<T, FarmError> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .map_err(|e| FarmError::Other(format!("tokio runtime: {e}")))?
+        .block_on(f)
+}
+
+/// Run one farm subcommand. Errors are for `main` to print (exit code 1).
+pub fn run(cmd: &FarmCommand) -> Result<(), FarmError> {
+    block_on(async {
+        match cmd {
+            FarmCommand::Serve(a) => serve(a).await,
+            FarmCommand::Submit(a) => submit(a).await,
+            FarmCommand::Jobs(a) => jobs(a).await,
+            FarmCommand::Watch(a) => watch(a).await,
+            FarmCommand::Fetch(a) => fetch(a).await,
+            FarmCommand::Cancel(a) => cancel(a).await,
+        }
+    })
+}
+
+/// `octofarm render SCENE -o OUT.png [--workers N]`: a master on 127.0.0.1:0 and `workers`
+/// in-process workers (0 = one per core), one render thread each, over real gRPC; writes the
+/// PNG and prints the job summary on stdout.
+pub fn render_on_local_farm(
+    scene: &Path,
+    settings: &RenderSettings,
+    workers: usize,
+    out: &Path,
+    quiet: bool,
+) -> Result<(), FarmError> {
+    let workers = if workers == 0 {
+        std::thread::available_parallelism().map_or(1, |n| n.get())
+    } else {
+        workers
+    };
+    let farm = LocalFarm {
+        workers,
+        threads_per_worker: 1,
+        rows_per_task: 0,
+    };
+    let bar = progress_bar(quiet);
+    let (job, png) = block_on(farm_local::render(&farm, scene, settings, |p| {
+        show(&bar, p)
+    }))?;
+    bar.finish_and_clear();
+    write_file(out, &png)?;
+    print!("{}", farm_client::format_summary(&job));
+    Ok(())
+}
+
+async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
+    let listener = tokio::net::TcpListener::bind(a.listen)
+        .await
+        .map_err(|source| FarmError::Io {
+            path: a.listen.to_string().into(),
+            source,
+        })?;
+    let bound = listener.local_addr().map_err(|source| FarmError::Io {
+        path: a.listen.to_string().into(),
+        source,
+    })?;
+    if !(a.lease_timeout.is_finite() && a.lease_timeout > 0.0) {
+        return Err(FarmError::InvalidSettings(
+            "--lease-timeout must be a positive number of seconds".into(),
+        ));
+    }
+    let config = MasterConfig {
+        data_dir: Some(a.data_dir.clone()),
+        scheduler: SchedulerConfig {
+            lease_timeout: Duration::from_secs_f64(a.lease_timeout),
+            rows_per_task: a.rows_per_task,
+            ..SchedulerConfig::default()
+        },
+        ..MasterConfig::default()
+    };
+    eprintln!(
+        "octofarm master listening on {bound}, images in {}",
+        a.data_dir.display()
+    );
+    octofarm_master::run(config, listener, signalled()).await
+}
+
+/// Resolves on ctrl-c or SIGTERM.
+async fn signalled() {
+    #[cfg(unix)]
+    if let Ok(mut term) =
+        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+    {
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => {}
+            _ = term.recv() => {}
+        }
+        return;
+    }
+    let _ = tokio::signal::ctrl_c().await;
+}
+
+async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
+    let scene = std::fs::read(&a.scene).map_err(|source| FarmError::Io {
+        path: a.scene.clone(),
+        source,
+    })?;
+    let mut client = farm_client::connect(&a.master.master).await?;
+    let name = a.scene.display().to_string();
+    let job = farm_client::submit(
+        &mut client,
+        scene,
+        &name,
+        &a.opts.to_settings(),
+        a.rows_per_task.unwrap_or(0),
+    )
+    .await?;
+    if !a.wait {
+        println!("{}", job.job_id);
+        return Ok(());
+    }
+    eprintln!("job {}", job.job_id);
+    let job = follow(&mut client, job.job_id, a.quiet).await?;
+    if let Some(out) = &a.out {
+        let png = farm_client::fetch_image(&mut client, job.job_id).await?;
+        write_file(out, &png)?;
+    }
+    Ok(())
+}
+
+async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
+    let mut client = farm_client::connect(&a.master.master).await?;
+    let list = client
+        .list_jobs(v1::ListJobsRequest {})
+        .await?
+        .into_inner();
+    if list.jobs.is_empty() {
+        eprintln!("no jobs");
+    }
+    for job in &list.jobs {
+        println!("{}", farm_client::format_job_line(job));
+    }
+    Ok(())
+}
+
+async fn watch(a: &JobArgs) -> Result<(), FarmError> {
+    let mut client = farm_client::connect(&a.master.master).await?;
+    follow(&mut client, a.job, a.quiet).await.map(|_| ())
+}
+
+async fn fetch(a: &FetchArgs) -> Result<(), FarmError> {
+    let mut client = farm_client::connect(&a.master.master).await?;
+    if a.wait {
+        follow(&mut client, a.job, a.quiet).await?;
+    }
+    let png = farm_client::fetch_image(&mut client, a.job).await?;
+    write_file(&a.out, &png)
+}
+
+async fn cancel(a: &JobArgs) -> Result<(), FarmError> {
+    let mut client = farm_client::connect(&a.master.master).await?;
+    let job = client
+        .cancel_job(v1::CancelJobRequest { job_id: a.job })
+        .await?
+        .into_inner();
+    println!("job {} {}", job.job_id, farm_client::state_name(&job));
+    Ok(())
+}
+
+/// Watch a job with a progress bar, print its summary; an unfinished end is an error.
+async fn follow(
+    client: &mut farm_client::JobClient,
+    job_id: u64,
+    quiet: bool,
+) -> Result<v1::Job, FarmError> {
+    let bar = progress_bar(quiet);
+    let job = farm_client::wait(client, job_id, |p| show(&bar, p)).await?;
+    bar.finish_and_clear();
+    print!("{}", farm_client::format_summary(&job));
+    if job.state() != v1::JobState::Finished {
+        return Err(FarmError::Other(format!(
+            "job {} ended {}{}",
+            job.job_id,
+            farm_client::state_name(&job),
+            if job.error.is_empty() {
+                String::new()
+            } else {
+                format!(": {}", job.error)
+            }
+        )));
+    }
+    Ok(job)
+}
+
+/// A bar on stderr (hidden when stderr is not a terminal, or with --quiet).
+fn progress_bar(quiet: bool) -> ProgressBar {
+    let bar = if quiet {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(0)
+    };
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{spinner} [{bar:40}] {pos}/{len} rows  {msg}  {elapsed} elapsed, ETA {eta}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    bar
+}
+
+fn show(bar: &ProgressBar, p: &v1::JobProgress) {
+    let Some(job) = &p.job else { return };
+    bar.set_length(u64::from(job.rows_total));
+    bar.set_position(u64::from(job.rows_done));
+    let rate = job.summary.as_ref().map_or(0.0, |s| s.rows_per_second);
+    bar.set_message(format!(
+        "{} workers, {rate:.1} rows/s, {}",
+        job.active_workers,
+        farm_client::state_name(job)
+    ));
+}
+
+fn write_file(path: &Path, bytes: &[u8]) -> Result<(), FarmError> {
+    octofarm_shared::image_out::write_atomic(path, bytes).map_err(FarmError::from)
+}
