@@ -73,7 +73,10 @@ counters! {
     tests_cone,
     /// Octree leaves visited by rays.
     voxel_visits,
-    /// Octree searches descending from the root (Glassner's top-down search).
+    /// Octree searches from the root that find a ray's first voxel (every octree walk).
+    tree_searches_start,
+    /// Octree searches descending from the root for the next voxel (Glassner's
+    /// top-down search; threaded edge/corner exits without Map 3).
     tree_searches_root,
     /// Octree searches descending from a neighbour reached by a pointer (threaded).
     tree_searches_neighbour,

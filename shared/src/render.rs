@@ -3,7 +3,7 @@
 //! rendering of any run of scanlines (a farm task or a whole image). Owns
 //! pixel order and parallelism; must not parse, shade (see `shade`) or write files.
 
-use crate::accel::{Accel, AccelKind};
+use crate::accel::{Accel, AccelKind, OctreeParams};
 use crate::camera::Camera;
 use crate::counters::Counters;
 use crate::error::{Error, Result};
@@ -31,6 +31,8 @@ pub struct RenderSettings {
     pub ambient: f64,
     /// Which accelerator to build.
     pub accel: AccelKind,
+    /// How octrees are built and walked (`glassner`, `threaded`, `auto`).
+    pub octree: OctreeParams,
     /// Render threads (0 = every core). Does not change any pixel.
     pub threads: usize,
 }
@@ -44,6 +46,7 @@ impl Default for RenderSettings {
             cutoff: 0.0,
             ambient: 0.2,
             accel: AccelKind::Auto,
+            octree: OctreeParams::default(),
             threads: 0,
         }
     }
@@ -82,6 +85,7 @@ impl RenderSettings {
                 self.ambient
             )));
         }
+        self.octree.validate().map_err(Error::Settings)?;
         Ok(())
     }
 }
@@ -119,7 +123,7 @@ impl Renderer {
             (None, None) => (sw, sh),
         };
         let started = Instant::now();
-        let accel = Accel::build(&scene, settings.accel);
+        let accel = Accel::build(&scene, settings.accel, &settings.octree);
         let build_time = started.elapsed();
         let camera = Camera::new(&scene.view, width, height);
         let params = ShadeParams {

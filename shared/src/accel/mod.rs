@@ -5,8 +5,10 @@
 //! must not shade or change geometry.
 
 mod brute;
+pub mod octree;
 
 pub use brute::Brute;
+pub use octree::{Maps, Octree, OctreeParams};
 
 use crate::counters::Counters;
 use crate::geometry::{Ray, ShapeKind, SurfaceHit};
@@ -33,11 +35,15 @@ pub enum AccelKind {
     Auto,
     /// Test every object (the oracle).
     Brute,
+    /// Octree walked with Glassner's top-down search (the thesis' baseline).
+    Glassner,
+    /// The thesis' threaded octree (surround pointers, `--maps`).
+    Threaded,
 }
 
 impl AccelKind {
     /// Every accepted name, for help and error messages.
-    pub const NAMES: &'static [&'static str] = &["auto", "brute"];
+    pub const NAMES: &'static [&'static str] = &["auto", "brute", "glassner", "threaded"];
 }
 
 impl std::fmt::Display for AccelKind {
@@ -45,6 +51,8 @@ impl std::fmt::Display for AccelKind {
         f.write_str(match self {
             AccelKind::Auto => "auto",
             AccelKind::Brute => "brute",
+            AccelKind::Glassner => "glassner",
+            AccelKind::Threaded => "threaded",
         })
     }
 }
@@ -55,6 +63,8 @@ impl std::str::FromStr for AccelKind {
         match s {
             "auto" => Ok(AccelKind::Auto),
             "brute" => Ok(AccelKind::Brute),
+            "glassner" => Ok(AccelKind::Glassner),
+            "threaded" => Ok(AccelKind::Threaded),
             _ => Err(format!(
                 "unknown accelerator `{s}`: expected one of {}",
                 AccelKind::NAMES.join(", ")
@@ -68,13 +78,34 @@ impl std::str::FromStr for AccelKind {
 pub enum Accel {
     /// Every object, every ray.
     Brute(Brute),
+    /// An octree, walked by Glassner's search or by surround pointers.
+    Octree(Box<Octree>),
 }
 
+/// `auto` builds an octree for scenes with more objects than this, brute
+/// force otherwise. Measured in `docs/octree-benchmark.md` (primary rays and
+/// whole renders on random sphere scenes of 1..64 objects): below this the
+/// tree's walk costs more than the tests it saves.
+pub const AUTO_OCTREE_MIN_OBJECTS: usize = 8;
+
 impl Accel {
-    /// Build the accelerator `kind` asks for over `scene`.
-    pub fn build(scene: &Scene, kind: AccelKind) -> Accel {
+    /// Build the accelerator `kind` asks for over `scene`, octrees with `params`.
+    pub fn build(scene: &Scene, kind: AccelKind, params: &OctreeParams) -> Accel {
         match kind {
-            AccelKind::Auto | AccelKind::Brute => Accel::Brute(Brute::new(scene)),
+            AccelKind::Brute => Accel::Brute(Brute::new(scene)),
+            AccelKind::Auto if scene.objects.len() <= AUTO_OCTREE_MIN_OBJECTS => {
+                Accel::Brute(Brute::new(scene))
+            }
+            AccelKind::Auto | AccelKind::Threaded => Accel::Octree(Box::new(Octree::new(
+                scene,
+                params,
+                octree::Search::Threaded(params.maps),
+            ))),
+            AccelKind::Glassner => Accel::Octree(Box::new(Octree::new(
+                scene,
+                params,
+                octree::Search::Glassner,
+            ))),
         }
     }
 
@@ -82,6 +113,7 @@ impl Accel {
     pub fn name(&self) -> &'static str {
         match self {
             Accel::Brute(_) => "brute",
+            Accel::Octree(o) => o.name(),
         }
     }
 
@@ -89,6 +121,7 @@ impl Accel {
     pub fn build_stats(&self) -> Vec<(&'static str, String)> {
         match self {
             Accel::Brute(_) => Vec::new(),
+            Accel::Octree(o) => o.build_stats(),
         }
     }
 
@@ -104,6 +137,7 @@ impl Accel {
     ) -> Option<Hit> {
         match self {
             Accel::Brute(b) => b.intersect(objects, ray, tmin, tmax, c),
+            Accel::Octree(o) => o.intersect(objects, ray, tmin, tmax, c),
         }
     }
 
@@ -119,6 +153,7 @@ impl Accel {
     ) -> bool {
         match self {
             Accel::Brute(b) => b.occluded(objects, ray, tmin, tmax, c),
+            Accel::Octree(o) => o.occluded(objects, ray, tmin, tmax, c),
         }
     }
 }

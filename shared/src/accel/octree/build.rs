@@ -1,0 +1,499 @@
+//! Building the octree: the bounding cube, level-by-level splitting of voxels
+//! that list more than `max_objects` objects, and the six surround pointers
+//! of every node, passed down from parent to children as the tree is built
+//! (Map 1, the thesis' Table I) and refined to same-size neighbours where the
+//! neighbour is subdivided (Map 2). Stored flat: one node array with u32
+//! links, children of a node contiguous, every leaf's object indices in one
+//! `Vec<u32>`. Owns storage and build statistics; must not walk rays.
+
+use super::overlap::{octant_mask, surface_meets_box};
+use super::params::{Maps, OctreeParams};
+use crate::geometry::Aabb;
+use crate::scene::Scene;
+use glam::DVec3;
+use rayon::prelude::*;
+use std::time::{Duration, Instant};
+
+/// "No node": a leaf's child link, or a surround pointer leading out of the cube.
+pub const NONE: u32 = u32::MAX;
+
+/// Relative enlargement of the bounding cube, so no object touches its boundary.
+const CUBE_MARGIN: f64 = 1e-3;
+/// Relative tolerance of "passes through the voxel": voxels are inflated by
+/// this fraction of the cube (plus of its coordinates' magnitude, for scenes
+/// far from the origin) so that a surface on a split plane, or a hit point a
+/// rounding error outside its voxel, is listed on both sides. Intersection
+/// points are off by ~1e-16 relative; 1e-9 clears that by far and stays far
+/// below the smallest voxel of any tree we build (2^-20 = 1e-6 of the cube).
+const TOLERANCE: f64 = 1e-9;
+
+/// One octree node (48 bytes).
+#[derive(Debug, Clone, Copy)]
+pub struct Node {
+    /// Lower corner.
+    pub min: DVec3,
+    /// Side length (voxels are cubes).
+    pub size: f64,
+    /// Index of the first of 8 contiguous children, or [`NONE`] for a leaf.
+    pub child: u32,
+    /// Leaf: first index into [`Tree::objects`].
+    pub start: u32,
+    /// Leaf: number of objects listed.
+    pub len: u32,
+}
+
+impl Node {
+    /// True when the node has no children.
+    #[inline]
+    pub fn is_leaf(&self) -> bool {
+        self.child == NONE
+    }
+
+    /// Centre point.
+    #[inline]
+    pub fn center(&self) -> DVec3 {
+        self.min + DVec3::splat(self.size * 0.5)
+    }
+
+    /// Upper corner.
+    #[inline]
+    pub fn max(&self) -> DVec3 {
+        self.min + DVec3::splat(self.size)
+    }
+
+    /// The node's box.
+    pub fn aabb(&self) -> Aabb {
+        Aabb::new(self.min, self.max())
+    }
+}
+
+/// Surround-pointer slot of a face: `2 * axis + (1 if the face is on the + side)`,
+/// i.e. left (-x), right (+x), down (-y), up (+y), back (-z), front (+z).
+#[inline]
+pub fn face(axis: usize, positive: bool) -> usize {
+    2 * axis + positive as usize
+}
+
+/// What building measured, for `--stats` (the thesis' Tables V and VI).
+#[derive(Debug, Clone, Default)]
+pub struct BuildStats {
+    /// Nodes, leaves included.
+    pub nodes: usize,
+    /// Leaves.
+    pub leaves: usize,
+    /// Leaves listing no object.
+    pub empty_leaves: usize,
+    /// Deepest level reached (root = 0).
+    pub depth: u32,
+    /// Side of the smallest voxel (Min_len).
+    pub min_len: f64,
+    /// Object references in all leaves.
+    pub references: usize,
+    /// Most objects listed by one leaf.
+    pub max_leaf_objects: usize,
+    /// Bytes of the node array, object lists and surround pointers.
+    pub memory_bytes: usize,
+    /// Wall time of the build.
+    pub build_time: Duration,
+    /// Parameters it was built with.
+    pub params: OctreeParams,
+    /// Surround pointers built with these maps (`None`: no pointers).
+    pub maps: Option<Maps>,
+}
+
+impl BuildStats {
+    /// Mean objects per non-empty leaf.
+    pub fn mean_leaf_objects(&self) -> f64 {
+        let full = self.leaves - self.empty_leaves;
+        if full == 0 {
+            0.0
+        } else {
+            self.references as f64 / full as f64
+        }
+    }
+
+    /// `(name, value)` rows for `--stats`.
+    pub fn to_pairs(&self) -> Vec<(&'static str, String)> {
+        vec![
+            (
+                "octree max objects per voxel",
+                self.params.max_objects.to_string(),
+            ),
+            ("octree max tree depth", self.params.max_depth.to_string()),
+            (
+                "octree maps",
+                self.maps.map_or("-".to_string(), |m| m.to_string()),
+            ),
+            ("octree nodes", self.nodes.to_string()),
+            ("octree leaves", self.leaves.to_string()),
+            ("octree empty leaves", self.empty_leaves.to_string()),
+            ("octree depth reached", self.depth.to_string()),
+            (
+                "octree smallest voxel side",
+                format!("{:.6e}", self.min_len),
+            ),
+            ("octree object references", self.references.to_string()),
+            (
+                "octree mean objects per full leaf",
+                format!("{:.2}", self.mean_leaf_objects()),
+            ),
+            (
+                "octree max objects in a leaf",
+                self.max_leaf_objects.to_string(),
+            ),
+            ("octree memory (bytes)", self.memory_bytes.to_string()),
+            (
+                "octree build time (s)",
+                format!("{:.4}", self.build_time.as_secs_f64()),
+            ),
+        ]
+    }
+}
+
+/// The flattened octree.
+#[derive(Debug, Clone)]
+pub struct Tree {
+    /// Nodes; 0 is the root.
+    pub nodes: Vec<Node>,
+    /// Object indices of every leaf, ascending within a leaf.
+    pub objects: Vec<u32>,
+    /// Six surround pointers per node (see [`face`]); empty when not built.
+    pub surround: Vec<[u32; 6]>,
+    /// The bounding cube.
+    pub root: Aabb,
+    /// Absolute "passes through" tolerance (see [`TOLERANCE`]).
+    pub tol: f64,
+    /// Half the side of the smallest voxel: how far past an exit point the
+    /// next voxel is looked up (Glassner's Min_len / 2).
+    pub step: f64,
+    /// Number of objects in the scene (mailbox size).
+    pub object_count: usize,
+    stats: BuildStats,
+}
+
+/// A node of the level being built, with its object list.
+struct Pending {
+    node: u32,
+    parent: u32,
+    octant: usize,
+    list: Vec<u32>,
+}
+
+impl Tree {
+    /// Build over `scene`; surround pointers with `maps` when given.
+    pub fn build(scene: &Scene, params: &OctreeParams, maps: Option<Maps>) -> Tree {
+        let started = Instant::now();
+        // 1. The bounding cube, slightly enlarged, centred on the scene.
+        let b = scene.bounds();
+        let (center, side) = if b.is_empty() {
+            (DVec3::ZERO, 1.0)
+        } else {
+            let ext = (b.max - b.min).max_element();
+            let side = (ext * (1.0 + CUBE_MARGIN))
+                .max(b.center().abs().max_element() * 1e-6)
+                .max(1e-300);
+            (b.center(), side)
+        };
+        let min = center - DVec3::splat(side * 0.5);
+        let root = Aabb::new(min, min + DVec3::splat(side));
+        let tol = TOLERANCE * (side + root.min.abs().max(root.max.abs()).max_element());
+        let bounds: Vec<Aabb> = scene.objects.iter().map(|o| o.shape.bounds()).collect();
+
+        let mut tree = Tree {
+            nodes: vec![Node {
+                min,
+                size: side,
+                child: NONE,
+                start: 0,
+                len: 0,
+            }],
+            objects: Vec::new(),
+            surround: if maps.is_some() {
+                vec![[NONE; 6]]
+            } else {
+                Vec::new()
+            },
+            root,
+            tol,
+            step: 0.0,
+            object_count: scene.objects.len(),
+            stats: BuildStats {
+                params: *params,
+                maps,
+                ..Default::default()
+            },
+        };
+
+        // 2. Level by level: split every full voxel, then thread the new level.
+        let mut level = vec![Pending {
+            node: 0,
+            parent: NONE,
+            octant: 0,
+            list: (0..scene.objects.len() as u32).collect(),
+        }];
+        let mut depth = 0u32;
+        loop {
+            let split = depth < params.max_depth;
+            // 2a. Children's lists of every voxel that splits (in parallel).
+            let lists: Vec<Option<Vec<Vec<u32>>>> = level
+                .par_iter()
+                .map(|p| {
+                    (split && p.list.len() > params.max_objects).then(|| {
+                        let n = tree.nodes[p.node as usize];
+                        let half = n.size * 0.5;
+                        (0..8)
+                            .map(|i| {
+                                let lo = DVec3::select(
+                                    octant_mask(i),
+                                    n.min + DVec3::splat(half),
+                                    n.min,
+                                );
+                                let bx = Aabb::new(lo - tol, lo + DVec3::splat(half) + tol);
+                                p.list
+                                    .iter()
+                                    .copied()
+                                    .filter(|&j| {
+                                        bounds[j as usize].overlaps(&bx)
+                                            && surface_meets_box(
+                                                &scene.objects[j as usize].shape,
+                                                &bx,
+                                            )
+                                    })
+                                    .collect()
+                            })
+                            .collect()
+                    })
+                })
+                .collect();
+            // 2b. Allocate children; leaves keep their lists.
+            let mut next = Vec::new();
+            for (p, children) in level.into_iter().zip(lists) {
+                match children {
+                    None => tree.finish_leaf(p.node, p.list),
+                    Some(children) => {
+                        let n = tree.nodes[p.node as usize];
+                        let first = tree.nodes.len() as u32;
+                        tree.nodes[p.node as usize].child = first;
+                        let half = n.size * 0.5;
+                        for (i, list) in children.into_iter().enumerate() {
+                            let lo =
+                                DVec3::select(octant_mask(i), n.min + DVec3::splat(half), n.min);
+                            tree.nodes.push(Node {
+                                min: lo,
+                                size: half,
+                                child: NONE,
+                                start: 0,
+                                len: 0,
+                            });
+                            next.push(Pending {
+                                node: first + i as u32,
+                                parent: p.node,
+                                octant: i,
+                                list,
+                            });
+                        }
+                    }
+                }
+            }
+            if next.is_empty() {
+                break;
+            }
+            depth += 1;
+            tree.stats.depth = depth;
+            // 2c. Surround pointers of the new level: every node of the level
+            //     above is now split or not, so Map 2 sees its final shape.
+            if let Some(maps) = maps {
+                tree.surround.resize(tree.nodes.len(), [NONE; 6]);
+                for p in &next {
+                    tree.surround[p.node as usize] = tree.child_surround(p.parent, p.octant, maps);
+                }
+            }
+            level = next;
+        }
+
+        // 3. Statistics.
+        let min_len = side / f64::powi(2.0, tree.stats.depth as i32);
+        tree.step = min_len * 0.5;
+        let s = &mut tree.stats;
+        s.nodes = tree.nodes.len();
+        s.min_len = min_len;
+        s.references = tree.objects.len();
+        s.memory_bytes = tree.nodes.len() * std::mem::size_of::<Node>()
+            + tree.objects.len() * 4
+            + tree.surround.len() * std::mem::size_of::<[u32; 6]>();
+        s.build_time = started.elapsed();
+        tree
+    }
+
+    /// Make `node` a leaf listing `list`.
+    fn finish_leaf(&mut self, node: u32, list: Vec<u32>) {
+        let n = &mut self.nodes[node as usize];
+        n.start = self.objects.len() as u32;
+        n.len = list.len() as u32;
+        self.stats.leaves += 1;
+        self.stats.empty_leaves += list.is_empty() as usize;
+        self.stats.max_leaf_objects = self.stats.max_leaf_objects.max(list.len());
+        self.objects.extend(list);
+    }
+
+    /// The six surround pointers of child `octant` of `parent`.
+    ///
+    /// Map 1 (Table I): on each axis, the face toward the sibling points to
+    /// the sibling (the octant with that axis bit flipped); the other face
+    /// points to the parent's neighbour on that side. Map 2: when that
+    /// neighbour is itself split (it is then the parent's size), point to its
+    /// child touching this one, which is again the octant with the bit flipped.
+    fn child_surround(&self, parent: u32, octant: usize, maps: Maps) -> [u32; 6] {
+        let first = self.nodes[parent as usize].child;
+        let up = self.surround[parent as usize];
+        let mut s = [NONE; 6];
+        for axis in 0..3 {
+            let upper = octant >> axis & 1 == 1;
+            let mirror = (octant ^ (1 << axis)) as u32;
+            // The face toward the sibling.
+            s[face(axis, !upper)] = first + mirror;
+            // The face toward the parent's neighbour.
+            let f = face(axis, upper);
+            let n = up[f];
+            s[f] = if n != NONE && maps.two() && !self.nodes[n as usize].is_leaf() {
+                self.nodes[n as usize].child + mirror
+            } else {
+                n
+            };
+        }
+        s
+    }
+
+    /// Build statistics.
+    pub fn stats(&self) -> &BuildStats {
+        &self.stats
+    }
+
+    /// Objects listed by leaf `node`.
+    #[inline]
+    pub fn leaf_objects(&self, node: &Node) -> &[u32] {
+        &self.objects[node.start as usize..(node.start + node.len) as usize]
+    }
+
+    /// Descend from `from` to the leaf holding `q` (child
+    /// `(x>cx) + 2(y>cy) + 4(z>cz)` at each level), counting levels.
+    #[inline]
+    pub fn descend(&self, from: u32, q: DVec3, steps: &mut u64) -> u32 {
+        let mut n = from;
+        loop {
+            let node = &self.nodes[n as usize];
+            if node.is_leaf() {
+                return n;
+            }
+            let c = node.center();
+            let i = (q.x > c.x) as u32 | ((q.y > c.y) as u32) << 1 | ((q.z > c.z) as u32) << 2;
+            n = node.child + i;
+            *steps += 1;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{Shape, Sphere};
+    use crate::scene::Object;
+
+    fn spheres(centres: &[[f64; 3]], r: f64) -> Scene {
+        let mut scene = crate::nff::parse_str(
+            "v\nfrom 0 0 -10\nat 0 0 0\nup 0 1 0\nangle 45\nhither 0.01\nresolution 8 8\n",
+            "t",
+        )
+        .expect("scene");
+        scene.objects = centres
+            .iter()
+            .map(|c| Object {
+                shape: Shape::Sphere(Sphere::new(DVec3::from(*c), r).unwrap()),
+                material: 0,
+            })
+            .collect();
+        scene
+    }
+
+    #[test]
+    fn surround_pointers_point_at_touching_same_size_nodes() {
+        // A lattice dense enough to split two levels.
+        let mut c = Vec::new();
+        for i in 0..6 {
+            for j in 0..6 {
+                for k in 0..6 {
+                    c.push([i as f64, j as f64, k as f64]);
+                }
+            }
+        }
+        let scene = spheres(&c, 0.3);
+        let params = OctreeParams {
+            max_objects: 8,
+            max_depth: 3,
+            maps: Maps::M12,
+        };
+        let t = Tree::build(&scene, &params, Some(Maps::M12));
+        assert!(t.stats().depth >= 2);
+        for (i, n) in t.nodes.iter().enumerate() {
+            for axis in 0..3 {
+                for positive in [false, true] {
+                    let p = t.surround[i][face(axis, positive)];
+                    if p == NONE {
+                        // Only on the cube's boundary.
+                        let edge = if positive { n.max()[axis] } else { n.min[axis] };
+                        let cube = if positive {
+                            t.root.max[axis]
+                        } else {
+                            t.root.min[axis]
+                        };
+                        assert_eq!(edge, cube);
+                        continue;
+                    }
+                    let m = &t.nodes[p as usize];
+                    // Touching across the face, at least as big, covering the face.
+                    let (mine, theirs) = if positive {
+                        (n.max()[axis], m.min[axis])
+                    } else {
+                        (n.min[axis], m.max()[axis])
+                    };
+                    assert_eq!(mine, theirs, "node {i} axis {axis}");
+                    assert!(m.size >= n.size);
+                    // Map 2: a split neighbour is never left pointed at coarser than needed.
+                    if m.size > n.size {
+                        assert!(
+                            m.is_leaf(),
+                            "node {i}: a coarser split neighbour should have been refined"
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn objects_on_split_planes_are_listed_on_both_sides() {
+        // Spheres centred on the cube's mid planes.
+        let c: Vec<[f64; 3]> = (0..12).map(|i| [0.0, (i as f64) - 5.5, 0.0]).collect();
+        let scene = spheres(&c, 0.25);
+        let t = Tree::build(
+            &scene,
+            &OctreeParams {
+                max_objects: 1,
+                max_depth: 2,
+                maps: Maps::M123,
+            },
+            None,
+        );
+        // Every sphere is listed by leaves on both sides of x = centre.
+        let cx = t.root.center().x;
+        for j in 0..12u32 {
+            let mut sides = [false, false];
+            for n in t.nodes.iter().filter(|n| n.is_leaf()) {
+                if t.leaf_objects(n).contains(&j) {
+                    sides[(n.min.x >= cx) as usize] = true;
+                }
+            }
+            assert_eq!(sides, [true, true], "sphere {j}");
+        }
+    }
+}

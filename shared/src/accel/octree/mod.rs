@@ -1,0 +1,140 @@
+//! The octree accelerators of the thesis' chapter III: one adaptive octree
+//! over the scene's bounding cube, walked voxel by voxel either with
+//! Glassner's top-down search ([`glassner`]) or with the thesis' threaded
+//! surround pointers ([`threaded`]).
+//!
+//! | module | owns |
+//! |---|---|
+//! | [`params`] | `max_objects`, `max_depth`, `maps` and their defaults |
+//! | [`build`] | the flattened node arrays, object lists, surround pointers (Maps 1 and 2) |
+//! | [`overlap`] | "does this object's surface pass through this box" per shape |
+//! | [`walk`] | the voxel walk both searches share: clip, exit point, leaf tests, candidates |
+//! | [`glassner`] | next voxel by descending from the root |
+//! | [`threaded`] | next voxel by surround pointers (Map 3 hops for edges and corners) |
+//! | [`mailbox`] | per-thread "already tested by this ray" stamps |
+//!
+//! Owns octree storage and traversal; must not shade, change geometry, or
+//! decide which accelerator a scene gets (see `accel::Accel::build`).
+
+pub mod build;
+mod glassner;
+pub mod mailbox;
+pub mod overlap;
+pub mod params;
+mod threaded;
+mod walk;
+
+pub use build::{BuildStats, Tree};
+pub use params::{Maps, OctreeParams};
+
+use super::Hit;
+use crate::counters::Counters;
+use crate::geometry::Ray;
+use crate::scene::{Object, Scene};
+
+/// How the walk finds the next voxel.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Search {
+    /// Glassner (1984): every next voxel by a descent from the root.
+    Glassner,
+    /// The thesis: surround pointers, with the given maps.
+    Threaded(Maps),
+}
+
+/// A built octree and the search that walks it.
+#[derive(Debug, Clone)]
+pub struct Octree {
+    tree: Tree,
+    search: Search,
+}
+
+impl Octree {
+    /// Build over `scene`; surround pointers only for the threaded search.
+    pub fn new(scene: &Scene, params: &OctreeParams, search: Search) -> Self {
+        let maps = match search {
+            Search::Glassner => None,
+            Search::Threaded(m) => Some(m),
+        };
+        Octree {
+            tree: Tree::build(scene, params, maps),
+            search,
+        }
+    }
+
+    /// The search this octree walks with.
+    pub fn search(&self) -> Search {
+        self.search
+    }
+
+    /// The tree.
+    pub fn tree(&self) -> &Tree {
+        &self.tree
+    }
+
+    /// Short name for `--stats`.
+    pub fn name(&self) -> &'static str {
+        match self.search {
+            Search::Glassner => "glassner",
+            Search::Threaded(Maps::M1) => "threaded (map 1)",
+            Search::Threaded(Maps::M12) => "threaded (maps 1+2)",
+            Search::Threaded(Maps::M123) => "threaded (maps 1+2+3)",
+        }
+    }
+
+    /// Nearest hit with `tmin < t < tmax`; ties keep the lowest object index.
+    #[inline]
+    pub fn intersect(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> Option<Hit> {
+        match self.search {
+            Search::Glassner => {
+                walk::nearest(&self.tree, &glassner::TopDown, objects, ray, tmin, tmax, c)
+            }
+            Search::Threaded(maps) => walk::nearest(
+                &self.tree,
+                &threaded::Surround { maps },
+                objects,
+                ray,
+                tmin,
+                tmax,
+                c,
+            ),
+        }
+    }
+
+    /// True when anything is hit with `tmin < t < tmax`.
+    #[inline]
+    pub fn occluded(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> bool {
+        match self.search {
+            Search::Glassner => {
+                walk::any(&self.tree, &glassner::TopDown, objects, ray, tmin, tmax, c)
+            }
+            Search::Threaded(maps) => walk::any(
+                &self.tree,
+                &threaded::Surround { maps },
+                objects,
+                ray,
+                tmin,
+                tmax,
+                c,
+            ),
+        }
+    }
+
+    /// Build statistics, in the thesis' terms.
+    pub fn build_stats(&self) -> Vec<(&'static str, String)> {
+        self.tree.stats().to_pairs()
+    }
+}

@@ -1,0 +1,67 @@
+//! The thesis' threaded octree walk: the voxel past an exit is reached by the
+//! surround pointer of the exit face. The node reached is the same size as
+//! the leaf (Map 2) or bigger; when it is split, the search descends from it,
+//! not from the root. Edge and corner exits hop once per exit axis (Map 3:
+//! across the first face, then across the second from the node reached, and
+//! so on); without Map 3 they search from the root, as the thesis' "Map 1"
+//! and "Map 2" runs did. Must not build pointers (see `build`).
+
+use super::build::{NONE, Tree, face};
+use super::params::Maps;
+use super::walk::{NextLeaf, inside};
+use crate::counters::Counters;
+use glam::DVec3;
+
+/// Next leaf by surround pointers.
+pub struct Surround {
+    /// Which maps are on.
+    pub maps: Maps,
+}
+
+impl NextLeaf for Surround {
+    #[inline]
+    fn next(
+        &self,
+        tree: &Tree,
+        leaf: u32,
+        exits: u32,
+        positive: [bool; 3],
+        q: DVec3,
+        c: &mut Counters,
+    ) -> u32 {
+        // 1. Without Map 3, an edge or corner exit is a search from the root.
+        if exits.count_ones() > 1 && !self.maps.three() {
+            c.tree_searches_root += 1;
+            return tree.descend(0, q, &mut c.descent_steps);
+        }
+        // 2. One hop per exit axis whose face the point is still beyond.
+        let mut n = leaf;
+        for a in 0..3 {
+            if exits & (1 << a) == 0 {
+                continue;
+            }
+            let node = &tree.nodes[n as usize];
+            let (lo, hi) = (node.min[a], node.min[a] + node.size);
+            if q[a] >= lo && q[a] <= hi {
+                continue;
+            }
+            n = tree.surround[n as usize][face(a, positive[a])];
+            c.pointer_hops += 1;
+            if n == NONE {
+                break;
+            }
+        }
+        // 3. A pointer chain that does not hold the point (only after rounding
+        //    trouble) falls back to the root.
+        if n == NONE || !inside(&tree.nodes[n as usize].aabb(), q) {
+            c.tree_searches_root += 1;
+            return tree.descend(0, q, &mut c.descent_steps);
+        }
+        // 4. A split neighbour: descend from it.
+        if !tree.nodes[n as usize].is_leaf() {
+            c.tree_searches_neighbour += 1;
+            return tree.descend(n, q, &mut c.descent_steps);
+        }
+        n
+    }
+}

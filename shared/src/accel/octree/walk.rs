@@ -1,0 +1,274 @@
+//! The voxel walk both octree searches share: clip the ray to the cube, find
+//! the first leaf, and per leaf: test its objects (mailboxed), compute the
+//! exit point from the three candidate planes, classify the exit (face, edge,
+//! corner), step past it by Min_len / 2 along the exit normal(s), and ask the
+//! search ([`NextLeaf`]) for the leaf holding that point.
+//!
+//! Exactness against brute force: a hit beyond the current leaf's exit does
+//! not end the walk; it stays a candidate until the walk has passed its `t`.
+//! Objects are tested with `tmax` just above the best `t` so an equal-`t` hit
+//! of a lower index (in a later voxel) still wins, as it does in brute force.
+//! Must not shade or build.
+
+use super::build::{Node, Tree};
+use super::mailbox;
+use crate::accel::{Hit, test_object};
+use crate::counters::Counters;
+use crate::geometry::Ray;
+use crate::scene::Object;
+use glam::DVec3;
+
+/// Steps after which a walk is abandoned for brute force. Never reached by a
+/// sound walk (a ray crosses at most ~3 * 2^depth leaves); it only bounds the
+/// damage of a numerical surprise.
+const MAX_STEPS: u32 = 1 << 22;
+
+/// Where the walk goes after a leaf.
+pub trait NextLeaf {
+    /// The leaf holding `q`, a point just past `leaf`'s exit; `exits` has bit
+    /// `a` set for every axis `a` the ray exits across (1 bit: face, 2: edge,
+    /// 3: corner); `positive[a]` is the sign of the ray direction.
+    fn next(
+        &self,
+        tree: &Tree,
+        leaf: u32,
+        exits: u32,
+        positive: [bool; 3],
+        q: DVec3,
+        c: &mut Counters,
+    ) -> u32;
+}
+
+/// A ray prepared for plane tests.
+struct Prepared {
+    inv: DVec3,
+    positive: [bool; 3],
+}
+
+/// What a leaf visit tells the walk.
+enum Visit {
+    /// Go on to the next leaf.
+    Continue,
+    /// The answer is known.
+    Stop,
+}
+
+/// Walk the leaves `ray` crosses in `(tmin, tmax)`, in order, calling `visit`
+/// with each leaf and its exit distance. Returns false when the walk gave up
+/// (the caller then answers by brute force).
+#[inline]
+fn walk<N: NextLeaf>(
+    tree: &Tree,
+    search: &N,
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+    c: &mut Counters,
+    mut visit: impl FnMut(&Node, f64, &mut Counters) -> Visit,
+) -> bool {
+    // 1. Clip to the cube; rays that miss it hit nothing.
+    let Some((t0, t1)) = tree.root.clip(ray, tmin, tmax) else {
+        return true;
+    };
+    let prep = Prepared {
+        inv: DVec3::ONE / ray.dir,
+        positive: [ray.dir.x > 0.0, ray.dir.y > 0.0, ray.dir.z > 0.0],
+    };
+    // 2. The first leaf, from the root.
+    c.tree_searches_start += 1;
+    let mut leaf = tree.descend(0, ray.at(t0), &mut c.descent_steps);
+    let mut t = t0;
+    for _ in 0..MAX_STEPS {
+        c.voxel_visits += 1;
+        let node = &tree.nodes[leaf as usize];
+        // 3. Exit distance and point.
+        let (t_exit, exits, q) = exit(tree, node, ray, &prep, t);
+        if let Visit::Stop = visit(node, t_exit, c) {
+            return true;
+        }
+        if t_exit >= t1 || !inside(&tree.root, q) {
+            return true;
+        }
+        match exits.count_ones() {
+            1 => c.exits_face += 1,
+            2 => c.exits_edge += 1,
+            _ => c.exits_corner += 1,
+        }
+        // 4. The next leaf, from the search.
+        leaf = search.next(tree, leaf, exits, prep.positive, q, c);
+        t = t_exit;
+    }
+    false
+}
+
+/// Exit of `node` for a ray inside it from `t`: the nearest of the three
+/// candidate planes (chosen by direction sign; one subtraction and one
+/// multiplication each), the axes whose exit plane the exit point is on (or
+/// past, within the tolerance), and the point `Min_len / 2` past the exit
+/// along those axes' normals.
+#[inline]
+fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u32, DVec3) {
+    // 1. The three candidate planes and their distances.
+    let max = node.max();
+    let mut plane = [0.0; 3];
+    let mut t_exit = f64::INFINITY;
+    let mut nearest = 0;
+    for a in 0..3 {
+        plane[a] = if prep.positive[a] {
+            max[a]
+        } else {
+            node.min[a]
+        };
+        if ray.dir[a] != 0.0 {
+            let ta = (plane[a] - ray.origin[a]) * prep.inv[a];
+            if ta < t_exit {
+                t_exit = ta;
+                nearest = a;
+            }
+        }
+    }
+    // 2. Never behind the walk (a rounding error can put the ray a hair outside).
+    let t_exit = t_exit.max(t);
+    let p = ray.at(t_exit);
+    // 3. Every axis whose exit plane the point is on is crossed; step past them.
+    //    The other coordinates stay on the voxel's face (clamped: a rounding
+    //    error must not put the point outside the voxel, or the cube).
+    let tau = tree.tol * 0.25;
+    let mut exits = 1u32 << nearest;
+    let mut q = p.clamp(node.min, max);
+    for a in 0..3 {
+        if ray.dir[a] == 0.0 {
+            continue;
+        }
+        let beyond = if prep.positive[a] {
+            p[a] - plane[a]
+        } else {
+            plane[a] - p[a]
+        };
+        if a == nearest || beyond >= -tau {
+            exits |= 1 << a;
+            q[a] = if prep.positive[a] {
+                plane[a] + tree.step
+            } else {
+                plane[a] - tree.step
+            };
+        }
+    }
+    (t_exit, exits, q)
+}
+
+/// True when `q` is in the closed box.
+#[inline]
+pub fn inside(b: &crate::geometry::Aabb, q: DVec3) -> bool {
+    q.cmpge(b.min).all() && q.cmple(b.max).all()
+}
+
+/// The next representable value above `t` (so `t' < next_up(t)` accepts `t' == t`).
+#[inline]
+fn next_up(t: f64) -> f64 {
+    if t.is_nan() || t == f64::INFINITY {
+        t
+    } else if t == 0.0 {
+        f64::from_bits(1)
+    } else if t > 0.0 {
+        f64::from_bits(t.to_bits() + 1)
+    } else {
+        f64::from_bits(t.to_bits() - 1)
+    }
+}
+
+/// Nearest hit with `tmin < t < tmax`: exactly the brute-force answer.
+pub fn nearest<N: NextLeaf>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+    c: &mut Counters,
+) -> Option<Hit> {
+    // A hit this close to a leaf's exit may still be beaten (or tied by a
+    // lower index) in the next leaf: go on until the walk is past it.
+    let slack = tree.tol;
+    let done = mailbox::with(objects.len(), |mb| {
+        let mut best: Option<Hit> = None;
+        let ok = walk(tree, search, ray, tmin, tmax, c, |node, t_exit, c| {
+            for &j in tree.leaf_objects(node) {
+                if mb.seen(j) {
+                    c.mailbox_skips += 1;
+                    continue;
+                }
+                let far = best.map_or(tmax, |b| next_up(b.t).min(tmax));
+                if let Some(s) = test_object(&objects[j as usize], ray, tmin, far, c) {
+                    let better = match best {
+                        None => true,
+                        Some(b) => s.t < b.t || (s.t == b.t && j < b.object),
+                    };
+                    if better {
+                        best = Some(Hit {
+                            t: s.t,
+                            object: j,
+                            surface: s,
+                        });
+                    }
+                }
+            }
+            match best {
+                Some(b) if b.t + slack <= t_exit => Visit::Stop,
+                _ => Visit::Continue,
+            }
+        });
+        ok.then_some(best)
+    });
+    match done {
+        Some(best) => best,
+        None => crate::accel::Brute.intersect(objects, ray, tmin, tmax, c),
+    }
+}
+
+/// True when anything is hit with `tmin < t < tmax` (stops at the first).
+pub fn any<N: NextLeaf>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+    c: &mut Counters,
+) -> bool {
+    let done = mailbox::with(objects.len(), |mb| {
+        let mut hit = false;
+        let ok = walk(tree, search, ray, tmin, tmax, c, |node, _, c| {
+            for &j in tree.leaf_objects(node) {
+                if mb.seen(j) {
+                    c.mailbox_skips += 1;
+                    continue;
+                }
+                if test_object(&objects[j as usize], ray, tmin, tmax, c).is_some() {
+                    hit = true;
+                    return Visit::Stop;
+                }
+            }
+            Visit::Continue
+        });
+        ok.then_some(hit)
+    });
+    match done {
+        Some(hit) => hit,
+        None => crate::accel::Brute.occluded(objects, ray, tmin, tmax, c),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn next_up_is_the_next_float() {
+        assert!(next_up(1.0) > 1.0);
+        assert_eq!(next_up(1.0), 1.0 + f64::EPSILON);
+        assert!(next_up(0.0) > 0.0);
+        assert!(next_up(-1.0) > -1.0);
+        assert_eq!(next_up(f64::INFINITY), f64::INFINITY);
+    }
+}

@@ -1,0 +1,558 @@
+//! Differential tests: every octree walk (Glassner's top-down search, the
+//! threaded octree with maps 1, 12 and 123) returns exactly what brute force
+//! returns (same object, bit-identical distance, ties to the lowest index;
+//! `occluded` agrees) on every shipped scene and on seeded random scenes,
+//! for primary, secondary, shadow, axis-parallel and voxel-corner rays; and
+//! whole images are byte-identical across accelerators.
+
+use glam::DVec3;
+use octofarm_shared::accel::{Accel, AccelKind, Maps, OctreeParams};
+use octofarm_shared::counters::Counters;
+use octofarm_shared::geometry::{Cone, Polygon, Ray, Shape, Sphere, offset_origin};
+use octofarm_shared::scene::{Object, Scene};
+use octofarm_shared::{RenderSettings, Renderer};
+use std::path::{Path, PathBuf};
+
+/// SplitMix64: a tiny seeded generator, enough for test geometry.
+struct Rng(u64);
+
+impl Rng {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [0, 1).
+    fn f(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.f()
+    }
+    fn below(&mut self, n: usize) -> usize {
+        (self.next_u64() % n as u64) as usize
+    }
+    fn point(&mut self, lo: DVec3, hi: DVec3) -> DVec3 {
+        DVec3::new(
+            self.range(lo.x, hi.x),
+            self.range(lo.y, hi.y),
+            self.range(lo.z, hi.z),
+        )
+    }
+    fn dir(&mut self) -> DVec3 {
+        loop {
+            let d = DVec3::new(
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+                self.range(-1.0, 1.0),
+            );
+            let l = d.length_squared();
+            if l > 1e-4 && l <= 1.0 {
+                return d / l.sqrt();
+            }
+        }
+    }
+}
+
+/// The accelerators under test, each beside its name.
+fn accelerators(scene: &Scene, params: OctreeParams) -> Vec<(String, Accel)> {
+    let mut out = vec![(
+        "glassner".to_string(),
+        Accel::build(scene, AccelKind::Glassner, &params),
+    )];
+    for maps in [Maps::M1, Maps::M12, Maps::M123] {
+        let p = OctreeParams { maps, ..params };
+        out.push((
+            format!("threaded-{maps}"),
+            Accel::build(scene, AccelKind::Threaded, &p),
+        ));
+    }
+    out
+}
+
+/// What a nearest-hit query returned, comparable bit for bit.
+fn key(h: Option<octofarm_shared::accel::Hit>) -> Option<(u32, u64, u64, u64)> {
+    h.map(|h| {
+        (
+            h.object,
+            h.t.to_bits(),
+            h.surface.u.to_bits(),
+            h.surface.v.to_bits(),
+        )
+    })
+}
+
+/// Ray queries of one scene.
+#[derive(Default)]
+struct Queries {
+    /// (ray, tmin) nearest-hit queries.
+    nearest: Vec<(Ray, f64)>,
+    /// (ray, tmax) shadow queries from tmin = 0.
+    shadow: Vec<(Ray, f64)>,
+}
+
+/// Check every accelerator against brute force on `q`; panics naming the first disagreement.
+fn check(label: &str, scene: &Scene, accels: &[(String, Accel)], q: &Queries) {
+    let brute = Accel::build(scene, AccelKind::Brute, &OctreeParams::default());
+    let objs = &scene.objects;
+    let mut c = Counters::default();
+    let want: Vec<_> = q
+        .nearest
+        .iter()
+        .map(|(r, tmin)| key(brute.intersect(objs, r, *tmin, f64::INFINITY, &mut c)))
+        .collect();
+    let want_sh: Vec<_> = q
+        .shadow
+        .iter()
+        .map(|(r, tmax)| brute.occluded(objs, r, 0.0, *tmax, &mut c))
+        .collect();
+    for (name, a) in accels {
+        for (i, (r, tmin)) in q.nearest.iter().enumerate() {
+            let got = key(a.intersect(objs, r, *tmin, f64::INFINITY, &mut c));
+            assert_eq!(
+                got, want[i],
+                "{label}: {name} nearest #{i} differs from brute: ray {r:?} tmin {tmin}"
+            );
+        }
+        for (i, (r, tmax)) in q.shadow.iter().enumerate() {
+            let got = a.occluded(objs, r, 0.0, *tmax, &mut c);
+            assert_eq!(
+                got, want_sh[i],
+                "{label}: {name} occluded #{i} differs from brute: ray {r:?} tmax {tmax}"
+            );
+        }
+    }
+}
+
+/// Rays of every kind for `scene`: primary through `pixels` pixels, secondary
+/// from random inside points and from primary hits, axis-parallel, aimed at
+/// voxel corners and edge midpoints of `tree_of`, and shadow rays.
+fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
+    let mut q = Queries::default();
+    let b = scene.bounds();
+    let (lo, hi) = (
+        b.min - (b.max - b.min) * 0.05,
+        b.max + (b.max - b.min) * 0.05,
+    );
+    let brute = Accel::build(scene, AccelKind::Brute, &OctreeParams::default());
+    let mut c = Counters::default();
+    // 1. Primary rays through random pixels (the camera at 64x64).
+    let r = Renderer::new(
+        scene.clone(),
+        &RenderSettings {
+            width: Some(64),
+            height: Some(64),
+            ..Default::default()
+        },
+    )
+    .expect("renderer");
+    let cam = r.camera();
+    for _ in 0..n {
+        let ray = cam.pixel_ray(rng.below(64) as u32, rng.below(64) as u32);
+        q.nearest.push((ray, cam.hither));
+        // 2. A secondary ray from its hit, and a shadow ray toward a light or a random point.
+        if let Some(h) = brute.intersect(&scene.objects, &ray, cam.hither, f64::INFINITY, &mut c) {
+            let p = ray.at(h.t);
+            let (ng, _) = scene.objects[h.object as usize]
+                .shape
+                .normals(p, &h.surface);
+            let d = rng.dir();
+            q.nearest.push((
+                Ray {
+                    origin: offset_origin(p, ng, d),
+                    dir: d,
+                },
+                0.0,
+            ));
+            let target = match scene.lights.first() {
+                Some(l) if rng.f() < 0.5 => l.position,
+                _ => rng.point(lo, hi),
+            };
+            let to = target - p;
+            let dist = to.length();
+            if dist > 0.0 {
+                let l = to / dist;
+                q.shadow.push((
+                    Ray {
+                        origin: offset_origin(p, ng, l),
+                        dir: l,
+                    },
+                    dist,
+                ));
+            }
+        }
+    }
+    // 3. Random secondary rays from inside the cube, and random shadow segments.
+    for _ in 0..n {
+        q.nearest.push((
+            Ray {
+                origin: rng.point(lo, hi),
+                dir: rng.dir(),
+            },
+            0.0,
+        ));
+        let (a, z) = (rng.point(lo, hi), rng.point(lo, hi));
+        if (z - a).length() > 0.0 {
+            q.shadow.push((
+                Ray {
+                    origin: a,
+                    dir: (z - a).normalize(),
+                },
+                (z - a).length(),
+            ));
+        }
+    }
+    // 4. Axis-parallel rays, both signs, from inside and from outside.
+    for k in 0..n / 2 {
+        let axis = k % 3;
+        let mut d = DVec3::ZERO;
+        d[axis] = if rng.f() < 0.5 { 1.0 } else { -1.0 };
+        let mut o = rng.point(lo, hi);
+        if k % 2 == 0 {
+            o[axis] = if d[axis] > 0.0 {
+                lo[axis] - 1.0
+            } else {
+                hi[axis] + 1.0
+            };
+        }
+        q.nearest.push((Ray { origin: o, dir: d }, 0.0));
+        q.shadow.push((
+            Ray { origin: o, dir: d },
+            rng.range(0.0, 2.0) * (hi - lo).max_element(),
+        ));
+    }
+    // 5. Rays aimed at voxel corners and edge midpoints, and axis-parallel rays along voxel edges.
+    if let Accel::Octree(o) = tree_of {
+        let nodes = &o.tree().nodes;
+        for k in 0..n {
+            let node = &nodes[rng.below(nodes.len())];
+            let mut target = node.min;
+            for a in 0..3 {
+                match rng.below(3) {
+                    0 => {}
+                    1 => target[a] += node.size,
+                    _ => target[a] += node.size * 0.5,
+                }
+            }
+            let origin = if k % 2 == 0 {
+                rng.point(lo, hi)
+            } else {
+                target + rng.dir() * (hi - lo).max_element()
+            };
+            if let Some(d) = (target - origin).try_normalize() {
+                q.nearest.push((Ray { origin, dir: d }, 0.0));
+                q.shadow.push((
+                    Ray { origin, dir: d },
+                    (target - origin).length() * rng.range(0.5, 1.5),
+                ));
+            }
+            // Along an edge of the voxel: two coordinates on voxel planes.
+            let axis = rng.below(3);
+            let mut o = target;
+            o[axis] = lo[axis] - 1.0;
+            let mut d = DVec3::ZERO;
+            d[axis] = 1.0;
+            q.nearest.push((Ray { origin: o, dir: d }, 0.0));
+        }
+    }
+    q
+}
+
+fn scene_files() -> Vec<PathBuf> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../scenes");
+    let mut files = Vec::new();
+    for dir in ["spd", "thesis"] {
+        for e in std::fs::read_dir(root.join(dir)).expect("scenes dir") {
+            let p = e.expect("entry").path();
+            if p.extension().is_some_and(|x| x == "nff") {
+                files.push(p);
+            }
+        }
+    }
+    files.sort();
+    files
+}
+
+/// An empty scene with a camera looking at the origin from -z, to fill with objects.
+fn empty_scene() -> Scene {
+    let text = "v\nfrom 0.3 0.2 -30\nat 0 0 0\nup 0 1 0\nangle 45\nhither 0.01\nresolution 64 64\nl 5 20 -10\nf 1 1 1 1 0 1 0 1\n";
+    octofarm_shared::nff::parse_str(text, "random").expect("scene")
+}
+
+fn push(scene: &mut Scene, shape: Option<Shape>) {
+    if let Some(shape) = shape {
+        scene.objects.push(Object { shape, material: 0 });
+    }
+}
+
+fn sphere(c: DVec3, r: f64) -> Option<Shape> {
+    Sphere::new(c, r).map(Shape::Sphere)
+}
+
+/// A random seeded scene of every shape kind: scattered spheres, a dense
+/// cluster of tiny spheres, triangles, convex and concave polygons, cones and
+/// cylinders, objects on the cube's mid planes, and duplicates (exact ties).
+fn random_scene(seed: u64) -> Scene {
+    let mut rng = Rng(seed);
+    let mut s = empty_scene();
+    let box_lo = DVec3::splat(-10.0);
+    let box_hi = DVec3::splat(10.0);
+    // Bounds symmetric about 0 so the cube's first split planes are x, y, z = 0.
+    push(&mut s, sphere(box_lo, 0.5));
+    push(&mut s, sphere(box_hi, 0.5));
+    for _ in 0..60 {
+        push(
+            &mut s,
+            sphere(rng.point(box_lo, box_hi), rng.range(0.05, 2.0)),
+        );
+    }
+    // A cluster: forces deep subdivision.
+    let cc = rng.point(DVec3::splat(-5.0), DVec3::splat(5.0));
+    for _ in 0..80 {
+        push(
+            &mut s,
+            sphere(cc + rng.dir() * rng.range(0.0, 0.8), rng.range(0.01, 0.08)),
+        );
+    }
+    // Triangles and convex polygons.
+    for _ in 0..50 {
+        let c = rng.point(box_lo, box_hi);
+        let n = 3 + rng.below(4);
+        let (u, v) = {
+            let d = rng.dir();
+            d.any_orthonormal_pair()
+        };
+        let r = rng.range(0.2, 3.0);
+        let verts = (0..n)
+            .map(|i| {
+                let a = i as f64 / n as f64 * std::f64::consts::TAU;
+                c + (u * a.cos() + v * a.sin()) * r
+            })
+            .collect();
+        push(&mut s, Polygon::shape(verts, None));
+    }
+    // Concave polygons: stars and a U.
+    for _ in 0..15 {
+        let c = rng.point(box_lo, box_hi);
+        let (u, v) = rng.dir().any_orthonormal_pair();
+        let (r0, r1) = (rng.range(0.5, 3.0), rng.range(0.1, 0.5));
+        let verts = (0..10)
+            .map(|i| {
+                let a = i as f64 / 10.0 * std::f64::consts::TAU;
+                let r = if i % 2 == 0 { r0 } else { r0 * r1 };
+                c + (u * a.cos() + v * a.sin()) * r
+            })
+            .collect();
+        push(&mut s, Polygon::shape(verts, None));
+    }
+    let u_shape = [
+        [0.0, 0.0],
+        [3.0, 0.0],
+        [3.0, 3.0],
+        [2.0, 3.0],
+        [2.0, 1.0],
+        [1.0, 1.0],
+        [1.0, 3.0],
+        [0.0, 3.0],
+    ];
+    push(
+        &mut s,
+        Polygon::shape(
+            u_shape
+                .iter()
+                .map(|p| DVec3::new(p[0] - 4.0, p[1] - 1.0, 2.5))
+                .collect(),
+            None,
+        ),
+    );
+    // Cones and cylinders.
+    for k in 0..30 {
+        let b = rng.point(box_lo, box_hi);
+        let a = b + rng.dir() * rng.range(0.3, 4.0);
+        let rb = rng.range(0.05, 1.5);
+        let ra = match k % 3 {
+            0 => rb,
+            1 => 0.0,
+            _ => rng.range(0.0, 1.5),
+        };
+        push(&mut s, Cone::new(b, rb, a, ra).map(Shape::Cone));
+    }
+    // On the mid planes: axis-aligned quads in x = 0, y = 0, z = 0, spheres
+    // centred on them, a triangle with an edge along an axis.
+    for axis in 0..3 {
+        let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
+        let mut corner = |x: f64, y: f64| {
+            let mut p = DVec3::ZERO;
+            p[a1] = x;
+            p[a2] = y;
+            p
+        };
+        push(
+            &mut s,
+            Polygon::shape(
+                vec![
+                    corner(-3.0, -3.0),
+                    corner(3.0, -3.0),
+                    corner(3.0, 3.0),
+                    corner(-3.0, 3.0),
+                ],
+                None,
+            ),
+        );
+        push(
+            &mut s,
+            Polygon::shape(
+                vec![corner(0.0, 0.0), corner(5.0, 0.0), corner(0.0, 5.0)],
+                None,
+            ),
+        );
+        let mut c = DVec3::ZERO;
+        c[axis] = 6.0;
+        push(&mut s, sphere(c, 1.0));
+    }
+    // Duplicates: exact ties, the lower index must win.
+    for _ in 0..20 {
+        let j = rng.below(s.objects.len());
+        let o = s.objects[j].clone();
+        let at = rng.below(s.objects.len() + 1);
+        s.objects.insert(at, o);
+    }
+    s
+}
+
+#[test]
+fn every_shipped_scene_agrees_with_brute_force() {
+    // Proves: on every scene in scenes/spd and scenes/thesis, all octree walks equal brute force.
+    let files = scene_files();
+    assert!(
+        files.len() >= 30,
+        "expected the shipped scenes, found {}",
+        files.len()
+    );
+    for (k, path) in files.iter().enumerate() {
+        let scene = octofarm_shared::nff::load(path).expect("load");
+        let accels = accelerators(&scene, OctreeParams::default());
+        let mut rng = Rng(1000 + k as u64);
+        // Fewer rays where brute force is expensive.
+        let n = if scene.objects.len() > 2000 { 150 } else { 400 };
+        let q = queries(&scene, &accels[3].1, &mut rng, n);
+        check(&path.display().to_string(), &scene, &accels, &q);
+    }
+}
+
+#[test]
+fn random_scenes_agree_with_brute_force() {
+    // Proves: on seeded random scenes of every shape (clusters, concave polygons,
+    // cones, objects on split planes, exact duplicates), with shallow and deep
+    // trees, every walk equals brute force for every kind of ray.
+    for seed in 0..12u64 {
+        let scene = random_scene(seed);
+        let params = match seed % 3 {
+            0 => OctreeParams::default(),
+            1 => OctreeParams {
+                max_objects: 2,
+                max_depth: 10,
+                maps: Maps::M123,
+            },
+            _ => OctreeParams {
+                max_objects: 1,
+                max_depth: 4,
+                maps: Maps::M123,
+            },
+        };
+        let accels = accelerators(&scene, params);
+        let mut rng = Rng(seed.wrapping_mul(77) + 5);
+        let q = queries(&scene, &accels[3].1, &mut rng, 600);
+        check(&format!("random scene {seed}"), &scene, &accels, &q);
+    }
+}
+
+#[test]
+fn rays_inside_split_planes_agree_with_brute_force() {
+    // Proves: rays lying exactly in the cube's mid planes and along their
+    // intersection lines (voxel faces and edges of every level) find brute force's hit.
+    let scene = random_scene(99);
+    let accels = accelerators(
+        &scene,
+        OctreeParams {
+            max_objects: 2,
+            max_depth: 8,
+            maps: Maps::M123,
+        },
+    );
+    let mut rng = Rng(4242);
+    let mut q = Queries::default();
+    for _ in 0..3000 {
+        let mut o = rng.point(DVec3::splat(-11.0), DVec3::splat(11.0));
+        let mut d = rng.dir();
+        let zero = rng.below(3);
+        o[zero] = 0.0;
+        d[zero] = 0.0;
+        if rng.f() < 0.3 {
+            let other = (zero + 1) % 3;
+            o[other] = 0.0;
+            d[other] = 0.0;
+        }
+        let Some(d) = d.try_normalize() else { continue };
+        q.nearest.push((Ray { origin: o, dir: d }, 0.0));
+        q.shadow
+            .push((Ray { origin: o, dir: d }, rng.range(0.0, 30.0)));
+    }
+    check("split planes", &scene, &accels, &q);
+}
+
+#[test]
+fn images_are_byte_identical_across_accelerators() {
+    // Proves: whole Whitted renders (shadows, reflection, refraction) are the
+    // same bytes with brute force, Glassner's search and the threaded octree.
+    for name in [
+        "thesis/table5-100sph.nff",
+        "thesis/image2.nff",
+        "thesis/glass.nff",
+        "spd/mount-2.nff",
+        "spd/rings-2.nff",
+        "spd/tree-2.nff",
+        "spd/gears-1.nff",
+        "spd/jacks-2.nff",
+        "spd/lattice-2.nff",
+    ] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenes")
+            .join(name);
+        let scene = octofarm_shared::nff::load(&path).expect("load");
+        let render = |accel: AccelKind, maps: Maps| {
+            let settings = RenderSettings {
+                width: Some(64),
+                height: Some(64),
+                accel,
+                octree: OctreeParams {
+                    maps,
+                    ..OctreeParams::default()
+                },
+                ..Default::default()
+            };
+            let r = Renderer::new(scene.clone(), &settings).expect("renderer");
+            r.render_rows(0..r.height()).pixels
+        };
+        let want = render(AccelKind::Brute, Maps::M123);
+        for (accel, maps) in [
+            (AccelKind::Glassner, Maps::M123),
+            (AccelKind::Threaded, Maps::M1),
+            (AccelKind::Threaded, Maps::M12),
+            (AccelKind::Threaded, Maps::M123),
+            (AccelKind::Auto, Maps::M123),
+        ] {
+            let got = render(accel, maps);
+            let same = got
+                .iter()
+                .zip(&want)
+                .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
+            assert!(
+                same,
+                "{name}: {accel} (maps {maps}) image differs from brute force"
+            );
+        }
+    }
+}
