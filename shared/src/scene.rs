@@ -99,6 +99,21 @@ impl Scene {
             .fold(Aabb::EMPTY, |b, o| b.union(&o.shape.bounds()))
     }
 
+    /// Move everything (view, lights, objects) by `by`; the image does not change.
+    pub fn translate(&mut self, by: DVec3) {
+        if by == DVec3::ZERO {
+            return;
+        }
+        self.view.from += by;
+        self.view.at += by;
+        for l in &mut self.lights {
+            l.position += by;
+        }
+        for o in &mut self.objects {
+            o.shape = o.shape.translated(by);
+        }
+    }
+
     /// The material of object `i`.
     pub fn material_of(&self, i: u32) -> &Material {
         &self.materials[self.objects[i as usize].material as usize]

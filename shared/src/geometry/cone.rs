@@ -41,6 +41,11 @@ impl Cone {
         })
     }
 
+    /// The same cone moved by `by`.
+    pub fn translated(&self, by: DVec3) -> Cone {
+        Cone { base: self.base + by, apex: self.apex + by, ..*self }
+    }
+
     /// Bounding box of the two end circles.
     pub fn bounds(&self) -> Aabb {
         // A circle of radius r about axis w reaches r * sqrt(1 - w_a^2) along axis a.

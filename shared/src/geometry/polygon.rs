@@ -17,6 +17,8 @@ pub struct Polygon {
     pub d: f64,
     /// Vertex normals for smooth shading, if a patch.
     pub vertex_normals: Option<Vec<DVec3>>,
+    /// Largest absolute vertex coordinate.
+    pub magnitude: f64,
     /// The two axes kept by the projection.
     axes: (usize, usize),
     /// Vertices projected on `axes`.
@@ -59,14 +61,25 @@ impl Polygon {
                 .map(|m| m.try_normalize().unwrap_or(normal))
                 .collect()
         });
+        let magnitude = vertices.iter().map(|v| v.abs().max_element()).fold(0.0, f64::max);
         Some(Shape::Polygon(Polygon {
             vertices,
             normal,
             d,
             vertex_normals,
+            magnitude,
             axes,
             projected,
         }))
+    }
+
+    /// The same polygon moved by `by` (normal kept, plane and projection redone).
+    pub fn translated(&self, by: DVec3) -> Shape {
+        let vertices: Vec<DVec3> = self.vertices.iter().map(|v| *v + by).collect();
+        let d = self.d - self.normal.dot(by);
+        let projected = vertices.iter().map(|v| DVec2::new(v[self.axes.0], v[self.axes.1])).collect();
+        let magnitude = vertices.iter().map(|v| v.abs().max_element()).fold(0.0, f64::max);
+        Shape::Polygon(Polygon { vertices, d, projected, magnitude, ..self.clone() })
     }
 
     /// Bounding box.

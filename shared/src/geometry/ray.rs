@@ -39,10 +39,13 @@ const OFFSET_ABSOLUTE: f64 = 1e-300;
 /// Move a hit point `p` off its surface, to the side of geometric normal `n`
 /// that direction `dir` leaves towards. The offset scales with the magnitude
 /// of `p` (Waechter and Binder, Ray Tracing Gems ch. 6), so a scene gives the
-/// same image wherever it sits and at whatever scale.
+/// same image wherever it sits and at whatever scale; `surface_magnitude`
+/// (from [`crate::geometry::Shape::magnitude`]) raises it where the surface
+/// itself is only known to the precision of larger numbers (a point near the
+/// origin on a radius-1e6 sphere is on it only to within ulps of 1e6).
 #[inline]
-pub fn offset_origin(p: DVec3, n: DVec3, dir: DVec3) -> DVec3 {
-    let scale = p.abs().max_element() * OFFSET_RELATIVE + OFFSET_ABSOLUTE;
+pub fn offset_origin(p: DVec3, n: DVec3, dir: DVec3, surface_magnitude: f64) -> DVec3 {
+    let scale = p.abs().max_element().max(surface_magnitude) * OFFSET_RELATIVE + OFFSET_ABSOLUTE;
     let side = if n.dot(dir) >= 0.0 { n } else { -n };
     p + side * scale
 }

@@ -62,6 +62,30 @@ impl Shape {
         }
     }
 
+    /// Largest coordinate magnitude the shape's hit points are computed from
+    /// (their rounding error scales with it; see [`super::offset_origin`]).
+    #[inline]
+    pub fn magnitude(&self) -> f64 {
+        match self {
+            Shape::Sphere(s) => s.center.abs().max_element() + s.radius,
+            Shape::Triangle(t) => t.v[0].abs().max(t.v[1].abs()).max(t.v[2].abs()).max_element(),
+            Shape::Polygon(p) => p.magnitude,
+            Shape::Cone(c) => {
+                c.base.abs().max(c.apex.abs()).max_element() + c.base_radius.max(c.apex_radius)
+            }
+        }
+    }
+
+    /// The same shape moved by `by`.
+    pub fn translated(&self, by: DVec3) -> Shape {
+        match self {
+            Shape::Sphere(s) => Shape::Sphere(s.translated(by)),
+            Shape::Triangle(t) => Shape::Triangle(Triangle { v: t.v.map(|p| p + by), ..t.clone() }),
+            Shape::Polygon(p) => p.translated(by),
+            Shape::Cone(c) => Shape::Cone(c.translated(by)),
+        }
+    }
+
     /// Nearest hit with `tmin < t < tmax`.
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<SurfaceHit> {

@@ -24,6 +24,11 @@ impl Sphere {
         })
     }
 
+    /// The same sphere moved by `by`.
+    pub fn translated(&self, by: DVec3) -> Sphere {
+        Sphere { center: self.center + by, ..*self }
+    }
+
     /// Bounding box.
     pub fn bounds(&self) -> Aabb {
         Aabb::new(self.center - self.radius, self.center + self.radius)

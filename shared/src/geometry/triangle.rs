@@ -8,12 +8,9 @@ use glam::DVec3;
 /// A triangle with optional per-vertex shading normals (from `pp`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Triangle {
-    /// First vertex.
-    pub v0: DVec3,
-    /// `v1 - v0`.
-    pub e1: DVec3,
-    /// `v2 - v0`.
-    pub e2: DVec3,
+    /// Vertices as given (kept bit-exact: neighbours sharing an edge must see
+    /// the same numbers for the watertight test to be watertight).
+    pub v: [DVec3; 3],
     /// Unit geometric normal, front side (counter-clockwise winding).
     pub normal: DVec3,
     /// Unit vertex normals for smooth shading, if a patch.
@@ -27,59 +24,66 @@ impl Triangle {
         let e2 = v[2] - v[0];
         let n = e1.cross(e2);
         // Zero area: the cross product vanishes against the edge lengths.
-        if n.length_squared().is_nan()
-            || n.length_squared() <= 1e-24 * e1.length_squared() * e2.length_squared()
-        {
+        let n2 = n.length_squared();
+        if n2.is_nan() || n2 <= 1e-24 * e1.length_squared() * e2.length_squared() {
             return None;
         }
         let normal = n.normalize();
         let vertex_normals =
             vertex_normals.map(|ns| ns.map(|m| m.try_normalize().unwrap_or(normal)));
-        Some(Triangle {
-            v0: v[0],
-            e1,
-            e2,
-            normal,
-            vertex_normals,
-        })
+        Some(Triangle { v, normal, vertex_normals })
     }
 
     /// The three vertices.
     pub fn vertices(&self) -> [DVec3; 3] {
-        [self.v0, self.v0 + self.e1, self.v0 + self.e2]
+        self.v
     }
 
     /// Bounding box.
     pub fn bounds(&self) -> Aabb {
-        let [a, b, c] = self.vertices();
+        let [a, b, c] = self.v;
         Aabb::new(a.min(b).min(c), a.max(b).max(c))
     }
 
     /// Nearest hit in `(tmin, tmax)` with barycentrics `(u, v)` of `v1`, `v2`.
-    /// Edges are inclusive, so a ray through a shared edge hits a neighbour.
+    ///
+    /// The watertight test of Woop, Benthin and Wald (JCGT 2013): a ray
+    /// through an edge or vertex shared by two triangles hits at least one of
+    /// them, because both evaluate that edge's function from the same numbers.
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<(f64, f64, f64)> {
-        // 1. Determinant of the system; zero means the ray is parallel (edge-on).
-        let p = ray.dir.cross(self.e2);
-        let det = self.e1.dot(p);
+        // 1. Axes: z along the direction's largest component, x and y kept
+        //    right-handed so the edge functions keep their signs.
+        let d = ray.dir;
+        let kz = d.abs().max_position();
+        let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        // 2. Shear so the ray runs along +z from the origin.
+        let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
+        let [a, b, c] = self.v.map(|p| p - ray.origin);
+        let (ax, ay) = (a[kx] - sx * a[kz], a[ky] - sy * a[kz]);
+        let (bx, by) = (b[kx] - sx * b[kz], b[ky] - sy * b[kz]);
+        let (cx, cy) = (c[kx] - sx * c[kz], c[ky] - sy * c[kz]);
+        // 3. Edge functions; mixed signs mean the ray passes outside.
+        let u = cx * by - cy * bx;
+        let v = ax * cy - ay * cx;
+        let w = bx * ay - by * ax;
+        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+            return None;
+        }
+        let det = u + v + w;
         if det == 0.0 {
+            // Edge-on: the ray lies in the triangle's plane.
             return None;
         }
-        let inv = 1.0 / det;
-        // 2. Barycentric u, then v, each rejected as soon as it is outside.
-        let s = ray.origin - self.v0;
-        let u = s.dot(p) * inv;
-        if !(0.0..=1.0).contains(&u) {
+        // 4. Distance from the scaled z of the vertices, then the range test.
+        let t = (u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz])) / det;
+        if !(t > tmin && t < tmax) {
             return None;
         }
-        let q = s.cross(self.e1);
-        let v = ray.dir.dot(q) * inv;
-        if v < 0.0 || u + v > 1.0 {
-            return None;
-        }
-        // 3. Distance along the ray.
-        let t = self.e2.dot(q) * inv;
-        (t > tmin && t < tmax).then_some((t, u, v))
+        Some((t, v / det, w / det))
     }
 
     /// Shading normal at barycentrics `(u, v)`: interpolated for patches.
@@ -123,6 +127,36 @@ mod tests {
         let r = Ray::new(DVec3::new(0.5, 0.5, 1.0), -DVec3::Z);
         assert!(tri().intersect(&r, 0.0, f64::INFINITY).is_some());
         assert!(other.intersect(&r, 0.0, f64::INFINITY).is_some());
+    }
+
+    #[test]
+    fn rays_through_shared_vertices_and_edges_of_a_closed_mesh_never_escape() {
+        // An octahedron: 6 vertices, 8 faces, every edge and vertex shared.
+        let p = [DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y, DVec3::Z, -DVec3::Z];
+        let faces = [[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
+        let mesh: Vec<Triangle> =
+            faces.iter().map(|f| Triangle::new([p[f[0]], p[f[1]], p[f[2]]], None).unwrap()).collect();
+        let mut targets: Vec<DVec3> = p.to_vec();
+        for f in &faces {
+            for k in 0..3 {
+                for s in [0.5, 0.25, 1.0 / 3.0, 0.1] {
+                    targets.push(p[f[k]].lerp(p[f[(k + 1) % 3]], s));
+                }
+            }
+        }
+        // Rays through every vertex and many edge points that cross the
+        // inside: from interior points out, and from outside in.
+        let inner = [DVec3::ZERO, DVec3::new(0.1, -0.2, 0.05), DVec3::new(-0.3, 0.1, 0.2)];
+        for q in inner {
+            for &t in &targets {
+                let out = Ray::new(q, t - q);
+                let into = Ray::new(t + (t - q) * 7.0, q - t);
+                for r in [out, into] {
+                    let hits = mesh.iter().filter(|tri| tri.intersect(&r, 0.0, f64::INFINITY).is_some()).count();
+                    assert!(hits >= 1, "ray {r:?} through {t} escaped the closed mesh");
+                }
+            }
+        }
     }
 
     #[test]
