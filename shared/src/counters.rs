@@ -92,6 +92,12 @@ counters! {
     exits_corner,
     /// Object tests saved by mailboxing (object already tested by this ray).
     mailbox_skips,
+    /// Pixel squares split in four by adaptive antialiasing (`--aa adaptive`).
+    aa_squares_split,
+    /// Shadow rays not cast toward a light the scene plan left out (it reaches nothing seen).
+    shadow_skipped_light_left_out,
+    /// Highlight `powf` calls left out where the term is exactly 0 (`spec^shine` underflows).
+    highlights_left_out,
 }
 
 impl Counters {

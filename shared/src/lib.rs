@@ -12,6 +12,9 @@
 //! | [`accel`] | which objects a ray is tested against (brute force, octrees) |
 //! | [`shade`] | Whitted shading: lights, shadows, reflection, refraction |
 //! | [`render`] | settings, the [`Renderer`], deterministic parallel rows |
+//! | [`sampling`] | antialiasing: stratified jitter, adaptive subdivision, per-pixel seeds |
+//! | [`plan`] | what a scene lets a render leave out, decided exactly at load time |
+//! | [`report`] | error against run time: reference, sweeps, RMSE / PSNR, Pareto front |
 //! | [`counters`] | statistics in the thesis' terms |
 //! | [`image_out`] | PNG and PFM output |
 //! | [`bench`] | the primary-ray benchmark |
@@ -25,7 +28,10 @@ pub mod error;
 pub mod geometry;
 pub mod image_out;
 pub mod nff;
+pub mod plan;
 pub mod render;
+pub mod report;
+pub mod sampling;
 pub mod scene;
 pub mod shade;
 
@@ -33,4 +39,5 @@ pub use accel::AccelKind;
 pub use counters::Counters;
 pub use error::{Error, Result};
 pub use render::{RenderSettings, Renderer, RowBlock};
+pub use sampling::AaMode;
 pub use scene::Scene;

@@ -8,6 +8,8 @@ use crate::camera::Camera;
 use crate::counters::Counters;
 use crate::error::{Error, Result};
 use crate::nff::limits::MAX_RESOLUTION;
+use crate::plan::Plan;
+use crate::sampling::{AaMode, MAX_AA_DEPTH, MAX_SPP, Sampler, Scratch};
 use crate::scene::Scene;
 use crate::shade::{ShadeParams, Tracer};
 use rayon::prelude::*;
@@ -35,6 +37,15 @@ pub struct RenderSettings {
     pub octree: OctreeParams,
     /// Render threads (0 = every core). Does not change any pixel.
     pub threads: usize,
+    /// Samples per pixel for `aa = none`: stratified, jittered (1 = the centre).
+    pub spp: u32,
+    /// Antialiasing mode.
+    pub aa: AaMode,
+    /// Adaptive AA: split a square whose corners differ by more than this
+    /// in any channel (linear colour).
+    pub aa_threshold: f64,
+    /// Adaptive AA: levels of splitting allowed (3 = down to 8 x 8 squares a pixel).
+    pub aa_max_depth: u32,
 }
 
 impl Default for RenderSettings {
@@ -48,9 +59,19 @@ impl Default for RenderSettings {
             accel: AccelKind::Auto,
             octree: OctreeParams::default(),
             threads: 0,
+            spp: 1,
+            aa: AaMode::None,
+            aa_threshold: DEFAULT_AA_THRESHOLD,
+            aa_max_depth: DEFAULT_AA_MAX_DEPTH,
         }
     }
 }
+
+/// Default `--aa-threshold`: 1/16 of full scale, about 16 steps of an 8-bit channel
+/// (chosen from the sweeps in `docs/error-vs-time.md`).
+pub const DEFAULT_AA_THRESHOLD: f64 = 1.0 / 16.0;
+/// Default `--aa-max-depth`: 3 levels, down to 8 x 8 squares a pixel.
+pub const DEFAULT_AA_MAX_DEPTH: u32 = 3;
 
 /// Largest `max_depth` accepted (deeper trees only recurse on numerical noise).
 pub const MAX_DEPTH_LIMIT: u32 = 64;
@@ -86,6 +107,30 @@ impl RenderSettings {
             )));
         }
         self.octree.validate().map_err(Error::Settings)?;
+        if !(1..=MAX_SPP).contains(&self.spp) {
+            return Err(Error::Settings(format!(
+                "spp {} is outside 1..={MAX_SPP}",
+                self.spp
+            )));
+        }
+        if !(self.aa_threshold.is_finite() && (0.0..=1.0).contains(&self.aa_threshold)) {
+            return Err(Error::Settings(format!(
+                "aa threshold {} is outside 0..=1",
+                self.aa_threshold
+            )));
+        }
+        if self.aa_max_depth > MAX_AA_DEPTH {
+            return Err(Error::Settings(format!(
+                "aa max depth {} is outside 0..={MAX_AA_DEPTH}",
+                self.aa_max_depth
+            )));
+        }
+        if self.aa == AaMode::Adaptive && self.spp != 1 {
+            return Err(Error::Settings(format!(
+                "--spp {} and --aa adaptive do not combine (adaptive chooses its own samples)",
+                self.spp
+            )));
+        }
         Ok(())
     }
 }
@@ -106,14 +151,23 @@ pub struct Renderer {
     camera: Camera,
     params: ShadeParams,
     build_time: Duration,
+    sampler: Sampler,
+    plan: Plan,
 }
 
 /// Pixels rendered together as one unit of parallel work.
 const PIXELS_PER_CHUNK: usize = 32;
 
 impl Renderer {
-    /// Check `settings` and build the accelerator over `scene`.
+    /// Check `settings` and build the accelerator over `scene`, leaving out
+    /// what the scene does not need ([`Plan::for_scene`]).
     pub fn new(scene: Scene, settings: &RenderSettings) -> Result<Self> {
+        let plan = Plan::for_scene(&scene);
+        Self::with_plan(scene, settings, plan)
+    }
+
+    /// [`Renderer::new`] with a given plan ([`Plan::everything`] leaves nothing out).
+    pub fn with_plan(scene: Scene, settings: &RenderSettings, mut plan: Plan) -> Result<Self> {
         settings.validate()?;
         let (sw, sh) = scene.view.resolution;
         let (width, height) = match (settings.width, settings.height) {
@@ -122,6 +176,10 @@ impl Renderer {
             (None, Some(h)) => (((h as u64 * sw as u64) / sh as u64).max(1) as u32, h),
             (None, None) => (sw, sh),
         };
+        // Camera-relative coordinates: a scene far from the origin keeps the
+        // precision of one near it (the input's own rounding aside).
+        let mut scene = scene;
+        scene.translate(-scene.view.from);
         let started = Instant::now();
         let accel = Accel::build(&scene, settings.accel, &settings.octree);
         let build_time = started.elapsed();
@@ -131,12 +189,32 @@ impl Renderer {
             cutoff: settings.cutoff,
             ambient: settings.ambient,
         };
+        let sampler = Sampler {
+            aa: settings.aa,
+            spp: settings.spp,
+            threshold: settings.aa_threshold,
+            max_depth: settings.aa_max_depth,
+        };
+        if settings.accel == AccelKind::Auto && matches!(accel, Accel::Brute(_)) {
+            plan.left_out.push(format!(
+                "octree (--accel auto: {} objects, too few to gain from one)",
+                scene.objects.len()
+            ));
+        }
+        if settings.aa == AaMode::Adaptive {
+            plan.left_out.push(format!(
+                "extra samples where corners differ by <= {} (adaptive AA)",
+                settings.aa_threshold
+            ));
+        }
         Ok(Renderer {
             scene,
             accel,
             camera,
             params,
             build_time,
+            sampler,
+            plan,
         })
     }
 
@@ -150,7 +228,7 @@ impl Renderer {
         self.camera.height()
     }
 
-    /// The scene.
+    /// The scene, in camera-relative coordinates (the eye at the origin).
     pub fn scene(&self) -> &Scene {
         &self.scene
     }
@@ -163,6 +241,11 @@ impl Renderer {
     /// The camera.
     pub fn camera(&self) -> &Camera {
         &self.camera
+    }
+
+    /// What this render leaves out, one line each (for `--stats`).
+    pub fn left_out(&self) -> &[String] {
+        &self.plan.left_out
     }
 
     /// Time the accelerator took to build.
@@ -178,16 +261,17 @@ impl Renderer {
         let w = self.width() as usize;
         let first = rows.start as usize * w;
         let mut pixels = vec![[0f32; 3]; rows.len() * w];
-        let tracer = Tracer::new(&self.scene, &self.accel, self.params);
+        let tracer = Tracer::new(&self.scene, &self.accel, self.params).with_plan(&self.plan);
         let counters = pixels
             .par_chunks_mut(PIXELS_PER_CHUNK)
             .enumerate()
             .map(|(k, chunk)| {
                 let mut c = Counters::default();
+                let mut scratch = Scratch::default();
                 for (n, px) in chunk.iter_mut().enumerate() {
                     let index = first + k * PIXELS_PER_CHUNK + n;
                     let (i, j) = ((index % w) as u32, (index / w) as u32);
-                    *px = self.pixel(&tracer, i, j, &mut c);
+                    *px = self.pixel(&tracer, i, j, &mut scratch, &mut c);
                 }
                 c
             })
@@ -199,10 +283,19 @@ impl Renderer {
     }
 
     /// Colour of pixel `(i, j)`.
-    fn pixel(&self, tracer: &Tracer, i: u32, j: u32, c: &mut Counters) -> [f32; 3] {
-        let ray = self.camera.pixel_ray(i, j);
-        c.rays_primary += 1;
-        let col = tracer.trace(&ray, self.camera.hither, 1, 1.0, c);
+    fn pixel(
+        &self,
+        tracer: &Tracer,
+        i: u32,
+        j: u32,
+        scratch: &mut Scratch,
+        c: &mut Counters,
+    ) -> [f32; 3] {
+        let col = self.sampler.pixel(i, j, scratch, c, |x, y, c| {
+            let ray = self.camera.ray_through(x, y);
+            c.rays_primary += 1;
+            tracer.trace(&ray, self.camera.hither, 1, 1.0, c)
+        });
         [col.x as f32, col.y as f32, col.z as f32]
     }
 

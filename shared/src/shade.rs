@@ -7,6 +7,7 @@
 use crate::accel::Accel;
 use crate::counters::Counters;
 use crate::geometry::{Ray, offset_origin};
+use crate::plan::Plan;
 use crate::scene::Scene;
 use glam::DVec3;
 
@@ -52,6 +53,10 @@ pub struct Tracer<'a> {
     /// Whether any material transmits: shadow rays then pass through
     /// transmitting objects, filtered by their T, instead of stopping at them.
     filter_shadows: bool,
+    /// Per material: highlight `powf` is left out where `spec` is below this (see `plan`).
+    highlight_floor: &'a [f64],
+    /// Lights the plan left out (they are not in `lights`), for the counters.
+    lights_left_out: u64,
 }
 
 impl<'a> Tracer<'a> {
@@ -70,7 +75,22 @@ impl<'a> Tracer<'a> {
             lights,
             params,
             filter_shadows,
+            highlight_floor: &[],
+            lights_left_out: 0,
         }
+    }
+
+    /// This tracer with what `plan` leaves out left out (lights keep the
+    /// default intensity of the whole scene's light count).
+    pub fn with_plan(mut self, plan: &'a Plan) -> Self {
+        let mut k = 0;
+        self.lights.retain(|_| {
+            k += 1;
+            !plan.lights_left_out.contains(&(k - 1))
+        });
+        self.lights_left_out = plan.lights_left_out.len() as u64;
+        self.highlight_floor = &plan.highlight_floor;
+        self
     }
 
     /// Colour seen along `ray` beyond `tmin`; `depth` is this ray's level in
@@ -84,6 +104,7 @@ impl<'a> Tracer<'a> {
         let obj = &objects[hit.object as usize];
         let m = &self.scene.materials[obj.material as usize];
         let p = ray.at(hit.t);
+        let magnitude = obj.shape.magnitude();
 
         // 1. Normals facing the incoming ray; `front` says which side was hit.
         let (ng, ns) = obj.shape.normals(p, &hit.surface);
@@ -95,6 +116,12 @@ impl<'a> Tracer<'a> {
         // 2. Ambient, then diffuse and highlight from each light that reaches p.
         let mut color = m.color * (self.params.ambient * m.kd);
         let r_view = reflect(ray.dir, n);
+        let highlight_floor = self
+            .highlight_floor
+            .get(obj.material as usize)
+            .copied()
+            .unwrap_or(0.0);
+        c.shadow_skipped_light_left_out += self.lights_left_out;
         for &(light, intensity) in &self.lights {
             let to_light = light - p;
             let dist = to_light.length();
@@ -106,7 +133,7 @@ impl<'a> Tracer<'a> {
             }
             c.rays_shadow += 1;
             let shadow = Ray {
-                origin: offset_origin(p, ng, l),
+                origin: offset_origin(p, ng, l, magnitude),
                 dir: l,
             };
             let pass = self.light_passing(&shadow, dist, c);
@@ -118,7 +145,10 @@ impl<'a> Tracer<'a> {
             color += m.color * intensity * (m.kd * cos);
             if m.ks > 0.0 {
                 let spec = r_view.dot(l);
-                if spec > 0.0 {
+                if spec > 0.0 && spec < highlight_floor {
+                    // spec^shine would be exactly 0.0 (see `plan`).
+                    c.highlights_left_out += 1;
+                } else if spec > 0.0 {
                     color += intensity * (m.ks * spec.powf(m.shine));
                 }
             }
@@ -133,7 +163,7 @@ impl<'a> Tracer<'a> {
             }
             c.rays_reflected += 1;
             let r = Ray {
-                origin: offset_origin(p, ng, dir),
+                origin: offset_origin(p, ng, dir, magnitude),
                 dir,
             };
             color += self.trace(&r, 0.0, depth + 1, weight * m.ks, c) * m.ks;
@@ -153,7 +183,7 @@ impl<'a> Tracer<'a> {
                 }
             };
             let r = Ray {
-                origin: offset_origin(p, ng, dir),
+                origin: offset_origin(p, ng, dir, magnitude),
                 dir,
             };
             color += self.trace(&r, 0.0, depth + 1, weight * m.t, c) * m.t;
