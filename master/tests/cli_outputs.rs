@@ -1,0 +1,99 @@
+//! What `octofarm render --local` and `octofarm bench` write: the bench JSON
+//! against an independent brute-force reference (Embree's harness and a
+//! Python ray caster agree on 1456 hits, checksum 7481.4466 for the test
+//! scene), the depth PFM, the stats JSON, and the PNG itself.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn octofarm() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_octofarm"))
+}
+
+fn scene(rel: &str) -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenes").join(rel)
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("octofarm-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
+    let accels = String::from_utf8(octofarm().args(["render", "--help"]).output().unwrap().stdout).unwrap();
+    for accel in ["brute", "auto", "glassner", "threaded"] {
+        if !accels.contains(accel) {
+            continue; // an accelerator this build does not offer
+        }
+        let out = octofarm()
+            .args(["bench", "--json", "--repeat", "2", "--accel", accel])
+            .arg(scene("test/test-2spheres-quad.nff"))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        for key in ["scene", "accel", "width", "height", "rays", "hits", "checksum", "best_s", "median_s", "mrays_per_s"] {
+            assert!(v.get(key).is_some(), "{accel}: missing `{key}` in {v}");
+        }
+        assert_eq!((v["width"].as_u64(), v["height"].as_u64(), v["rays"].as_u64()), (Some(64), Some(48), Some(3072)));
+        assert_eq!(v["hits"].as_u64(), Some(1456), "{accel}");
+        let checksum = v["checksum"].as_f64().unwrap();
+        assert!((checksum - 7481.4466).abs() < 1e-3, "{accel}: checksum {checksum}");
+        assert!(v["best_s"].as_f64().unwrap() <= v["median_s"].as_f64().unwrap());
+    }
+}
+
+#[test]
+fn depth_pfm_holds_primary_hit_distances_bottom_row_first() {
+    let (png, depth, stats) = (tmp("d.png"), tmp("d.pfm"), tmp("d.json"));
+    let out = octofarm()
+        .args(["render", "--local", "-q", "-o"])
+        .arg(&png)
+        .arg("--depth-out")
+        .arg(&depth)
+        .arg("--stats-json")
+        .arg(&stats)
+        .arg(scene("test/test-2spheres-quad.nff"))
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let bytes = std::fs::read(&depth).unwrap();
+    let header = b"Pf\n64 48\n-1.0\n";
+    assert_eq!(&bytes[..header.len()], header);
+    let vals: Vec<f32> = bytes[header.len()..].chunks(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+    assert_eq!(vals.len(), 64 * 48);
+    let hits = vals.iter().filter(|&&v| v > 0.0).count();
+    assert_eq!(hits, 1456);
+    let sum: f64 = vals.iter().map(|&v| v as f64).sum();
+    assert!((sum - 7481.4466).abs() < 0.01, "depth sum {sum}");
+    // Rows run bottom to top: the file's first row is the image's bottom
+    // row; the floor fills the image's lower rows (the bottom 3 rows fall in
+    // front of the quad's near edge), the top rows see only background.
+    assert!(vals[..3 * 64].iter().all(|&v| v == 0.0));
+    assert!(vals[3 * 64..20 * 64].iter().all(|&v| v > 0.0));
+    assert!(vals[vals.len() - 64..].iter().all(|&v| v == 0.0));
+
+    let s: serde_json::Value = serde_json::from_slice(&std::fs::read(&stats).unwrap()).unwrap();
+    assert_eq!(s["counters"]["rays_primary"].as_u64(), Some(3072));
+    assert_eq!(s["width"].as_u64(), Some(64));
+    assert!(s["counters"]["rays_shadow"].as_u64().unwrap() > 0);
+    assert!(s["object_tests"].as_u64().unwrap() >= 3072);
+
+    let img = image::open(&png).unwrap().to_rgb8();
+    assert_eq!(img.dimensions(), (64, 48));
+    // The top-left corner sees the background `b 0.1 0.1 0.1` -> 26.
+    assert_eq!(img.get_pixel(0, 0).0, [26, 26, 26]);
+}
+
+#[test]
+fn size_flag_overrides_the_scene_resolution() {
+    let png = tmp("s.png");
+    let out = octofarm().args(["render", "--local", "-q", "--size", "20x10", "-o"]).arg(&png).arg(scene("thesis/image1.nff")).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert_eq!(image::open(&png).unwrap().to_rgb8().dimensions(), (20, 10));
+    let bad = octofarm().args(["render", "--local", "--size", "0x10", "-o"]).arg(&png).arg(scene("thesis/image1.nff")).output().unwrap();
+    assert!(!bad.status.success());
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("outside 1..=32768"));
+}
