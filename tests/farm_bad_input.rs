@@ -27,13 +27,21 @@ async fn an_invalid_scene_is_refused_with_the_parser_message_and_nothing_is_queu
         .await
         .expect_err("bad scene refused");
     assert_eq!(err.code(), Code::InvalidArgument);
-    assert!(err.message().starts_with("bad.nff:8:"), "parser message: {}", err.message());
+    assert!(
+        err.message().starts_with("bad.nff:8:"),
+        "parser message: {}",
+        err.message()
+    );
     let empty = client
         .submit_job(v1::SubmitJobRequest::default())
         .await
         .expect_err("empty scene refused");
     assert_eq!(empty.code(), Code::InvalidArgument);
-    let list = client.list_jobs(v1::ListJobsRequest {}).await.unwrap().into_inner();
+    let list = client
+        .list_jobs(v1::ListJobsRequest {})
+        .await
+        .unwrap()
+        .into_inner();
     assert!(list.jobs.is_empty(), "nothing queued: {:?}", list.jobs);
     master.stop().await;
 }
@@ -60,8 +68,18 @@ async fn bad_results_are_refused_and_the_image_is_unaffected() {
         threads: 1,
         version: "test".into(),
     };
-    let a = w.register(register("a")).await.unwrap().into_inner().worker_id;
-    let b = w.register(register("b")).await.unwrap().into_inner().worker_id;
+    let a = w
+        .register(register("a"))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let b = w
+        .register(register("b"))
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
     let renderer = Renderer::new(nff::load(&path).unwrap(), &settings).unwrap();
     let complete = |worker, lease_id, pixels: Vec<f32>| v1::CompleteTaskRequest {
         worker_id: worker,
@@ -74,31 +92,52 @@ async fn bad_results_are_refused_and_the_image_is_unaffected() {
     let mut first_lease = None;
     loop {
         let resp = w
-            .lease_task(v1::LeaseTaskRequest { worker_id: a, wait_ms: 0 })
+            .lease_task(v1::LeaseTaskRequest {
+                worker_id: a,
+                wait_ms: 0,
+            })
             .await
             .unwrap()
             .into_inner();
-        let Some(Outcome::Task(task)) = resp.outcome else { break };
+        let Some(Outcome::Task(task)) = resp.outcome else {
+            break;
+        };
         let block = renderer.render_rows(task.y0..task.y1);
         let good = pixels_to_wire(&block.pixels);
         if first_lease.is_none() {
             first_lease = Some(task.lease_id);
             let mut garbage = vec![1e6_f32; good.len() - 3];
-            let e = w.complete_task(complete(a, task.lease_id, garbage.clone())).await.unwrap_err();
+            let e = w
+                .complete_task(complete(a, task.lease_id, garbage.clone()))
+                .await
+                .unwrap_err();
             assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
             garbage.extend([1e6; 6]);
-            let e = w.complete_task(complete(a, task.lease_id, garbage)).await.unwrap_err();
+            let e = w
+                .complete_task(complete(a, task.lease_id, garbage))
+                .await
+                .unwrap_err();
             assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
-            let e = w.complete_task(complete(a, 987_654, good.clone())).await.unwrap_err();
+            let e = w
+                .complete_task(complete(a, 987_654, good.clone()))
+                .await
+                .unwrap_err();
             assert_eq!(e.code(), Code::NotFound, "{e:?}");
             let e = w
                 .complete_task(complete(b, task.lease_id, vec![1e6; good.len()]))
                 .await
                 .unwrap_err();
             assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
-            let e = w.complete_task(complete(999, task.lease_id, good.clone())).await.unwrap_err();
+            let e = w
+                .complete_task(complete(999, task.lease_id, good.clone()))
+                .await
+                .unwrap_err();
             assert_eq!(e.code(), Code::NotFound, "{e:?}");
-            let j = client.get_job(v1::GetJobRequest { job_id: job }).await.unwrap().into_inner();
+            let j = client
+                .get_job(v1::GetJobRequest { job_id: job })
+                .await
+                .unwrap()
+                .into_inner();
             assert_eq!(j.rows_done, 0, "refused results counted no rows");
         }
         let mut req = complete(a, task.lease_id, good);
@@ -116,6 +155,9 @@ async fn bad_results_are_refused_and_the_image_is_unaffected() {
     let done = wait_final(&mut client, job).await;
     assert_eq!(done.state(), v1::JobState::Finished);
     assert_eq!(done.summary.unwrap().late_results, 1);
-    assert!(fetch(&mut client, job).await == local_png(&path, &settings), "image unaffected");
+    assert!(
+        fetch(&mut client, job).await == local_png(&path, &settings),
+        "image unaffected"
+    );
     master.stop().await;
 }

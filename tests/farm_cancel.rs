@@ -26,12 +26,14 @@ async fn cancel_stops_the_job_and_frees_the_workers() {
         .into_inner();
     assert_eq!(cancelled.state(), v1::JobState::Cancelled);
     let idle = poll_until(&mut client, job, |j| j.active_workers == 0).await;
-    assert!(idle.rows_done < idle.rows_total, "cancel came before the end");
+    assert!(
+        idle.rows_done < idle.rows_total,
+        "cancel came before the end"
+    );
     let err = client
         .fetch_image(v1::FetchImageRequest { job_id: job })
         .await
-        .err()
-        .expect("no image for a cancelled job");
+        .expect_err("no image for a cancelled job");
     assert_eq!(err.code(), tonic::Code::FailedPrecondition);
 
     let small = sized(32, 32);
@@ -44,7 +46,10 @@ async fn cancel_stops_the_job_and_frees_the_workers() {
         .await
         .unwrap()
         .into_inner();
-    assert_eq!(after.rows_done, idle.rows_done, "no rows accepted after cancel settled");
+    assert_eq!(
+        after.rows_done, idle.rows_done,
+        "no rows accepted after cancel settled"
+    );
     for w in ws {
         w.stop().await;
     }

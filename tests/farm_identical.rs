@@ -21,9 +21,15 @@ async fn farm_render(workers: usize) {
     let summary = done.summary.clone().unwrap();
     assert_eq!(summary.workers.iter().map(|w| w.rows).sum::<u32>(), 64);
     assert!(summary.workers.len() <= workers);
-    assert!(summary.counters.iter().any(|c| c.value > 0), "counters carried back");
+    assert!(
+        summary.counters.iter().any(|c| c.value > 0),
+        "counters carried back"
+    );
     let png = fetch(&mut client, job).await;
-    assert!(png == expected, "farm PNG with {workers} workers differs from the local render");
+    assert!(
+        png == expected,
+        "farm PNG with {workers} workers differs from the local render"
+    );
     for w in ws {
         w.stop().await;
     }
@@ -51,12 +57,12 @@ async fn three_workers_match_local_render() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn health_and_reflection_are_served() {
     // Proves: grpc.health.v1 reports SERVING for both services, and reflection lists them.
+    use tokio_stream::StreamExt;
     use tonic_health::pb::health_client::HealthClient;
+    use tonic_reflection::pb::v1::ServerReflectionRequest;
     use tonic_reflection::pb::v1::server_reflection_client::ServerReflectionClient;
     use tonic_reflection::pb::v1::server_reflection_request::MessageRequest;
     use tonic_reflection::pb::v1::server_reflection_response::MessageResponse;
-    use tonic_reflection::pb::v1::ServerReflectionRequest;
-    use tokio_stream::StreamExt;
 
     let master = Master::start(test_config(std::time::Duration::from_secs(10))).await;
     let channel = tonic::transport::Channel::from_shared(master.url.clone())
@@ -73,7 +79,10 @@ async fn health_and_reflection_are_served() {
             .await
             .unwrap()
             .into_inner();
-        assert_eq!(resp.status(), tonic_health::pb::health_check_response::ServingStatus::Serving);
+        assert_eq!(
+            resp.status(),
+            tonic_health::pb::health_check_response::ServingStatus::Serving
+        );
     }
     let mut reflection = ServerReflectionClient::new(channel);
     let req = ServerReflectionRequest {

@@ -18,13 +18,29 @@ async fn two_jobs_submitted_together_both_finish_correctly() {
     let mut client = master.client().await;
     let ja = submit(&mut client, &a, &sa).await;
     let jb = submit(&mut client, &b, &sb).await;
-    let (da, db) = (wait_final(&mut client, ja).await, wait_final(&mut client, jb).await);
+    let (da, db) = (
+        wait_final(&mut client, ja).await,
+        wait_final(&mut client, jb).await,
+    );
     assert_eq!(da.state(), v1::JobState::Finished);
     assert_eq!(db.state(), v1::JobState::Finished);
-    assert!(fetch(&mut client, ja).await == local_png(&a, &sa), "job A differs");
-    assert!(fetch(&mut client, jb).await == local_png(&b, &sb), "job B differs");
-    let list = client.list_jobs(v1::ListJobsRequest {}).await.unwrap().into_inner();
-    assert_eq!(list.jobs.iter().map(|j| j.job_id).collect::<Vec<_>>(), vec![ja, jb]);
+    assert!(
+        fetch(&mut client, ja).await == local_png(&a, &sa),
+        "job A differs"
+    );
+    assert!(
+        fetch(&mut client, jb).await == local_png(&b, &sb),
+        "job B differs"
+    );
+    let list = client
+        .list_jobs(v1::ListJobsRequest {})
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(
+        list.jobs.iter().map(|j| j.job_id).collect::<Vec<_>>(),
+        vec![ja, jb]
+    );
     for w in ws {
         w.stop().await;
     }

@@ -15,7 +15,11 @@ async fn a_worker_joining_mid_job_gets_work() {
     let mut client = master.client().await;
     let job = submit(&mut client, &path, &settings).await;
     let running = wait_for(&mut client, job, |j| j.rows_done >= 10).await;
-    assert_eq!(running.state(), v1::JobState::Running, "job still running when the worker joins");
+    assert_eq!(
+        running.state(),
+        v1::JobState::Running,
+        "job still running when the worker joins"
+    );
     let late = Worker::start(&master.url, "late", 1);
     let done = wait_final(&mut client, job).await;
     assert_eq!(done.state(), v1::JobState::Finished);

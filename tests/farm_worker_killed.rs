@@ -14,7 +14,14 @@ async fn a_killed_worker_s_rows_are_rendered_elsewhere() {
     let settings = sized(128, 600);
     let master = Master::start(test_config(Duration::from_millis(600))).await;
     let mut child = Command::new(worker_binary())
-        .args(["--master", &master.url, "--threads", "1", "--name", "doomed"])
+        .args([
+            "--master",
+            &master.url,
+            "--threads",
+            "1",
+            "--name",
+            "doomed",
+        ])
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -31,7 +38,10 @@ async fn a_killed_worker_s_rows_are_rendered_elsewhere() {
     assert_eq!(done.state(), v1::JobState::Finished);
     let rows = rows_by_name(&done);
     let doomed = rows.iter().find(|(n, _)| n == "doomed").map_or(0, |r| r.1);
-    assert!(doomed > 0 && doomed < 600, "the killed worker did part of the job: {rows:?}");
+    assert!(
+        doomed > 0 && doomed < 600,
+        "the killed worker did part of the job: {rows:?}"
+    );
     assert!(fetch(&mut client, job).await == local_png(&path, &settings));
     survivor.stop().await;
     master.stop().await;

@@ -207,8 +207,7 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
 /// Resolves on ctrl-c or SIGTERM.
 async fn signalled() {
     #[cfg(unix)]
-    if let Ok(mut term) =
-        tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
+    if let Ok(mut term) = tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate())
     {
         tokio::select! {
             _ = tokio::signal::ctrl_c() => {}
@@ -249,10 +248,7 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
 
 async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
     let mut client = farm_client::connect(&a.master.master).await?;
-    let list = client
-        .list_jobs(v1::ListJobsRequest {})
-        .await?
-        .into_inner();
+    let list = client.list_jobs(v1::ListJobsRequest {}).await?.into_inner();
     if list.jobs.is_empty() {
         eprintln!("no jobs");
     }

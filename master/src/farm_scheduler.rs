@@ -583,7 +583,9 @@ impl Scheduler {
         lease.live = false;
         if job.tasks[task_ix].state == TaskState::Done {
             job.late_results += 1;
-            return Ok(Completion::Dropped("late duplicate: the task is already done"));
+            return Ok(Completion::Dropped(
+                "late duplicate: the task is already done",
+            ));
         }
         if job.state != JobState::Running {
             return Ok(Completion::Dropped("the job is no longer running"));
@@ -764,7 +766,13 @@ impl Scheduler {
             }
         }
         runs.into_iter()
-            .map(|(y0, y1)| (y0, y1, job.pixels[y0 as usize * w..y1 as usize * w].to_vec()))
+            .map(|(y0, y1)| {
+                (
+                    y0,
+                    y1,
+                    job.pixels[y0 as usize * w..y1 as usize * w].to_vec(),
+                )
+            })
             .collect()
     }
 
@@ -886,8 +894,14 @@ mod tests {
 
     fn done(s: &mut Scheduler, w: WorkerId, a: &Assignment) -> Completion {
         let px = row(a.y0 as f32, a.y1 - a.y0);
-        s.complete(w, a.lease_id, &px, &Counters::default(), Duration::from_millis(10))
-            .unwrap()
+        s.complete(
+            w,
+            a.lease_id,
+            &px,
+            &Counters::default(),
+            Duration::from_millis(10),
+        )
+        .unwrap()
     }
 
     #[test]
@@ -925,7 +939,10 @@ mod tests {
         sub.rows_per_task = Some(2);
         s.submit(sub).unwrap();
         let w = s.register("w");
-        let spans: Vec<_> = (0..3).map(|_| lease(&mut s, w)).map(|a| (a.y0, a.y1)).collect();
+        let spans: Vec<_> = (0..3)
+            .map(|_| lease(&mut s, w))
+            .map(|a| (a.y0, a.y1))
+            .collect();
         assert_eq!(spans, vec![(0, 2), (2, 4), (4, 5)]);
     }
 
@@ -953,12 +970,21 @@ mod tests {
         clock.advance(Duration::from_secs(4));
         assert!(s.heartbeat(a, &[la.lease_id]).unwrap().is_empty());
         clock.advance(Duration::from_secs(4));
-        assert!(matches!(s.lease(b).unwrap(), LeaseOutcome::NoTask), "heartbeat extended it");
+        assert!(
+            matches!(s.lease(b).unwrap(), LeaseOutcome::NoTask),
+            "heartbeat extended it"
+        );
         clock.advance(Duration::from_secs(2));
         let lb = lease(&mut s, b);
         assert_eq!((lb.y0, lb.y1), (0, 1));
         assert_eq!(s.heartbeat(a, &[la.lease_id]).unwrap(), vec![la.lease_id]);
-        assert!(matches!(done(&mut s, b, &lb), Completion::Accepted { job_complete: true, .. }));
+        assert!(matches!(
+            done(&mut s, b, &lb),
+            Completion::Accepted {
+                job_complete: true,
+                ..
+            }
+        ));
         assert!(matches!(done(&mut s, a, &la), Completion::Dropped(_)));
         let v = s.job(job).unwrap();
         assert_eq!((v.expired_leases, v.late_results), (1, 1));
@@ -992,7 +1018,10 @@ mod tests {
         let d = Duration::ZERO;
         assert!(matches!(
             s.complete(a, la.lease_id, &row(9.0, 2), &c, d),
-            Err(FarmError::WrongLength { expected: 4, got: 8 })
+            Err(FarmError::WrongLength {
+                expected: 4,
+                got: 8
+            })
         ));
         assert!(matches!(
             s.complete(a, 999, &row(9.0, 1), &c, d),
@@ -1022,7 +1051,8 @@ mod tests {
         for _ in 0..3 {
             let l = lease(&mut s, bad);
             assert_eq!(l.y0, 0);
-            s.release(bad, l.lease_id, ReleaseReason::Failed, "boom").unwrap();
+            s.release(bad, l.lease_id, ReleaseReason::Failed, "boom")
+                .unwrap();
         }
         assert!(matches!(s.lease(bad).unwrap(), LeaseOutcome::NoTask));
         let l = lease(&mut s, good);
@@ -1039,7 +1069,8 @@ mod tests {
         for i in 0..5 {
             let w = s.register(&format!("w{i}"));
             let l = lease(&mut s, w);
-            s.release(w, l.lease_id, ReleaseReason::Failed, "no luck").unwrap();
+            s.release(w, l.lease_id, ReleaseReason::Failed, "no luck")
+                .unwrap();
         }
         let v = s.job(job).unwrap();
         assert_eq!(v.state, JobState::Failed);
@@ -1054,7 +1085,8 @@ mod tests {
         let w = s.register("w");
         for _ in 0..5 {
             let l = lease(&mut s, w);
-            s.release(w, l.lease_id, ReleaseReason::Returned, "").unwrap();
+            s.release(w, l.lease_id, ReleaseReason::Returned, "")
+                .unwrap();
         }
         assert_eq!(s.job(job).unwrap().failed_tasks, 0);
         assert_eq!(lease(&mut s, w).y0, 0);
@@ -1101,7 +1133,10 @@ mod tests {
         // Proves: a worker id this master never issued (e.g. after a restart) is refused.
         let (mut s, _) = farm();
         assert!(matches!(s.lease(42), Err(FarmError::UnknownWorker(42))));
-        assert!(matches!(s.heartbeat(42, &[]), Err(FarmError::UnknownWorker(42))));
+        assert!(matches!(
+            s.heartbeat(42, &[]),
+            Err(FarmError::UnknownWorker(42))
+        ));
     }
 
     #[test]
@@ -1114,7 +1149,30 @@ mod tests {
         for i in [0, 1, 3] {
             done(&mut s, w, &ls[i]);
         }
-        let runs: Vec<_> = s.finished_rows(job).into_iter().map(|(a, b, _)| (a, b)).collect();
+        let runs: Vec<_> = s
+            .finished_rows(job)
+            .into_iter()
+            .map(|(a, b, _)| (a, b))
+            .collect();
         assert_eq!(runs, vec![(0, 2), (3, 4)]);
+    }
+
+    #[tokio::test(start_paused = true)]
+    async fn leases_expire_on_paused_tokio_time() {
+        // Proves: with the service's clock (tokio time), a lease expires exactly after the
+        // timeout and not before, without sleeping for real.
+        let config = SchedulerConfig {
+            lease_timeout: Duration::from_secs(30),
+            ..SchedulerConfig::default()
+        };
+        let mut s = Scheduler::new(config, Arc::new(TokioClock::default()));
+        let job = s.submit(submission(1)).unwrap();
+        let w = s.register("w");
+        lease(&mut s, w);
+        tokio::time::advance(Duration::from_secs(29)).await;
+        assert!(s.expire_due().is_empty());
+        tokio::time::advance(Duration::from_secs(1)).await;
+        assert_eq!(s.expire_due(), vec![job]);
+        assert_eq!(lease(&mut s, w).y0, 0, "the task is back in the queue");
     }
 }

@@ -10,8 +10,8 @@
 use crate::farm_convert::task_to_wire;
 use crate::farm_error::FarmError;
 use crate::farm_scheduler::{
-    Clock, Completion, JobId, LeaseOutcome, ReleaseReason, Scheduler, SchedulerConfig,
-    Submission, TokioClock,
+    Clock, Completion, JobId, LeaseOutcome, ReleaseReason, Scheduler, SchedulerConfig, Submission,
+    TokioClock,
 };
 use octofarm_proto::convert::{counters_from_wire, pixels_from_wire, pixels_to_wire};
 use octofarm_proto::v1::job_service_server::{JobService, JobServiceServer};
@@ -91,7 +91,8 @@ impl Farm {
         let farm = self.clone();
         let result = tokio::task::spawn_blocking(move || -> Result<_, String> {
             let (w, h, px) = input.map_err(|e| e.to_string())?;
-            let png = octofarm_shared::image_out::encode_png(w, h, &px).map_err(|e| e.to_string())?;
+            let png =
+                octofarm_shared::image_out::encode_png(w, h, &px).map_err(|e| e.to_string())?;
             let path = match &farm.config.data_dir {
                 Some(dir) => {
                     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -127,7 +128,8 @@ fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Submission, Far
     } else {
         req.scene_name
     };
-    let scene = nff::parse_bytes(&req.scene, &name).map_err(|e| FarmError::InvalidScene(e.to_string()))?;
+    let scene =
+        nff::parse_bytes(&req.scene, &name).map_err(|e| FarmError::InvalidScene(e.to_string()))?;
     let mut settings = RenderSettings::try_from(&req.settings.unwrap_or_default())?;
     settings
         .validate()
@@ -163,10 +165,7 @@ pub fn output_size(scene: &Scene, s: &RenderSettings) -> (u32, u32) {
 type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
 
 /// Stream `bytes` as chunks built by `make`.
-fn chunked<T: Send + 'static>(
-    bytes: Arc<Vec<u8>>,
-    make: fn(Vec<u8>, u64) -> T,
-) -> BoxStream<T> {
+fn chunked<T: Send + 'static>(bytes: Arc<Vec<u8>>, make: fn(Vec<u8>, u64) -> T) -> BoxStream<T> {
     let total = bytes.len() as u64;
     let chunks: Vec<Result<T, Status>> = if bytes.is_empty() {
         vec![Ok(make(Vec::new(), 0))]
@@ -283,9 +282,8 @@ impl JobService for Jobs {
         req: Request<v1::FetchImageRequest>,
     ) -> Result<Response<Self::FetchImageStream>, Status> {
         let png = self.0.sched().image(req.into_inner().job_id)?;
-        Ok(Response::new(chunked(png, |data, total_size| v1::ImageChunk {
-            data,
-            total_size,
+        Ok(Response::new(chunked(png, |data, total_size| {
+            v1::ImageChunk { data, total_size }
         })))
     }
 }
@@ -481,9 +479,8 @@ impl WorkerService for Workers {
             .sched()
             .scene(&hash)
             .ok_or(FarmError::UnknownScene(hash))?;
-        Ok(Response::new(chunked(scene, |data, total_size| v1::SceneChunk {
-            data,
-            total_size,
+        Ok(Response::new(chunked(scene, |data, total_size| {
+            v1::SceneChunk { data, total_size }
         })))
     }
 }
@@ -535,12 +532,8 @@ pub async fn run_with_clock(
     };
 
     let (health, health_service) = tonic_health::server::health_reporter();
-    health
-        .set_serving::<JobServiceServer<Jobs>>()
-        .await;
-    health
-        .set_serving::<WorkerServiceServer<Workers>>()
-        .await;
+    health.set_serving::<JobServiceServer<Jobs>>().await;
+    health.set_serving::<WorkerServiceServer<Workers>>().await;
     let reflection = tonic_reflection::server::Builder::configure()
         .register_encoded_file_descriptor_set(octofarm_proto::FILE_DESCRIPTOR_SET)
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
@@ -563,10 +556,7 @@ pub async fn run_with_clock(
         .add_service(reflection)
         .add_service(jobs)
         .add_service(workers)
-        .serve_with_incoming_shutdown(
-            TcpIncoming::from(listener).with_nodelay(Some(true)),
-            signal,
-        )
+        .serve_with_incoming_shutdown(TcpIncoming::from(listener).with_nodelay(Some(true)), signal)
         .await;
     ticker.abort();
     served?;

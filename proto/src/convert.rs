@@ -5,14 +5,17 @@
 //! timeouts) — callers decide those.
 
 use crate::v1;
+use octofarm_shared::accel::OctreeParams;
 use octofarm_shared::{Counters, RenderSettings};
 
 /// A wire message that does not map onto the domain.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ConvertError {
-    /// `RenderSettings.accel` names no accelerator.
-    #[error("unknown accelerator {name:?}: {message}")]
-    UnknownAccel {
+    /// A named choice (`accel`, `aa`, `octree.maps`) names nothing the renderer knows.
+    #[error("unknown {field} {name:?}: {message}")]
+    UnknownName {
+        /// Which field.
+        field: &'static str,
         /// The name that was sent.
         name: String,
         /// The renderer's explanation.
@@ -23,44 +26,94 @@ pub enum ConvertError {
     RaggedPixels(usize),
 }
 
+/// Parse a non-empty name, keeping `current` for an empty one.
+fn named<T: std::str::FromStr>(
+    field: &'static str,
+    name: &str,
+    current: T,
+) -> Result<T, ConvertError>
+where
+    T::Err: std::fmt::Display,
+{
+    if name.is_empty() {
+        return Ok(current);
+    }
+    name.parse().map_err(|e: T::Err| ConvertError::UnknownName {
+        field,
+        name: name.to_string(),
+        message: e.to_string(),
+    })
+}
+
 impl TryFrom<&v1::RenderSettings> for RenderSettings {
     type Error = ConvertError;
 
     /// Unset wire fields keep `RenderSettings::default()`; `threads` is the worker's business
     /// and stays at its default (0 = all).
     fn try_from(w: &v1::RenderSettings) -> Result<Self, Self::Error> {
-        let mut s = RenderSettings::default();
-        s.width = (w.width != 0).then_some(w.width);
-        s.height = (w.height != 0).then_some(w.height);
-        if let Some(d) = w.max_depth {
-            s.max_depth = d;
-        }
-        if let Some(c) = w.cutoff {
-            s.cutoff = c;
-        }
-        if let Some(a) = w.ambient {
-            s.ambient = a;
-        }
-        if !w.accel.is_empty() {
-            s.accel = w.accel.parse().map_err(|e| ConvertError::UnknownAccel {
-                name: w.accel.clone(),
-                message: format!("{e}"),
-            })?;
-        }
-        Ok(s)
+        let d = RenderSettings::default();
+        let o = w.octree.clone().unwrap_or_default();
+        Ok(RenderSettings {
+            width: (w.width != 0).then_some(w.width),
+            height: (w.height != 0).then_some(w.height),
+            max_depth: w.max_depth.unwrap_or(d.max_depth),
+            cutoff: w.cutoff.unwrap_or(d.cutoff),
+            ambient: w.ambient.unwrap_or(d.ambient),
+            accel: named("accelerator", &w.accel, d.accel)?,
+            octree: OctreeParams {
+                max_objects: o.max_objects.map_or(d.octree.max_objects, |m| m as usize),
+                max_depth: o.max_depth.unwrap_or(d.octree.max_depth),
+                maps: named("octree maps", &o.maps, d.octree.maps)?,
+            },
+            spp: w.spp.unwrap_or(d.spp),
+            aa: named("antialiasing mode", &w.aa, d.aa)?,
+            aa_threshold: w.aa_threshold.unwrap_or(d.aa_threshold),
+            aa_max_depth: w.aa_max_depth.unwrap_or(d.aa_max_depth),
+            threads: d.threads,
+        })
     }
 }
 
 impl From<&RenderSettings> for v1::RenderSettings {
-    /// Every field explicit, so the worker renders exactly what the client asked.
+    /// Every field explicit, so the worker renders exactly what the client asked. The
+    /// destructuring is exhaustive on purpose: a new renderer setting fails to compile here
+    /// until it has a wire field.
     fn from(s: &RenderSettings) -> Self {
+        let RenderSettings {
+            width,
+            height,
+            max_depth,
+            cutoff,
+            ambient,
+            accel,
+            octree,
+            threads: _,
+            spp,
+            aa,
+            aa_threshold,
+            aa_max_depth,
+        } = s;
+        let OctreeParams {
+            max_objects,
+            max_depth: tree_depth,
+            maps,
+        } = octree;
         v1::RenderSettings {
-            width: s.width.unwrap_or(0),
-            height: s.height.unwrap_or(0),
-            max_depth: Some(s.max_depth),
-            cutoff: Some(s.cutoff),
-            ambient: Some(s.ambient),
-            accel: s.accel.to_string(),
+            width: width.unwrap_or(0),
+            height: height.unwrap_or(0),
+            max_depth: Some(*max_depth),
+            cutoff: Some(*cutoff),
+            ambient: Some(*ambient),
+            accel: accel.to_string(),
+            spp: Some(*spp),
+            aa: aa.to_string(),
+            aa_threshold: Some(*aa_threshold),
+            aa_max_depth: Some(*aa_max_depth),
+            octree: Some(v1::OctreeSettings {
+                max_objects: Some(u32::try_from(*max_objects).unwrap_or(u32::MAX)),
+                max_depth: Some(*tree_depth),
+                maps: maps.to_string(),
+            }),
         }
     }
 }
@@ -89,7 +142,7 @@ pub fn pixels_to_wire(px: &[[f32; 3]]) -> Vec<f32> {
 
 /// The flat wire layout back to RGB pixels.
 pub fn pixels_from_wire(flat: &[f32]) -> Result<Vec<[f32; 3]>, ConvertError> {
-    if flat.len() % 3 != 0 {
+    if !flat.len().is_multiple_of(3) {
         return Err(ConvertError::RaggedPixels(flat.len()));
     }
     Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
@@ -123,20 +176,28 @@ mod tests {
 
     #[test]
     fn settings_round_trip_keeps_every_field() {
-        let mut s = RenderSettings::default();
-        s.width = Some(64);
-        s.height = Some(48);
-        s.max_depth = 3;
-        s.cutoff = 0.25;
-        s.ambient = 0.5;
-        let w = v1::RenderSettings::from(&s);
-        let back = RenderSettings::try_from(&w).unwrap();
-        assert_eq!(back.width, Some(64));
-        assert_eq!(back.height, Some(48));
-        assert_eq!(back.max_depth, 3);
-        assert_eq!(back.cutoff, 0.25);
-        assert_eq!(back.ambient, 0.5);
-        assert_eq!(back.accel.to_string(), s.accel.to_string());
+        // Proves: every pixel-affecting setting survives wire and back (threads is the
+        // worker's own and is not carried).
+        let s = RenderSettings {
+            width: Some(64),
+            height: Some(48),
+            max_depth: 3,
+            cutoff: 0.25,
+            ambient: 0.5,
+            accel: "brute".parse().unwrap(),
+            octree: OctreeParams {
+                max_objects: 3,
+                max_depth: 5,
+                maps: "12".parse().unwrap(),
+            },
+            threads: 0,
+            spp: 4,
+            aa: "adaptive".parse().unwrap(),
+            aa_threshold: 0.125,
+            aa_max_depth: 2,
+        };
+        let back = RenderSettings::try_from(&v1::RenderSettings::from(&s)).unwrap();
+        assert_eq!(back, s);
     }
 
     #[test]
@@ -156,7 +217,7 @@ mod tests {
         };
         assert!(matches!(
             RenderSettings::try_from(&w),
-            Err(ConvertError::UnknownAccel { .. })
+            Err(ConvertError::UnknownName { .. })
         ));
     }
 
@@ -164,7 +225,10 @@ mod tests {
     fn pixels_round_trip_and_ragged_is_refused() {
         let px = vec![[1.0, 2.0, 3.0], [0.5, 0.25, 0.125]];
         assert_eq!(pixels_from_wire(&pixels_to_wire(&px)).unwrap(), px);
-        assert_eq!(pixels_from_wire(&[1.0, 2.0]), Err(ConvertError::RaggedPixels(2)));
+        assert_eq!(
+            pixels_from_wire(&[1.0, 2.0]),
+            Err(ConvertError::RaggedPixels(2))
+        );
     }
 
     #[test]

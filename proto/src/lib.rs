@@ -20,7 +20,8 @@ pub mod v1 {
 }
 
 /// The encoded `FileDescriptorSet` of `octofarm.v1`, for gRPC server reflection.
-pub const FILE_DESCRIPTOR_SET: &[u8] = include_bytes!(concat!(env!("OUT_DIR"), "/octofarm_descriptor.bin"));
+pub const FILE_DESCRIPTOR_SET: &[u8] =
+    include_bytes!(concat!(env!("OUT_DIR"), "/octofarm_descriptor.bin"));
 
 /// Largest chunk sent in a `SceneChunk` or `ImageChunk` stream.
 pub const CHUNK_BYTES: usize = 1 << 20;

@@ -3,9 +3,9 @@
 //! Must not sleep where an event can be awaited.
 #![allow(dead_code)]
 
+use octofarm_master::MasterConfig;
 use octofarm_master::farm_client::{self, JobClient};
 use octofarm_master::farm_scheduler::SchedulerConfig;
-use octofarm_master::MasterConfig;
 use octofarm_proto::v1;
 use octofarm_shared::{RenderSettings, Renderer, image_out, nff};
 use octofarm_worker::WorkerConfig;
@@ -21,7 +21,9 @@ pub const TIMEOUT: Duration = Duration::from_secs(60);
 
 /// A scene shipped with the repository.
 pub fn scene(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes").join(rel)
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("scenes")
+        .join(rel)
 }
 
 /// Settings with an explicit size.
@@ -196,7 +198,11 @@ pub async fn wait_final(client: &mut JobClient, job_id: u64) -> v1::Job {
 }
 
 /// Poll `GetJob` until `pred` holds, for state that no watch event announces.
-pub async fn poll_until(client: &mut JobClient, job_id: u64, pred: impl Fn(&v1::Job) -> bool) -> v1::Job {
+pub async fn poll_until(
+    client: &mut JobClient,
+    job_id: u64,
+    pred: impl Fn(&v1::Job) -> bool,
+) -> v1::Job {
     let poll = async {
         loop {
             let job = client
@@ -210,12 +216,16 @@ pub async fn poll_until(client: &mut JobClient, job_id: u64, pred: impl Fn(&v1::
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
     };
-    tokio::time::timeout(TIMEOUT, poll).await.expect("state reached in time")
+    tokio::time::timeout(TIMEOUT, poll)
+        .await
+        .expect("state reached in time")
 }
 
 /// The finished job's PNG.
 pub async fn fetch(client: &mut JobClient, job_id: u64) -> Vec<u8> {
-    farm_client::fetch_image(client, job_id).await.expect("fetch image")
+    farm_client::fetch_image(client, job_id)
+        .await
+        .expect("fetch image")
 }
 
 /// The `octofarm-worker` binary built by the same `cargo test` run.

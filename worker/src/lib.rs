@@ -231,7 +231,14 @@ impl Worker {
         loop {
             if self.stopping() {
                 if let Some(t) = next.take() {
-                    release(&mut client, id, t.lease_id, v1::ReleaseReason::Returned, "worker stopping").await?;
+                    release(
+                        &mut client,
+                        id,
+                        t.lease_id,
+                        v1::ReleaseReason::Returned,
+                        "worker stopping",
+                    )
+                    .await?;
                 }
                 self.hand_in(&mut client, pending.take(), &held).await?;
                 return Ok(());
@@ -254,17 +261,30 @@ impl Worker {
                             }
                             continue;
                         }
-                        Some(Outcome::Stop(_)) | None => return Err(WorkerError::Task("master stopping".into())),
+                        Some(Outcome::Stop(_)) | None => {
+                            return Err(WorkerError::Task("master stopping".into()));
+                        }
                     }
                 }
             };
-            held.lock().unwrap_or_else(|p| p.into_inner()).insert(task.lease_id);
+            held.lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .insert(task.lease_id);
 
             let renderer = match self.renderer(&mut client, &task).await {
                 Ok(r) => r,
                 Err(WorkerError::Task(msg)) => {
-                    held.lock().unwrap_or_else(|p| p.into_inner()).remove(&task.lease_id);
-                    release(&mut client, id, task.lease_id, v1::ReleaseReason::Failed, &msg).await?;
+                    held.lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .remove(&task.lease_id);
+                    release(
+                        &mut client,
+                        id,
+                        task.lease_id,
+                        v1::ReleaseReason::Failed,
+                        &msg,
+                    )
+                    .await?;
                     continue;
                 }
                 Err(e) => return Err(e),
@@ -293,7 +313,8 @@ impl Worker {
                 }
             };
             let (rendered, handed, prefetched) = tokio::join!(render, hand_in, prefetch);
-            let (block, took) = rendered.map_err(|e| WorkerError::Task(format!("render panicked: {e}")))?;
+            let (block, took) =
+                rendered.map_err(|e| WorkerError::Task(format!("render panicked: {e}")))?;
             handed?;
             match prefetched? {
                 Some(Outcome::Task(t)) => next = Some(t),
@@ -302,9 +323,14 @@ impl Worker {
                 }
                 _ => {}
             }
-            let was_revoked = revoked.lock().unwrap_or_else(|p| p.into_inner()).remove(&task.lease_id);
+            let was_revoked = revoked
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .remove(&task.lease_id);
             if was_revoked {
-                held.lock().unwrap_or_else(|p| p.into_inner()).remove(&task.lease_id);
+                held.lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .remove(&task.lease_id);
                 continue;
             }
             pending = Some(Done {
@@ -331,9 +357,14 @@ impl Worker {
     }
 
     /// The renderer for a task's scene and settings: cached, else fetched and built.
-    async fn renderer(&mut self, client: &mut Client, task: &v1::Task) -> Result<Arc<Renderer>, WorkerError> {
+    async fn renderer(
+        &mut self,
+        client: &mut Client,
+        task: &v1::Task,
+    ) -> Result<Arc<Renderer>, WorkerError> {
         let wire = task.settings.clone().unwrap_or_default();
-        let settings = RenderSettings::try_from(&wire).map_err(|e| WorkerError::Task(e.to_string()))?;
+        let settings =
+            RenderSettings::try_from(&wire).map_err(|e| WorkerError::Task(e.to_string()))?;
         let key = serde_json::to_string(&settings).map_err(|e| WorkerError::Task(e.to_string()))?;
         let found = self
             .cache
@@ -348,13 +379,18 @@ impl Worker {
         }
         let bytes = fetch_scene(client, &task.scene_hash).await?;
         if scene_hash(&bytes) != task.scene_hash {
-            return Err(WorkerError::Task(format!("scene {} arrived corrupted", task.scene_hash)));
+            return Err(WorkerError::Task(format!(
+                "scene {} arrived corrupted",
+                task.scene_hash
+            )));
         }
         let name = task.scene_name.clone();
         let pool = self.pool.clone();
         let renderer = tokio::task::spawn_blocking(move || {
-            let scene = nff::parse_bytes(&bytes, &name).map_err(|e| WorkerError::Task(e.to_string()))?;
-            pool.install(|| Renderer::new(scene, &settings)).map_err(|e| WorkerError::Task(e.to_string()))
+            let scene =
+                nff::parse_bytes(&bytes, &name).map_err(|e| WorkerError::Task(e.to_string()))?;
+            pool.install(|| Renderer::new(scene, &settings))
+                .map_err(|e| WorkerError::Task(e.to_string()))
         })
         .await
         .map_err(|e| WorkerError::Task(format!("build panicked: {e}")))??;
@@ -387,7 +423,9 @@ async fn hand_in(
 ) -> Result<(), WorkerError> {
     let Some(done) = done else { return Ok(()) };
     let result = client.complete_task(done.request).await;
-    held.lock().unwrap_or_else(|p| p.into_inner()).remove(&done.lease_id);
+    held.lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .remove(&done.lease_id);
     if result?.into_inner().accepted {
         report.tasks_accepted += 1;
         report.rows += done.rows;
@@ -395,7 +433,11 @@ async fn hand_in(
     Ok(())
 }
 
-async fn lease(client: &mut Client, id: u64, wait: Duration) -> Result<Option<Outcome>, WorkerError> {
+async fn lease(
+    client: &mut Client,
+    id: u64,
+    wait: Duration,
+) -> Result<Option<Outcome>, WorkerError> {
     let resp = client
         .lease_task(v1::LeaseTaskRequest {
             worker_id: id,
@@ -451,7 +493,12 @@ async fn heartbeats(
     tick.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         tick.tick().await;
-        let lease_ids: Vec<u64> = held.lock().unwrap_or_else(|p| p.into_inner()).iter().copied().collect();
+        let lease_ids: Vec<u64> = held
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .iter()
+            .copied()
+            .collect();
         if lease_ids.is_empty() {
             continue;
         }
