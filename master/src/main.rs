@@ -4,6 +4,7 @@
 
 mod cmd_bench;
 mod cmd_farm;
+mod cmd_health;
 mod cmd_local;
 mod render_opts;
 mod stats;
@@ -29,6 +30,8 @@ enum Command {
     Bench(cmd_bench::BenchArgs),
     #[command(flatten)]
     Farm(cmd_farm::FarmCommand),
+    /// Ask a master whether it serves (gRPC health): exit 0 if so, 1 if not (for health checks).
+    Health(cmd_health::HealthArgs),
 }
 
 fn main() -> ExitCode {
@@ -37,6 +40,7 @@ fn main() -> ExitCode {
         Command::Render(a) => cmd_local::run(a).map_err(Into::into),
         Command::Bench(a) => cmd_bench::run(a).map_err(Into::into),
         Command::Farm(c) => cmd_farm::run(c).map_err(Into::into),
+        Command::Health(a) => cmd_health::run(a).map_err(Into::into),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
