@@ -120,6 +120,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         render,
         counters: &counters,
         build_stats: renderer.accel().build_stats(),
+        left_out: renderer.left_out(),
     };
     if args.stats {
         eprint!("{}", report.table());

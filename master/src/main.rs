@@ -6,6 +6,7 @@ mod cmd_bench;
 mod cmd_farm;
 mod cmd_health;
 mod cmd_local;
+mod cmd_report;
 mod render_opts;
 mod stats;
 
@@ -28,6 +29,8 @@ enum Command {
     Render(cmd_local::RenderArgs),
     /// Primary-ray benchmark: Mrays/s, hits and checksum, as JSON with --json.
     Bench(cmd_bench::BenchArgs),
+    /// Error against run time: a reference, a sweep of AA and ray-tree settings, CSV / Markdown / plot.
+    Report(cmd_report::ReportArgs),
     #[command(flatten)]
     Farm(cmd_farm::FarmCommand),
     /// Ask a master whether it serves (gRPC health): exit 0 if so, 1 if not (for health checks).
@@ -39,6 +42,7 @@ fn main() -> ExitCode {
     let result: Result<(), Box<dyn std::error::Error>> = match &cli.command {
         Command::Render(a) => cmd_local::run(a).map_err(Into::into),
         Command::Bench(a) => cmd_bench::run(a).map_err(Into::into),
+        Command::Report(a) => cmd_report::run(a).map_err(Into::into),
         Command::Farm(c) => cmd_farm::run(c).map_err(Into::into),
         Command::Health(a) => cmd_health::run(a).map_err(Into::into),
     };

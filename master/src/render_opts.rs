@@ -2,7 +2,8 @@
 //! `bench`, `report`), and their mapping onto [`RenderSettings`]. Owns flag
 //! names, help text and defaults; must not render.
 
-use octofarm_shared::{AccelKind, RenderSettings};
+use octofarm_shared::render::{DEFAULT_AA_MAX_DEPTH, DEFAULT_AA_THRESHOLD};
+use octofarm_shared::{AaMode, AccelKind, RenderSettings};
 
 /// Options that decide the pixels of a render.
 #[derive(clap::Args, Debug, Clone)]
@@ -24,6 +25,22 @@ pub struct RenderOpts {
     /// Acceleration structure: auto (chosen from the scene), brute (test every object).
     #[arg(long, default_value_t = AccelKind::Auto, value_name = "A")]
     pub accel: AccelKind,
+    /// Samples per pixel with --aa none: stratified and jittered in a grid of
+    /// strata (square when N is a square, else the most square factoring,
+    /// N x 1 for a prime); 1 = the pixel centre, unjittered.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    pub spp: u32,
+    /// Antialiasing: none (--spp samples a pixel) or adaptive (Whitted: sample
+    /// the pixel's corners, split squares whose corners differ).
+    #[arg(long, default_value_t = AaMode::None, value_name = "MODE")]
+    pub aa: AaMode,
+    /// Adaptive AA: split a square whose corner colours differ by more than X
+    /// in any channel (linear, 0..1).
+    #[arg(long, default_value_t = DEFAULT_AA_THRESHOLD, value_name = "X")]
+    pub aa_threshold: f64,
+    /// Adaptive AA: most levels of splitting (3 = down to 8 x 8 squares a pixel; at most 6).
+    #[arg(long, default_value_t = DEFAULT_AA_MAX_DEPTH, value_name = "N")]
+    pub aa_max_depth: u32,
 }
 
 impl RenderOpts {
@@ -36,6 +53,10 @@ impl RenderOpts {
             cutoff: self.cutoff,
             ambient: self.ambient,
             accel: self.accel,
+            spp: self.spp,
+            aa: self.aa,
+            aa_threshold: self.aa_threshold,
+            aa_max_depth: self.aa_max_depth,
             ..RenderSettings::default()
         }
     }

@@ -25,6 +25,8 @@ pub struct RenderReport<'a> {
     pub counters: &'a Counters,
     /// Accelerator build statistics (name, value).
     pub build_stats: Vec<(&'static str, String)>,
+    /// What the render left out (the scene plan), one line each.
+    pub left_out: &'a [String],
 }
 
 impl RenderReport<'_> {
@@ -46,6 +48,15 @@ impl RenderReport<'_> {
         for (k, v) in &self.build_stats {
             row(k, v.clone());
         }
+        if self.left_out.is_empty() {
+            out.push_str("  left out: nothing\n");
+        } else {
+            out.push_str("  left out:\n");
+            for l in self.left_out {
+                out.push_str(&format!("    - {l}\n"));
+            }
+        }
+        let mut row = |k: &str, v: String| out.push_str(&format!("  {k:<34} {v:>16}\n"));
         row("rays, all kinds", c.rays().to_string());
         row("object intersection tests", c.object_tests().to_string());
         for (k, v) in c.to_pairs() {
@@ -80,6 +91,7 @@ impl RenderReport<'_> {
             "object_tests": self.counters.object_tests(),
             "counters": counters,
             "build_stats": build,
+            "left_out": self.left_out,
         })
     }
 }

@@ -5,8 +5,11 @@
 //! or choose which pixels to render (see `render`).
 //!
 //! Determinism: every sample position is a pure function of the pixel
-//! `(i, j)`, the sample index and the settings (no thread-local state, no
-//! sharing between pixels), so farm and local renders are byte-identical.
+//! `(i, j)`, the sample index and the settings, and every colour a pure
+//! function of its position, so farm and local renders are byte-identical.
+//! Adaptive AA reuses the corners a pixel shares with its left neighbour
+//! when that neighbour was rendered just before it (same chunk): the pixels
+//! do not change, only the ray counts depend on the split into chunks.
 //!
 //! | mode | samples of pixel `(i, j)` |
 //! |---|---|
@@ -113,6 +116,8 @@ pub struct Sampler {
 pub struct Scratch {
     stamp: u32,
     cells: Vec<(u32, DVec3)>,
+    /// The pixel the cells were last filled for.
+    last: Option<(u32, u32)>,
 }
 
 impl Sampler {
@@ -176,6 +181,19 @@ impl Sampler {
             scratch.cells.iter_mut().for_each(|e| e.0 = 0);
             scratch.stamp = 1;
         }
+        // The left neighbour's right edge is this pixel's left edge: the
+        // same lattice points (x = (i - 1) + n/n = i exactly), so the same
+        // rays and the same colours. Only the ray counts depend on it.
+        if scratch.last == Some((i.wrapping_sub(1), j)) {
+            let old = scratch.stamp.wrapping_sub(1);
+            for b in 0..side {
+                let (stamp, col) = scratch.cells[b * side + side - 1];
+                if stamp == old && old != 0 {
+                    scratch.cells[b * side] = (scratch.stamp, col);
+                }
+            }
+        }
+        scratch.last = Some((i, j));
         let mut at = Lattice {
             i,
             j,

@@ -93,12 +93,24 @@ pub fn standard_cases(base: &RenderSettings) -> Vec<Case> {
         ("0.01", 0.01),
     ] {
         cases.push(Case {
-            name: format!("adaptive {label}"),
+            name: format!("adaptive d3 {label}"),
             group: Group::Antialiasing,
             settings: RenderSettings {
                 aa: AaMode::Adaptive,
                 aa_threshold: threshold,
                 aa_max_depth: 3,
+                ..one.clone()
+            },
+        });
+    }
+    for (depth, threshold) in [(1, 0.1), (2, 0.25), (2, 0.1)] {
+        cases.push(Case {
+            name: format!("adaptive d{depth} {threshold}"),
+            group: Group::Antialiasing,
+            settings: RenderSettings {
+                aa: AaMode::Adaptive,
+                aa_threshold: threshold,
+                aa_max_depth: depth,
                 ..one.clone()
             },
         });
