@@ -2,6 +2,7 @@
 //! `bench`, `report`), and their mapping onto [`RenderSettings`]. Owns flag
 //! names, help text and defaults; must not render.
 
+use octofarm_shared::accel::{Maps, OctreeParams, octree::params};
 use octofarm_shared::render::{DEFAULT_AA_MAX_DEPTH, DEFAULT_AA_THRESHOLD};
 use octofarm_shared::{AaMode, AccelKind, RenderSettings};
 
@@ -22,9 +23,21 @@ pub struct RenderOpts {
     /// (NFF has no ambient coefficient; 0.2 matches SPD's POV-Ray export).
     #[arg(long, default_value_t = 0.2, value_name = "X")]
     pub ambient: f64,
-    /// Acceleration structure: auto (chosen from the scene), brute (test every object).
+    /// Acceleration structure: auto (brute force for tiny scenes, else the
+    /// threaded octree), brute (test every object), glassner (octree,
+    /// top-down search), threaded (octree with surround pointers).
     #[arg(long, default_value_t = AccelKind::Auto, value_name = "A")]
     pub accel: AccelKind,
+    /// Octree: a voxel listing more objects than N splits (the thesis used 8).
+    #[arg(long, default_value_t = params::DEFAULT_MAX_OBJECTS, value_name = "N")]
+    pub max_objects: usize,
+    /// Octree: deepest level a voxel may split to (root = 0).
+    #[arg(long, default_value_t = params::DEFAULT_MAX_DEPTH, value_name = "N")]
+    pub max_tree_depth: u32,
+    /// Threaded octree pointer maps: 1 (Table I), 12 (+ same-size
+    /// neighbours), 123 (+ edge and corner hops).
+    #[arg(long, default_value_t = Maps::M123, value_name = "M")]
+    pub maps: Maps,
     /// Samples per pixel with --aa none: stratified and jittered in a grid of
     /// strata (square when N is a square, else the most square factoring,
     /// N x 1 for a prime); 1 = the pixel centre, unjittered.
@@ -53,6 +66,11 @@ impl RenderOpts {
             cutoff: self.cutoff,
             ambient: self.ambient,
             accel: self.accel,
+            octree: OctreeParams {
+                max_objects: self.max_objects,
+                max_depth: self.max_tree_depth,
+                maps: self.maps,
+            },
             spp: self.spp,
             aa: self.aa,
             aa_threshold: self.aa_threshold,

@@ -92,6 +92,9 @@ counters! {
     exits_corner,
     /// Object tests saved by mailboxing (object already tested by this ray).
     mailbox_skips,
+    /// Octree walks abandoned for brute force after too many steps (numerical
+    /// trouble; 0 in every test and benchmark).
+    octree_fallbacks,
     /// Pixel squares split in four by adaptive antialiasing (`--aa adaptive`).
     aa_squares_split,
     /// Shadow rays not cast toward a light the scene plan left out (it reaches nothing seen).

@@ -8,7 +8,7 @@
 use glam::DVec3;
 use octofarm_shared::accel::{Accel, AccelKind, Maps, OctreeParams};
 use octofarm_shared::counters::Counters;
-use octofarm_shared::geometry::{Cone, Polygon, Ray, Shape, Sphere, offset_origin};
+use octofarm_shared::geometry::{Cone, Polygon, Ray, Shape, Sphere};
 use octofarm_shared::scene::{Object, Scene};
 use octofarm_shared::{RenderSettings, Renderer};
 use std::path::{Path, PathBuf};
@@ -84,6 +84,13 @@ fn key(h: Option<octofarm_shared::accel::Hit>) -> Option<(u32, u64, u64, u64)> {
     })
 }
 
+/// A hit point lifted off its surface toward `dir` (the test's own offset,
+/// independent of the renderer's).
+fn lift(p: DVec3, n: DVec3, dir: DVec3) -> DVec3 {
+    let side = if n.dot(dir) >= 0.0 { n } else { -n };
+    p + side * (p.abs().max_element() * 1e-9 + 1e-12)
+}
+
 /// Ray queries of one scene.
 #[derive(Default)]
 struct Queries {
@@ -109,6 +116,7 @@ fn check(label: &str, scene: &Scene, accels: &[(String, Accel)], q: &Queries) {
         .map(|(r, tmax)| brute.occluded(objs, r, 0.0, *tmax, &mut c))
         .collect();
     for (name, a) in accels {
+        let mut c = Counters::default();
         for (i, (r, tmin)) in q.nearest.iter().enumerate() {
             let got = key(a.intersect(objs, r, *tmin, f64::INFINITY, &mut c));
             assert_eq!(
@@ -123,6 +131,7 @@ fn check(label: &str, scene: &Scene, accels: &[(String, Accel)], q: &Queries) {
                 "{label}: {name} occluded #{i} differs from brute: ray {r:?} tmax {tmax}"
             );
         }
+        assert_eq!(c.octree_fallbacks, 0, "{label}: {name} gave up a walk");
     }
 }
 
@@ -161,7 +170,7 @@ fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
             let d = rng.dir();
             q.nearest.push((
                 Ray {
-                    origin: offset_origin(p, ng, d),
+                    origin: lift(p, ng, d),
                     dir: d,
                 },
                 0.0,
@@ -176,7 +185,7 @@ fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
                 let l = to / dist;
                 q.shadow.push((
                     Ray {
-                        origin: offset_origin(p, ng, l),
+                        origin: lift(p, ng, l),
                         dir: l,
                     },
                     dist,
@@ -383,7 +392,7 @@ fn random_scene(seed: u64) -> Scene {
     // centred on them, a triangle with an edge along an axis.
     for axis in 0..3 {
         let (a1, a2) = ((axis + 1) % 3, (axis + 2) % 3);
-        let mut corner = |x: f64, y: f64| {
+        let corner = |x: f64, y: f64| {
             let mut p = DVec3::ZERO;
             p[a1] = x;
             p[a2] = y;
@@ -436,7 +445,7 @@ fn every_shipped_scene_agrees_with_brute_force() {
         let accels = accelerators(&scene, OctreeParams::default());
         let mut rng = Rng(1000 + k as u64);
         // Fewer rays where brute force is expensive.
-        let n = if scene.objects.len() > 2000 { 150 } else { 400 };
+        let n = if scene.objects.len() > 2000 { 400 } else { 1500 };
         let q = queries(&scene, &accels[3].1, &mut rng, n);
         check(&path.display().to_string(), &scene, &accels, &q);
     }
@@ -464,7 +473,7 @@ fn random_scenes_agree_with_brute_force() {
         };
         let accels = accelerators(&scene, params);
         let mut rng = Rng(seed.wrapping_mul(77) + 5);
-        let q = queries(&scene, &accels[3].1, &mut rng, 600);
+        let q = queries(&scene, &accels[3].1, &mut rng, 2500);
         check(&format!("random scene {seed}"), &scene, &accels, &q);
     }
 }
@@ -484,7 +493,7 @@ fn rays_inside_split_planes_agree_with_brute_force() {
     );
     let mut rng = Rng(4242);
     let mut q = Queries::default();
-    for _ in 0..3000 {
+    for _ in 0..20000 {
         let mut o = rng.point(DVec3::splat(-11.0), DVec3::splat(11.0));
         let mut d = rng.dir();
         let zero = rng.below(3);

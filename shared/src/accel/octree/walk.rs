@@ -18,10 +18,11 @@ use crate::geometry::Ray;
 use crate::scene::Object;
 use glam::DVec3;
 
-/// Steps after which a walk is abandoned for brute force. Never reached by a
-/// sound walk (a ray crosses at most ~3 * 2^depth leaves); it only bounds the
-/// damage of a numerical surprise.
-const MAX_STEPS: u32 = 1 << 22;
+/// Leaves a walk may visit per leaf a straight line can cross (3 * 2^depth)
+/// before it is abandoned for brute force (counted in `octree_fallbacks`).
+/// Never reached by a sound walk; it only bounds the damage of a numerical
+/// surprise.
+const STEP_FACTOR: u64 = 4;
 
 /// Where the walk goes after a leaf.
 pub trait NextLeaf {
@@ -78,7 +79,8 @@ fn walk<N: NextLeaf>(
     c.tree_searches_start += 1;
     let mut leaf = tree.descend(0, ray.at(t0), &mut c.descent_steps);
     let mut t = t0;
-    for _ in 0..MAX_STEPS {
+    let max_steps = STEP_FACTOR * 3 * (2u64 << tree.stats().depth) + 64;
+    for _ in 0..max_steps {
         c.voxel_visits += 1;
         let node = &tree.nodes[leaf as usize];
         // 3. Exit distance and point.
@@ -132,7 +134,11 @@ fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u
     let p = ray.at(t_exit);
     // 3. Every axis whose exit plane the point is on is crossed; step past them.
     //    The other coordinates stay on the voxel's face (clamped: a rounding
-    //    error must not put the point outside the voxel, or the cube).
+    //    error must not put the point outside the voxel, or the cube), nudged
+    //    a quarter tolerance the way the ray goes: a point exactly on a
+    //    neighbour's split plane then lands on the side the ray continues
+    //    into (the `>` of the descent would otherwise pick one side for every
+    //    direction, and a ray through a voxel edge could step back and forth).
     let tau = tree.tol * 0.25;
     let mut exits = 1u32 << nearest;
     let mut q = p.clamp(node.min, max);
@@ -152,6 +158,8 @@ fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u
             } else {
                 plane[a] - tree.step
             };
+        } else {
+            q[a] += if prep.positive[a] { tau } else { -tau };
         }
     }
     (t_exit, exits, q)
@@ -222,7 +230,10 @@ pub fn nearest<N: NextLeaf>(
     });
     match done {
         Some(best) => best,
-        None => crate::accel::Brute.intersect(objects, ray, tmin, tmax, c),
+        None => {
+            c.octree_fallbacks += 1;
+            crate::accel::Brute.intersect(objects, ray, tmin, tmax, c)
+        }
     }
 }
 
@@ -255,7 +266,10 @@ pub fn any<N: NextLeaf>(
     });
     match done {
         Some(hit) => hit,
-        None => crate::accel::Brute.occluded(objects, ray, tmin, tmax, c),
+        None => {
+            c.octree_fallbacks += 1;
+            crate::accel::Brute.occluded(objects, ray, tmin, tmax, c)
+        }
     }
 }
 
