@@ -366,7 +366,10 @@ pub struct Scheduler {
     config: SchedulerConfig,
     clock: Arc<dyn Clock>,
     jobs: BTreeMap<JobId, Job>,
+    /// Every lease issued (dead ones kept to recognise late results).
     leases: HashMap<LeaseId, Lease>,
+    /// Ids of the live leases only, so expiry and listings cost O(live), not O(history).
+    live: HashSet<LeaseId>,
     workers: HashMap<WorkerId, Worker>,
     next_job: JobId,
     next_worker: WorkerId,
@@ -381,6 +384,7 @@ impl Scheduler {
             clock,
             jobs: BTreeMap::new(),
             leases: HashMap::new(),
+            live: HashSet::new(),
             workers: HashMap::new(),
             next_job: 1,
             next_worker: 1,
@@ -497,6 +501,7 @@ impl Scheduler {
                 live: true,
             },
         );
+        self.live.insert(lease_id);
         Ok(LeaseOutcome::Task(Assignment {
             lease_id,
             job_id: job.id,
@@ -533,10 +538,17 @@ impl Scheduler {
     pub fn expire_due(&mut self) -> Vec<JobId> {
         let now = self.clock.now();
         let mut touched = Vec::new();
-        for (&id, lease) in self.leases.iter_mut() {
-            if !lease.live || lease.expires > now {
+        let due: Vec<LeaseId> = self
+            .live
+            .iter()
+            .filter(|id| self.leases.get(id).is_some_and(|l| l.expires <= now))
+            .copied()
+            .collect();
+        for id in due {
+            self.live.remove(&id);
+            let Some(lease) = self.leases.get_mut(&id) else {
                 continue;
-            }
+            };
             lease.live = false;
             if let Some(job) = self.jobs.get_mut(&lease.job) {
                 job.expired_leases += 1;
@@ -581,6 +593,7 @@ impl Scheduler {
             });
         }
         lease.live = false;
+        self.live.remove(&lease_id);
         if job.tasks[task_ix].state == TaskState::Done {
             job.late_results += 1;
             return Ok(Completion::Dropped(
@@ -597,6 +610,7 @@ impl Scheduler {
             && let Some(o) = self.leases.get_mut(&other)
         {
             o.live = false;
+            self.live.remove(&other);
         }
         job.pending.retain(|&t| t != task_ix);
         job.tasks[task_ix].state = TaskState::Done;
@@ -646,6 +660,7 @@ impl Scheduler {
             return Ok(job_id);
         }
         lease.live = false;
+        self.live.remove(&lease_id);
         let task_ix = lease.task;
         let Some(job) = self.jobs.get_mut(&job_id) else {
             return Ok(job_id);
@@ -674,8 +689,17 @@ impl Scheduler {
     }
 
     fn revoke_job_leases(&mut self, job: JobId) {
-        for l in self.leases.values_mut().filter(|l| l.job == job) {
-            l.live = false;
+        let ids: Vec<LeaseId> = self
+            .live
+            .iter()
+            .filter(|id| self.leases.get(id).is_some_and(|l| l.job == job))
+            .copied()
+            .collect();
+        for id in ids {
+            self.live.remove(&id);
+            if let Some(l) = self.leases.get_mut(&id) {
+                l.live = false;
+            }
         }
     }
 
@@ -804,9 +828,10 @@ impl Scheduler {
     fn view(&self, job: &Job) -> JobView {
         let now = self.clock.now();
         let active: HashSet<WorkerId> = self
-            .leases
-            .values()
-            .filter(|l| l.live && l.job == job.id)
+            .live
+            .iter()
+            .filter_map(|id| self.leases.get(id))
+            .filter(|l| l.job == job.id)
             .map(|l| l.worker)
             .collect();
         let end = if job.state.is_final() || job.state == JobState::Assembling {

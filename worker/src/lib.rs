@@ -8,11 +8,12 @@
 //! 1. connect and register, with exponential backoff while the master is away;
 //! 2. lease a task (long poll); fetch the scene by hash unless cached; build the renderer
 //!    once per (scene, settings) and keep it;
-//! 3. render the rows on the worker's own rayon pool while, at the same time, handing in the
-//!    previous task's result and leasing the next one (so the wire costs no render time);
+//! 3. three stages joined by channels: a leaser keeps up to `PREFETCH` leased tasks queued,
+//!    the renderer renders them on the worker's own rayon pool, a completer hands results
+//!    in — so no round trip to the master ever waits in front of a render;
 //! 4. heartbeat every held lease meanwhile; drop leases the master revokes;
 //! 5. on a lost master (or "unknown worker" after its restart) go back to 1;
-//! 6. on shutdown: finish the task in hand, hand it in, return prefetched leases, exit.
+//! 6. on shutdown: finish the task in hand, hand it in, return queued leases, exit.
 //!
 //! Owns: that loop, the scene/renderer caches. Must not touch: scheduling (the master
 //! decides) or rendering internals.
@@ -26,9 +27,11 @@ use std::collections::{HashSet, VecDeque};
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tokio::sync::watch;
+use tokio::sync::{mpsc, watch};
 use tonic::transport::Channel;
 
+/// Leased tasks queued ahead of the one being rendered (hides the lease round trip).
+const PREFETCH: usize = 2;
 /// How long a LeaseTask long poll may be held by the master.
 const LEASE_WAIT: Duration = Duration::from_secs(2);
 /// Renderers kept (scene + settings); building one is the expensive part.
@@ -135,7 +138,7 @@ pub async fn run(
         pool,
         stop,
         cache: Cache::default(),
-        report: WorkerReport::default(),
+        report: Arc::default(),
     };
     let mut backoff = config.min_backoff;
     while !worker.stopping() {
@@ -148,7 +151,11 @@ pub async fn run(
                 let client = WorkerServiceClient::new(channel)
                     .max_decoding_message_size(MAX_MESSAGE_BYTES)
                     .max_encoding_message_size(MAX_MESSAGE_BYTES);
-                worker.report.sessions += 1;
+                worker
+                    .report
+                    .lock()
+                    .unwrap_or_else(|p| p.into_inner())
+                    .sessions += 1;
                 worker.session(client).await
             }
             Err(e) => Err(WorkerError::Connect(e)),
@@ -171,7 +178,12 @@ pub async fn run(
         }
         backoff = (backoff * 2).min(config.max_backoff);
     }
-    Ok(worker.report)
+    let report = worker
+        .report
+        .lock()
+        .unwrap_or_else(|p| p.into_inner())
+        .clone();
+    Ok(report)
 }
 
 /// Scenes and renderers kept across tasks and sessions.
@@ -187,7 +199,7 @@ struct Worker {
     pool: Arc<rayon::ThreadPool>,
     stop: watch::Receiver<bool>,
     cache: Cache,
-    report: WorkerReport,
+    report: Arc<Mutex<WorkerReport>>,
 }
 
 /// A rendered task waiting to be handed in.
@@ -204,9 +216,13 @@ impl Worker {
         *self.stop.borrow()
     }
 
-    /// One registration's worth of work. `Ok` = stopped cleanly (shutdown or master Stop).
-    async fn session(&mut self, mut client: Client) -> Result<(), WorkerError> {
-        let reg = client
+    /// One registration's worth of work, as three stages joined by channels so that no
+    /// round trip to the master ever holds up rendering: the leaser keeps up to
+    /// [`PREFETCH`] leased tasks queued, the renderer renders them one after another, the
+    /// completer hands results in. `Ok` = stopped cleanly.
+    async fn session(&mut self, client: Client) -> Result<(), WorkerError> {
+        let mut c = client.clone();
+        let reg = c
             .register(v1::RegisterRequest {
                 name: self.name.clone(),
                 threads: self.threads as u32,
@@ -215,68 +231,54 @@ impl Worker {
             .await?
             .into_inner();
         let id = reg.worker_id;
-        let held: Arc<Mutex<HashSet<u64>>> = Arc::default();
-        let revoked: Arc<Mutex<HashSet<u64>>> = Arc::default();
-        let beat = tokio::spawn(heartbeats(
+        let held: Held = Arc::default();
+        let revoked: Held = Arc::default();
+        let _beat = AbortOnDrop(tokio::spawn(heartbeats(
             client.clone(),
             id,
             Duration::from_millis(reg.heartbeat_interval_ms.max(10)),
             held.clone(),
             revoked.clone(),
-        ));
-        let _beat = AbortOnDrop(beat);
+        )));
+        let (task_tx, task_rx) = mpsc::channel::<v1::Task>(PREFETCH);
+        let (done_tx, done_rx) = mpsc::unbounded_channel::<Done>();
+        let leaser = leaser(client.clone(), id, self.stop.clone(), task_tx, held.clone());
+        let completer = completer(client.clone(), done_rx, held.clone(), self.report.clone());
+        let renderer = self.render_stage(client, id, task_rx, done_tx, held, revoked);
+        tokio::try_join!(leaser, renderer, completer).map(|_| ())
+    }
 
-        let mut next: Option<v1::Task> = None;
-        let mut pending: Option<Done> = None;
-        loop {
+    /// Render queued tasks until the leaser closes the queue; on shutdown return the rest.
+    async fn render_stage(
+        &mut self,
+        mut client: Client,
+        id: u64,
+        mut tasks: mpsc::Receiver<v1::Task>,
+        done: mpsc::UnboundedSender<Done>,
+        held: Held,
+        revoked: Held,
+    ) -> Result<(), WorkerError> {
+        while let Some(task) = tasks.recv().await {
             if self.stopping() {
-                if let Some(t) = next.take() {
-                    release(
-                        &mut client,
-                        id,
-                        t.lease_id,
-                        v1::ReleaseReason::Returned,
-                        "worker stopping",
-                    )
-                    .await?;
-                }
-                self.hand_in(&mut client, pending.take(), &held).await?;
-                return Ok(());
+                forget(&held, task.lease_id);
+                release(
+                    &mut client,
+                    id,
+                    task.lease_id,
+                    v1::ReleaseReason::Returned,
+                    "worker stopping",
+                )
+                .await?;
+                continue;
             }
-            let task = match next.take() {
-                Some(t) => t,
-                None => {
-                    self.hand_in(&mut client, pending.take(), &held).await?;
-                    let leased = tokio::select! {
-                        r = lease(&mut client, id, LEASE_WAIT) => r?,
-                        _ = self.stop.wait_for(|s| *s) => continue,
-                    };
-                    match leased {
-                        Some(Outcome::Task(t)) => t,
-                        Some(Outcome::NoTask(n)) => {
-                            let wait = Duration::from_millis(u64::from(n.retry_after_ms));
-                            tokio::select! {
-                                _ = tokio::time::sleep(wait) => {}
-                                _ = self.stop.wait_for(|s| *s) => {}
-                            }
-                            continue;
-                        }
-                        Some(Outcome::Stop(_)) | None => {
-                            return Err(WorkerError::Task("master stopping".into()));
-                        }
-                    }
-                }
-            };
-            held.lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .insert(task.lease_id);
-
+            if lock(&revoked).remove(&task.lease_id) {
+                forget(&held, task.lease_id);
+                continue;
+            }
             let renderer = match self.renderer(&mut client, &task).await {
                 Ok(r) => r,
                 Err(WorkerError::Task(msg)) => {
-                    held.lock()
-                        .unwrap_or_else(|p| p.into_inner())
-                        .remove(&task.lease_id);
+                    forget(&held, task.lease_id);
                     release(
                         &mut client,
                         id,
@@ -289,51 +291,20 @@ impl Worker {
                 }
                 Err(e) => return Err(e),
             };
-
-            // Render this task while handing in the previous one and leasing the next.
             let pool = self.pool.clone();
             let (y0, y1) = (task.y0, task.y1);
-            let render = tokio::task::spawn_blocking(move || {
+            let (block, took) = tokio::task::spawn_blocking(move || {
                 let started = Instant::now();
                 let block = pool.install(|| renderer.render_rows(y0..y1));
                 (block, started.elapsed())
-            });
-            let previous = pending.take();
-            let stopping = self.stopping();
-            let mut c2 = client.clone();
-            let mut c3 = client.clone();
-            let held2 = held.clone();
-            let report = &mut self.report;
-            let hand_in = async move { hand_in(&mut c2, previous, &held2, report).await };
-            let prefetch = async move {
-                if stopping {
-                    Ok(None)
-                } else {
-                    lease(&mut c3, id, Duration::ZERO).await
-                }
-            };
-            let (rendered, handed, prefetched) = tokio::join!(render, hand_in, prefetch);
-            let (block, took) =
-                rendered.map_err(|e| WorkerError::Task(format!("render panicked: {e}")))?;
-            handed?;
-            match prefetched? {
-                Some(Outcome::Task(t)) => next = Some(t),
-                Some(Outcome::Stop(_)) => {
-                    // Finish what we hold, then re-register later.
-                }
-                _ => {}
-            }
-            let was_revoked = revoked
-                .lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .remove(&task.lease_id);
-            if was_revoked {
-                held.lock()
-                    .unwrap_or_else(|p| p.into_inner())
-                    .remove(&task.lease_id);
+            })
+            .await
+            .map_err(|e| WorkerError::Task(format!("render panicked: {e}")))?;
+            if lock(&revoked).remove(&task.lease_id) {
+                forget(&held, task.lease_id);
                 continue;
             }
-            pending = Some(Done {
+            let _ = done.send(Done {
                 lease_id: task.lease_id,
                 rows: u64::from(y1.saturating_sub(y0)),
                 request: v1::CompleteTaskRequest {
@@ -345,15 +316,7 @@ impl Worker {
                 },
             });
         }
-    }
-
-    async fn hand_in(
-        &mut self,
-        client: &mut Client,
-        done: Option<Done>,
-        held: &Arc<Mutex<HashSet<u64>>>,
-    ) -> Result<(), WorkerError> {
-        hand_in(client, done, held, &mut self.report).await
+        Ok(())
     }
 
     /// The renderer for a task's scene and settings: cached, else fetched and built.
@@ -414,21 +377,85 @@ impl Worker {
     }
 }
 
-/// Hand in a finished task (if any) and forget its lease.
-async fn hand_in(
-    client: &mut Client,
-    done: Option<Done>,
-    held: &Arc<Mutex<HashSet<u64>>>,
-    report: &mut WorkerReport,
+/// Leases held (queued, rendering or being handed in), shared with the heartbeat task.
+type Held = Arc<Mutex<HashSet<u64>>>;
+
+fn lock(set: &Held) -> std::sync::MutexGuard<'_, HashSet<u64>> {
+    set.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+fn forget(held: &Held, lease_id: u64) {
+    lock(held).remove(&lease_id);
+}
+
+/// Keep the task queue full: long-poll for work whenever there is room. Ends (closing the
+/// queue) on shutdown; fails when the master is lost or stops.
+async fn leaser(
+    mut client: Client,
+    id: u64,
+    mut stop: watch::Receiver<bool>,
+    tasks: mpsc::Sender<v1::Task>,
+    held: Held,
 ) -> Result<(), WorkerError> {
-    let Some(done) = done else { return Ok(()) };
-    let result = client.complete_task(done.request).await;
-    held.lock()
-        .unwrap_or_else(|p| p.into_inner())
-        .remove(&done.lease_id);
-    if result?.into_inner().accepted {
-        report.tasks_accepted += 1;
-        report.rows += done.rows;
+    loop {
+        let room = tokio::select! {
+            r = tasks.reserve() => r,
+            _ = stop.wait_for(|s| *s) => return Ok(()),
+        };
+        let Ok(room) = room else { return Ok(()) };
+        let outcome = tokio::select! {
+            r = lease(&mut client, id, LEASE_WAIT) => r?,
+            _ = stop.wait_for(|s| *s) => return Ok(()),
+        };
+        match outcome {
+            Some(Outcome::Task(t)) => {
+                lock(&held).insert(t.lease_id);
+                room.send(t);
+            }
+            Some(Outcome::NoTask(n)) => {
+                drop(room);
+                let wait = Duration::from_millis(u64::from(n.retry_after_ms));
+                tokio::select! {
+                    _ = tokio::time::sleep(wait) => {}
+                    _ = stop.wait_for(|s| *s) => return Ok(()),
+                }
+            }
+            Some(Outcome::Stop(_)) | None => {
+                return Err(WorkerError::Task("the master is stopping".into()));
+            }
+        }
+    }
+}
+
+/// Hand results in, in order. A result the master refuses (lease revoked or unknown,
+/// wrong size) is dropped; only a lost master ends the session.
+async fn completer(
+    mut client: Client,
+    mut done: mpsc::UnboundedReceiver<Done>,
+    held: Held,
+    report: Arc<Mutex<WorkerReport>>,
+) -> Result<(), WorkerError> {
+    use tonic::Code;
+    while let Some(d) = done.recv().await {
+        let result = client.complete_task(d.request).await;
+        forget(&held, d.lease_id);
+        match result {
+            Ok(r) if r.get_ref().accepted => {
+                let mut rep = report.lock().unwrap_or_else(|p| p.into_inner());
+                rep.tasks_accepted += 1;
+                rep.rows += d.rows;
+            }
+            Ok(_) => {}
+            Err(s)
+                if matches!(
+                    s.code(),
+                    Code::NotFound
+                        | Code::PermissionDenied
+                        | Code::InvalidArgument
+                        | Code::FailedPrecondition
+                ) => {}
+            Err(s) => return Err(s.into()),
+        }
     }
     Ok(())
 }
