@@ -67,11 +67,12 @@ impl Default for RenderSettings {
     }
 }
 
-/// Default `--aa-threshold`: 1/16 of full scale, about 16 steps of an 8-bit channel
-/// (chosen from the sweeps in `docs/error-vs-time.md`).
-pub const DEFAULT_AA_THRESHOLD: f64 = 1.0 / 16.0;
-/// Default `--aa-max-depth`: 3 levels, down to 8 x 8 squares a pixel.
-pub const DEFAULT_AA_MAX_DEPTH: u32 = 3;
+/// Default `--aa-threshold`: 0.1 of full scale (about 25 steps of an 8-bit
+/// channel), the knee of the sweeps in `docs/error-vs-time.md`.
+pub const DEFAULT_AA_THRESHOLD: f64 = 0.1;
+/// Default `--aa-max-depth`: 2 levels, down to 4 x 4 squares a pixel (the
+/// sweeps: depth 3 costs twice as much for little less error).
+pub const DEFAULT_AA_MAX_DEPTH: u32 = 2;
 
 /// Largest `max_depth` accepted (deeper trees only recurse on numerical noise).
 pub const MAX_DEPTH_LIMIT: u32 = 64;
