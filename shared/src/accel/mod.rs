@@ -83,10 +83,11 @@ pub enum Accel {
 }
 
 /// `auto` builds an octree for scenes with more objects than this, brute
-/// force otherwise. Measured in `docs/octree-benchmark.md` (primary rays and
-/// whole renders on random sphere scenes of 1..64 objects): below this the
-/// tree's walk costs more than the tests it saves.
-pub const AUTO_OCTREE_MIN_OBJECTS: usize = 8;
+/// force otherwise. Measured in `docs/octree-benchmark.md` section 4 (random
+/// sphere scenes of 1..64 objects, one thread): brute force wins primary rays
+/// up to 16 spheres and ties at 32, whole renders tie at 16-32, the threaded
+/// octree wins from 64 on (the thesis saw only 5-10 % under 20 objects).
+pub const AUTO_OCTREE_MIN_OBJECTS: usize = 32;
 
 impl Accel {
     /// Build the accelerator `kind` asks for over `scene`, octrees with `params`.

@@ -61,10 +61,11 @@ impl std::str::FromStr for Maps {
 
 /// The thesis' limit of objects per voxel before it splits.
 pub const DEFAULT_MAX_OBJECTS: usize = 8;
-/// Default deepest octree level (the root is level 0). Chosen from
-/// `docs/octree-benchmark.md`: deeper trees kept paying on the big SPD
-/// scenes up to this level, and cost build time and memory beyond it.
-pub const DEFAULT_MAX_DEPTH: u32 = 8;
+/// Default deepest octree level (the root is level 0). Chosen from the depth
+/// sweep in `docs/octree-benchmark.md`: going from 8 to 10 cuts object tests
+/// 2x on `balls-4` and 6x on `tree-11` (whose tree is a small part of a cube
+/// sized by its floor); 12 gains little more on any scene.
+pub const DEFAULT_MAX_DEPTH: u32 = 10;
 /// Deepest level accepted: 2^-20 of the cube is far below any feature we
 /// render, and node counts explode long before.
 pub const MAX_DEPTH_LIMIT: u32 = 20;
