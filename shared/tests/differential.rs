@@ -445,7 +445,11 @@ fn every_shipped_scene_agrees_with_brute_force() {
         let accels = accelerators(&scene, OctreeParams::default());
         let mut rng = Rng(1000 + k as u64);
         // Fewer rays where brute force is expensive.
-        let n = if scene.objects.len() > 2000 { 400 } else { 1500 };
+        let n = if scene.objects.len() > 2000 {
+            400
+        } else {
+            1500
+        };
         let q = queries(&scene, &accels[3].1, &mut rng, n);
         check(&path.display().to_string(), &scene, &accels, &q);
     }
