@@ -17,7 +17,8 @@ pub struct RenderArgs {
     /// Where to write the image (PNG, 8-bit, clamped).
     #[arg(short, long, value_name = "OUT.png")]
     pub out: PathBuf,
-    /// Render in this process, without a master or workers.
+    /// Render in this process, without a master or workers (default: start a
+    /// master and local workers talking gRPC on loopback, as a farm would).
     #[arg(long)]
     pub local: bool,
     /// Render threads for --local (default: every core). Never changes a pixel.

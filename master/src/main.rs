@@ -37,10 +37,30 @@ enum Command {
     Health(cmd_health::HealthArgs),
 }
 
+/// `octofarm render` without `--local`: a master and local workers over
+/// real gRPC on loopback (the one-command farm).
+fn render_on_farm(a: &cmd_local::RenderArgs) -> Result<(), Box<dyn std::error::Error>> {
+    for (set, flag) in [
+        (a.threads.is_some(), "--threads"),
+        (a.pfm_out.is_some(), "--pfm-out"),
+        (a.depth_out.is_some(), "--depth-out"),
+        (a.stats_json.is_some(), "--stats-json"),
+    ] {
+        if set {
+            return Err(format!("{flag} needs --local (a farm render takes --workers N; its summary has the counters)").into());
+        }
+    }
+    let settings = a.opts.to_settings();
+    settings.validate()?;
+    cmd_farm::render_on_local_farm(&a.scene, &settings, a.workers.unwrap_or(0), &a.out, a.quiet)?;
+    Ok(())
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result: Result<(), Box<dyn std::error::Error>> = match &cli.command {
-        Command::Render(a) => cmd_local::run(a).map_err(Into::into),
+        Command::Render(a) if a.local => cmd_local::run(a).map_err(Into::into),
+        Command::Render(a) => render_on_farm(a),
         Command::Bench(a) => cmd_bench::run(a).map_err(Into::into),
         Command::Report(a) => cmd_report::run(a).map_err(Into::into),
         Command::Farm(c) => cmd_farm::run(c).map_err(Into::into),
