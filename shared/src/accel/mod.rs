@@ -6,6 +6,7 @@
 
 mod brute;
 pub mod octree;
+pub mod prims;
 
 pub use brute::Brute;
 pub use octree::{Maps, Octree, OctreeParams};

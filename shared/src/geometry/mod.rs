@@ -12,8 +12,8 @@ mod triangle;
 
 pub use aabb::Aabb;
 pub use cone::Cone;
-pub use polygon::Polygon;
+pub use polygon::{Polygon, intersect_polygon};
 pub use ray::{Ray, offset_origin};
 pub use shape::{Shape, ShapeKind, SurfaceHit};
-pub use sphere::Sphere;
-pub use triangle::Triangle;
+pub use sphere::{Sphere, intersect_sphere};
+pub use triangle::{Shear, Triangle, intersect_sheared};

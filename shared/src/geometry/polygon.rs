@@ -61,7 +61,10 @@ impl Polygon {
                 .map(|m| m.try_normalize().unwrap_or(normal))
                 .collect()
         });
-        let magnitude = vertices.iter().map(|v| v.abs().max_element()).fold(0.0, f64::max);
+        let magnitude = vertices
+            .iter()
+            .map(|v| v.abs().max_element())
+            .fold(0.0, f64::max);
         Some(Shape::Polygon(Polygon {
             vertices,
             normal,
@@ -77,9 +80,21 @@ impl Polygon {
     pub fn translated(&self, by: DVec3) -> Shape {
         let vertices: Vec<DVec3> = self.vertices.iter().map(|v| *v + by).collect();
         let d = self.d - self.normal.dot(by);
-        let projected = vertices.iter().map(|v| DVec2::new(v[self.axes.0], v[self.axes.1])).collect();
-        let magnitude = vertices.iter().map(|v| v.abs().max_element()).fold(0.0, f64::max);
-        Shape::Polygon(Polygon { vertices, d, projected, magnitude, ..self.clone() })
+        let projected = vertices
+            .iter()
+            .map(|v| DVec2::new(v[self.axes.0], v[self.axes.1]))
+            .collect();
+        let magnitude = vertices
+            .iter()
+            .map(|v| v.abs().max_element())
+            .fold(0.0, f64::max);
+        Shape::Polygon(Polygon {
+            vertices,
+            d,
+            projected,
+            magnitude,
+            ..self.clone()
+        })
     }
 
     /// Bounding box.
@@ -92,43 +107,25 @@ impl Polygon {
     /// Nearest hit in `(tmin, tmax)`.
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<f64> {
-        // 1. The plane: t = -(N.O + D) / (N.Dir); parallel rays miss.
-        let denom = self.normal.dot(ray.dir);
-        if denom == 0.0 {
-            return None;
-        }
-        let t = -(self.normal.dot(ray.origin) + self.d) / denom;
-        if !(t > tmin && t < tmax) {
-            return None;
-        }
-        // 2. Inside test on the projection of the hit point.
-        let p = ray.at(t);
-        self.contains(DVec2::new(p[self.axes.0], p[self.axes.1]))
-            .then_some(t)
+        intersect_polygon(
+            self.normal,
+            self.d,
+            self.axes,
+            &self.projected,
+            ray,
+            tmin,
+            tmax,
+        )
     }
 
-    /// Crossing-count test: translate so `p` is the origin and count the edges
-    /// that cross the +U axis; a vertex on the axis counts as above it (the
-    /// thesis' sign holder), so no crossing is counted twice.
-    fn contains(&self, p: DVec2) -> bool {
-        let mut inside = false;
-        let n = self.projected.len();
-        let mut a = self.projected[n - 1] - p;
-        let mut a_above = a.y >= 0.0;
-        for q in &self.projected {
-            let b = *q - p;
-            let b_above = b.y >= 0.0;
-            if a_above != b_above {
-                // 3. The edge crosses the U axis; where? Only the +U half counts.
-                let u = a.x - a.y * (b.x - a.x) / (b.y - a.y);
-                if u > 0.0 || (u == 0.0 && a.x != b.x) {
-                    inside = !inside;
-                }
-            }
-            a = b;
-            a_above = b_above;
-        }
-        inside
+    /// The two axes the projection keeps.
+    pub fn axes(&self) -> (usize, usize) {
+        self.axes
+    }
+
+    /// Vertices projected on [`Polygon::axes`].
+    pub fn projected(&self) -> &[DVec2] {
+        &self.projected
     }
 
     /// Shading normal at `p`: interpolated over the fan triangle holding `p`
@@ -156,6 +153,59 @@ impl Polygon {
         }
         self.normal
     }
+}
+
+/// The polygon test of [`Polygon::intersect`] on its raw data (plane
+/// `normal . p + d = 0`, projection `axes`, `projected` vertices), for
+/// accelerators that store small polygons compactly; the shape itself calls
+/// it, so every caller gets bit-identical `t`.
+#[inline]
+pub fn intersect_polygon(
+    normal: DVec3,
+    d: f64,
+    axes: (usize, usize),
+    projected: &[DVec2],
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+) -> Option<f64> {
+    // 1. The plane: t = -(N.O + D) / (N.Dir); parallel rays miss.
+    let denom = normal.dot(ray.dir);
+    if denom == 0.0 {
+        return None;
+    }
+    let t = -(normal.dot(ray.origin) + d) / denom;
+    if !(t > tmin && t < tmax) {
+        return None;
+    }
+    // 2. Inside test on the projection of the hit point.
+    let p = ray.at(t).to_array();
+    contains(projected, DVec2::new(p[axes.0], p[axes.1])).then_some(t)
+}
+
+/// Crossing-count test: translate so `p` is the origin and count the edges
+/// that cross the +U axis; a vertex on the axis counts as above it (the
+/// thesis' sign holder), so no crossing is counted twice.
+#[inline]
+fn contains(projected: &[DVec2], p: DVec2) -> bool {
+    let mut inside = false;
+    let n = projected.len();
+    let mut a = projected[n - 1] - p;
+    let mut a_above = a.y >= 0.0;
+    for q in projected {
+        let b = *q - p;
+        let b_above = b.y >= 0.0;
+        if a_above != b_above {
+            // 3. The edge crosses the U axis; where? Only the +U half counts.
+            let u = a.x - a.y * (b.x - a.x) / (b.y - a.y);
+            if u > 0.0 || (u == 0.0 && a.x != b.x) {
+                inside = !inside;
+            }
+        }
+        a = b;
+        a_above = b_above;
+    }
+    inside
 }
 
 #[cfg(test)]

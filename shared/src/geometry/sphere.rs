@@ -26,7 +26,10 @@ impl Sphere {
 
     /// The same sphere moved by `by`.
     pub fn translated(&self, by: DVec3) -> Sphere {
-        Sphere { center: self.center + by, ..*self }
+        Sphere {
+            center: self.center + by,
+            ..*self
+        }
     }
 
     /// Bounding box.
@@ -41,36 +44,56 @@ impl Sphere {
     /// precision for huge spheres, tiny spheres, and far-away rays:
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<f64> {
-        // 1. f: centre to origin; b: distance along the ray to the closest approach.
-        let f = ray.origin - self.center;
-        let b = -f.dot(ray.dir);
-        // 2. Discriminant from the closest-approach vector, not b^2 - c,
-        //    which cancels catastrophically when the ray passes far away.
-        let closest = f + ray.dir * b;
-        let disc = self.radius2 - closest.length_squared();
-        if disc < 0.0 {
-            return None;
-        }
-        // 3. The root of larger magnitude without cancellation, the other from
-        //    the product of the roots (= c).
-        let c = f.length_squared() - self.radius2;
-        let q = b + disc.sqrt().copysign(b);
-        let (t0, t1) = if q == 0.0 { (0.0, 0.0) } else { (c / q, q) };
-        let (near, far) = if t0 <= t1 { (t0, t1) } else { (t1, t0) };
-        // 4. The nearest root inside the interval.
-        if near > tmin && near < tmax {
-            Some(near)
-        } else if far > tmin && far < tmax {
-            Some(far)
-        } else {
-            None
-        }
+        intersect_sphere(self.center, self.radius2, ray, tmin, tmax)
+    }
+
+    /// Squared radius.
+    #[inline]
+    pub fn radius2(&self) -> f64 {
+        self.radius2
     }
 
     /// Outward unit normal at surface point `p`.
     #[inline]
     pub fn normal(&self, p: DVec3) -> DVec3 {
         (p - self.center) / self.radius
+    }
+}
+
+/// The sphere test of [`Sphere::intersect`] on its raw data (centre, squared
+/// radius), for accelerators that store spheres compactly; the shape itself
+/// calls it, so every caller gets bit-identical `t`.
+#[inline]
+pub fn intersect_sphere(
+    center: DVec3,
+    radius2: f64,
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+) -> Option<f64> {
+    // 1. f: centre to origin; b: distance along the ray to the closest approach.
+    let f = ray.origin - center;
+    let b = -f.dot(ray.dir);
+    // 2. Discriminant from the closest-approach vector, not b^2 - c,
+    //    which cancels catastrophically when the ray passes far away.
+    let closest = f + ray.dir * b;
+    let disc = radius2 - closest.length_squared();
+    if disc < 0.0 {
+        return None;
+    }
+    // 3. The root of larger magnitude without cancellation, the other from
+    //    the product of the roots (= c).
+    let c = f.length_squared() - radius2;
+    let q = b + disc.sqrt().copysign(b);
+    let (t0, t1) = if q == 0.0 { (0.0, 0.0) } else { (c / q, q) };
+    let (near, far) = if t0 <= t1 { (t0, t1) } else { (t1, t0) };
+    // 4. The nearest root inside the interval.
+    if near > tmin && near < tmax {
+        Some(near)
+    } else if far > tmin && far < tmax {
+        Some(far)
+    } else {
+        None
     }
 }
 

@@ -31,7 +31,11 @@ impl Triangle {
         let normal = n.normalize();
         let vertex_normals =
             vertex_normals.map(|ns| ns.map(|m| m.try_normalize().unwrap_or(normal)));
-        Some(Triangle { v, normal, vertex_normals })
+        Some(Triangle {
+            v,
+            normal,
+            vertex_normals,
+        })
     }
 
     /// The three vertices.
@@ -52,38 +56,7 @@ impl Triangle {
     /// them, because both evaluate that edge's function from the same numbers.
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<(f64, f64, f64)> {
-        // 1. Axes: z along the direction's largest component, x and y kept
-        //    right-handed so the edge functions keep their signs.
-        let d = ray.dir;
-        let kz = d.abs().max_position();
-        let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
-        if d[kz] < 0.0 {
-            std::mem::swap(&mut kx, &mut ky);
-        }
-        // 2. Shear so the ray runs along +z from the origin.
-        let (sx, sy, sz) = (d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]);
-        let [a, b, c] = self.v.map(|p| p - ray.origin);
-        let (ax, ay) = (a[kx] - sx * a[kz], a[ky] - sy * a[kz]);
-        let (bx, by) = (b[kx] - sx * b[kz], b[ky] - sy * b[kz]);
-        let (cx, cy) = (c[kx] - sx * c[kz], c[ky] - sy * c[kz]);
-        // 3. Edge functions; mixed signs mean the ray passes outside.
-        let u = cx * by - cy * bx;
-        let v = ax * cy - ay * cx;
-        let w = bx * ay - by * ax;
-        if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
-            return None;
-        }
-        let det = u + v + w;
-        if det == 0.0 {
-            // Edge-on: the ray lies in the triangle's plane.
-            return None;
-        }
-        // 4. Distance from the scaled z of the vertices, then the range test.
-        let t = (u * (sz * a[kz]) + v * (sz * b[kz]) + w * (sz * c[kz])) / det;
-        if !(t > tmin && t < tmax) {
-            return None;
-        }
-        Some((t, v / det, w / det))
+        intersect_sheared(&self.v, ray.origin, &Shear::new(ray.dir), tmin, tmax)
     }
 
     /// Shading normal at barycentrics `(u, v)`: interpolated for patches.
@@ -96,6 +69,96 @@ impl Triangle {
                 .unwrap_or(self.normal),
         }
     }
+}
+
+/// The per-ray half of the watertight test: the axis permutation and shear
+/// that make the ray run along +z. It depends on the direction only, so an
+/// accelerator computes it once per ray instead of once per triangle test.
+#[derive(Debug, Clone, Copy)]
+pub struct Shear {
+    /// Axes: z along the direction's largest component, x and y kept
+    /// right-handed so the edge functions keep their signs.
+    pub k: [usize; 3],
+    /// `d[kx] / d[kz]`, `d[ky] / d[kz]`, `1 / d[kz]`.
+    pub s: [f64; 3],
+}
+
+impl Shear {
+    /// The shear of direction `d`.
+    #[inline]
+    pub fn new(d: DVec3) -> Shear {
+        // 1. Axes: z along the largest component; swap x and y for a negative z.
+        let kz = d.abs().max_position();
+        let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        if d[kz] < 0.0 {
+            std::mem::swap(&mut kx, &mut ky);
+        }
+        // 2. Shear coefficients.
+        Shear {
+            k: [kx, ky, kz],
+            s: [d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]],
+        }
+    }
+}
+
+/// The watertight test of Woop, Benthin and Wald (JCGT 2013) for a ray from
+/// `origin` with shear `sh` against the triangle `v`: nearest hit in
+/// `(tmin, tmax)` with barycentrics `(u, v)` of `v[1]`, `v[2]`. Every caller
+/// (the shape, every accelerator) goes through here, so `t` is bit-identical.
+#[inline]
+pub fn intersect_sheared(
+    v: &[DVec3; 3],
+    origin: DVec3,
+    sh: &Shear,
+    tmin: f64,
+    tmax: f64,
+) -> Option<(f64, f64, f64)> {
+    // The axis permutation as constants: a runtime `DVec3[k]` is a branchy
+    // match per access (the test was ~145 instructions, ~60 this way). The
+    // branch below is the same for every triangle a ray meets.
+    match sh.k {
+        [1, 2, 0] => sheared::<1, 2, 0>(v, origin, sh, tmin, tmax),
+        [2, 1, 0] => sheared::<2, 1, 0>(v, origin, sh, tmin, tmax),
+        [2, 0, 1] => sheared::<2, 0, 1>(v, origin, sh, tmin, tmax),
+        [0, 2, 1] => sheared::<0, 2, 1>(v, origin, sh, tmin, tmax),
+        [0, 1, 2] => sheared::<0, 1, 2>(v, origin, sh, tmin, tmax),
+        _ => sheared::<1, 0, 2>(v, origin, sh, tmin, tmax),
+    }
+}
+
+/// [`intersect_sheared`] for the axes `KX`, `KY`, `KZ`.
+#[inline(always)]
+fn sheared<const KX: usize, const KY: usize, const KZ: usize>(
+    v: &[DVec3; 3],
+    origin: DVec3,
+    sh: &Shear,
+    tmin: f64,
+    tmax: f64,
+) -> Option<(f64, f64, f64)> {
+    // 1. Vertices relative to the origin, sheared so the ray runs along +z.
+    let [sx, sy, sz] = sh.s;
+    let [a, b, c] = v.map(|p| (p - origin).to_array());
+    let (ax, ay) = (a[KX] - sx * a[KZ], a[KY] - sy * a[KZ]);
+    let (bx, by) = (b[KX] - sx * b[KZ], b[KY] - sy * b[KZ]);
+    let (cx, cy) = (c[KX] - sx * c[KZ], c[KY] - sy * c[KZ]);
+    // 2. Edge functions; mixed signs mean the ray passes outside.
+    let u = cx * by - cy * bx;
+    let v = ax * cy - ay * cx;
+    let w = bx * ay - by * ax;
+    if (u < 0.0 || v < 0.0 || w < 0.0) && (u > 0.0 || v > 0.0 || w > 0.0) {
+        return None;
+    }
+    let det = u + v + w;
+    if det == 0.0 {
+        // Edge-on: the ray lies in the triangle's plane.
+        return None;
+    }
+    // 3. Distance from the scaled z of the vertices, then the range test.
+    let t = (u * (sz * a[KZ]) + v * (sz * b[KZ]) + w * (sz * c[KZ])) / det;
+    if !(t > tmin && t < tmax) {
+        return None;
+    }
+    Some((t, v / det, w / det))
 }
 
 #[cfg(test)]
@@ -132,10 +195,28 @@ mod tests {
     #[test]
     fn rays_through_shared_vertices_and_edges_of_a_closed_mesh_never_escape() {
         // An octahedron: 6 vertices, 8 faces, every edge and vertex shared.
-        let p = [DVec3::X, -DVec3::X, DVec3::Y, -DVec3::Y, DVec3::Z, -DVec3::Z];
-        let faces = [[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]];
-        let mesh: Vec<Triangle> =
-            faces.iter().map(|f| Triangle::new([p[f[0]], p[f[1]], p[f[2]]], None).unwrap()).collect();
+        let p = [
+            DVec3::X,
+            -DVec3::X,
+            DVec3::Y,
+            -DVec3::Y,
+            DVec3::Z,
+            -DVec3::Z,
+        ];
+        let faces = [
+            [0, 2, 4],
+            [2, 1, 4],
+            [1, 3, 4],
+            [3, 0, 4],
+            [2, 0, 5],
+            [1, 2, 5],
+            [3, 1, 5],
+            [0, 3, 5],
+        ];
+        let mesh: Vec<Triangle> = faces
+            .iter()
+            .map(|f| Triangle::new([p[f[0]], p[f[1]], p[f[2]]], None).unwrap())
+            .collect();
         let mut targets: Vec<DVec3> = p.to_vec();
         for f in &faces {
             for k in 0..3 {
@@ -146,13 +227,20 @@ mod tests {
         }
         // Rays through every vertex and many edge points that cross the
         // inside: from interior points out, and from outside in.
-        let inner = [DVec3::ZERO, DVec3::new(0.1, -0.2, 0.05), DVec3::new(-0.3, 0.1, 0.2)];
+        let inner = [
+            DVec3::ZERO,
+            DVec3::new(0.1, -0.2, 0.05),
+            DVec3::new(-0.3, 0.1, 0.2),
+        ];
         for q in inner {
             for &t in &targets {
                 let out = Ray::new(q, t - q);
                 let into = Ray::new(t + (t - q) * 7.0, q - t);
                 for r in [out, into] {
-                    let hits = mesh.iter().filter(|tri| tri.intersect(&r, 0.0, f64::INFINITY).is_some()).count();
+                    let hits = mesh
+                        .iter()
+                        .filter(|tri| tri.intersect(&r, 0.0, f64::INFINITY).is_some())
+                        .count();
                     assert!(hits >= 1, "ray {r:?} through {t} escaped the closed mesh");
                 }
             }

@@ -8,6 +8,7 @@
 
 use super::overlap::{octant_mask, surface_meets_box};
 use super::params::{Maps, OctreeParams};
+use crate::accel::prims::Prims;
 use crate::geometry::Aabb;
 use crate::scene::Scene;
 use glam::DVec3;
@@ -168,6 +169,8 @@ pub struct Tree {
     pub step: f64,
     /// Number of objects in the scene (mailbox size).
     pub object_count: usize,
+    /// Spheres and triangles copied compactly for the leaf tests.
+    pub prims: Prims,
     stats: BuildStats,
 }
 
@@ -217,6 +220,7 @@ impl Tree {
             tol,
             step: 0.0,
             object_count: scene.objects.len(),
+            prims: Prims::new(&scene.objects),
             stats: BuildStats {
                 params: *params,
                 maps,

@@ -36,13 +36,15 @@ impl NextLeaf for Surround {
         }
         // 2. One hop per exit axis whose face the point is still beyond.
         let mut n = leaf;
+        let qa = q.to_array();
         for a in 0..3 {
             if exits & (1 << a) == 0 {
                 continue;
             }
             let node = &tree.nodes[n as usize];
-            let (lo, hi) = (node.min[a], node.min[a] + node.size);
-            if q[a] >= lo && q[a] <= hi {
+            let lo = node.min.to_array()[a];
+            let hi = lo + node.size;
+            if qa[a] >= lo && qa[a] <= hi {
                 continue;
             }
             n = tree.surround[n as usize][face(a, positive[a])];

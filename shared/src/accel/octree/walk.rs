@@ -12,7 +12,8 @@
 
 use super::build::{Node, Tree};
 use super::mailbox;
-use crate::accel::{Hit, test_object};
+use crate::accel::Hit;
+use crate::accel::prims::PreparedRay;
 use crate::counters::Counters;
 use crate::geometry::Ray;
 use crate::scene::Object;
@@ -40,9 +41,12 @@ pub trait NextLeaf {
     ) -> u32;
 }
 
-/// A ray prepared for plane tests.
+/// A ray prepared for plane tests: components as arrays (a runtime
+/// `DVec3[a]` is a branchy match per access), reciprocal direction.
 struct Prepared {
-    inv: DVec3,
+    origin: [f64; 3],
+    dir: [f64; 3],
+    inv: [f64; 3],
     positive: [bool; 3],
 }
 
@@ -72,7 +76,9 @@ fn walk<N: NextLeaf>(
         return true;
     };
     let prep = Prepared {
-        inv: DVec3::ONE / ray.dir,
+        origin: ray.origin.to_array(),
+        dir: ray.dir.to_array(),
+        inv: (DVec3::ONE / ray.dir).to_array(),
         positive: [ray.dir.x > 0.0, ray.dir.y > 0.0, ray.dir.z > 0.0],
     };
     // 2. The first leaf, from the root.
@@ -111,18 +117,15 @@ fn walk<N: NextLeaf>(
 #[inline]
 fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u32, DVec3) {
     // 1. The three candidate planes and their distances.
-    let max = node.max();
+    let min = node.min.to_array();
+    let max = node.max().to_array();
     let mut plane = [0.0; 3];
     let mut t_exit = f64::INFINITY;
     let mut nearest = 0;
     for a in 0..3 {
-        plane[a] = if prep.positive[a] {
-            max[a]
-        } else {
-            node.min[a]
-        };
-        if ray.dir[a] != 0.0 {
-            let ta = (plane[a] - ray.origin[a]) * prep.inv[a];
+        plane[a] = if prep.positive[a] { max[a] } else { min[a] };
+        if prep.dir[a] != 0.0 {
+            let ta = (plane[a] - prep.origin[a]) * prep.inv[a];
             if ta < t_exit {
                 t_exit = ta;
                 nearest = a;
@@ -131,7 +134,7 @@ fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u
     }
     // 2. Never behind the walk (a rounding error can put the ray a hair outside).
     let t_exit = t_exit.max(t);
-    let p = ray.at(t_exit);
+    let p = ray.at(t_exit).to_array();
     // 3. Every axis whose exit plane the point is on is crossed; step past them.
     //    The other coordinates stay on the voxel's face (clamped: a rounding
     //    error must not put the point outside the voxel, or the cube), nudged
@@ -141,9 +144,12 @@ fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u
     //    direction, and a ray through a voxel edge could step back and forth).
     let tau = tree.tol * 0.25;
     let mut exits = 1u32 << nearest;
-    let mut q = p.clamp(node.min, max);
+    let mut q = [0.0; 3];
     for a in 0..3 {
-        if ray.dir[a] == 0.0 {
+        // Clamped as `DVec3::clamp` does (`>` then `<`).
+        let lo = if p[a] > min[a] { p[a] } else { min[a] };
+        q[a] = if lo < max[a] { lo } else { max[a] };
+        if prep.dir[a] == 0.0 {
             continue;
         }
         let beyond = if prep.positive[a] {
@@ -162,7 +168,7 @@ fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u
             q[a] += if prep.positive[a] { tau } else { -tau };
         }
     }
-    (t_exit, exits, q)
+    (t_exit, exits, DVec3::from_array(q))
 }
 
 /// True when `q` is in the closed box.
@@ -198,6 +204,7 @@ pub fn nearest<N: NextLeaf>(
     // A hit this close to a leaf's exit may still be beaten (or tied by a
     // lower index) in the next leaf: go on until the walk is past it.
     let slack = tree.tol;
+    let pr = PreparedRay::new(ray);
     let done = mailbox::with(objects.len(), |mb| {
         let mut best: Option<Hit> = None;
         let ok = walk(tree, search, ray, tmin, tmax, c, |node, t_exit, c| {
@@ -207,7 +214,7 @@ pub fn nearest<N: NextLeaf>(
                     continue;
                 }
                 let far = best.map_or(tmax, |b| next_up(b.t).min(tmax));
-                if let Some(s) = test_object(&objects[j as usize], ray, tmin, far, c) {
+                if let Some(s) = tree.prims.test(objects, j, &pr, tmin, far, c) {
                     let better = match best {
                         None => true,
                         Some(b) => s.t < b.t || (s.t == b.t && j < b.object),
@@ -247,6 +254,7 @@ pub fn any<N: NextLeaf>(
     tmax: f64,
     c: &mut Counters,
 ) -> bool {
+    let pr = PreparedRay::new(ray);
     let done = mailbox::with(objects.len(), |mb| {
         let mut hit = false;
         let ok = walk(tree, search, ray, tmin, tmax, c, |node, _, c| {
@@ -255,7 +263,7 @@ pub fn any<N: NextLeaf>(
                     c.mailbox_skips += 1;
                     continue;
                 }
-                if test_object(&objects[j as usize], ray, tmin, tmax, c).is_some() {
+                if tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some() {
                     hit = true;
                     return Visit::Stop;
                 }
