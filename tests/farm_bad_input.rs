@@ -87,6 +87,7 @@ async fn bad_results_are_refused_and_the_image_is_unaffected() {
         pixels,
         counters: Vec::new(),
         render_ms: 1,
+        ..Default::default()
     };
 
     let mut first_lease = None;
