@@ -116,59 +116,68 @@ fn walk<N: NextLeaf>(
 /// along those axes' normals.
 #[inline]
 fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u32, DVec3) {
-    // 1. The three candidate planes and their distances.
+    // 1. The three candidate planes and their distances (straight-line code
+    //    per axis: the compiler keeps everything in registers).
     let min = node.min.to_array();
     let max = node.max().to_array();
-    let mut plane = [0.0; 3];
-    let mut t_exit = f64::INFINITY;
-    let mut nearest = 0;
-    for a in 0..3 {
-        plane[a] = if prep.positive[a] { max[a] } else { min[a] };
+    let plane = |a: usize| if prep.positive[a] { max[a] } else { min[a] };
+    let dist = |a: usize| {
         if prep.dir[a] != 0.0 {
-            let ta = (plane[a] - prep.origin[a]) * prep.inv[a];
-            if ta < t_exit {
-                t_exit = ta;
-                nearest = a;
-            }
+            (plane(a) - prep.origin[a]) * prep.inv[a]
+        } else {
+            f64::INFINITY
         }
+    };
+    let (t0, t1, t2) = (dist(0), dist(1), dist(2));
+    // The first strictly smallest wins, as a scan with `<` from +inf picks
+    // (a NaN, from a subnormal direction on the plane, never wins).
+    let (mut t_exit, mut nearest) = (f64::INFINITY, 0);
+    if t0 < t_exit {
+        t_exit = t0;
+    }
+    if t1 < t_exit {
+        (t_exit, nearest) = (t1, 1);
+    }
+    if t2 < t_exit {
+        (t_exit, nearest) = (t2, 2);
     }
     // 2. Never behind the walk (a rounding error can put the ray a hair outside).
     let t_exit = t_exit.max(t);
     let p = ray.at(t_exit).to_array();
     // 3. Every axis whose exit plane the point is on is crossed; step past them.
-    //    The other coordinates stay on the voxel's face (clamped: a rounding
-    //    error must not put the point outside the voxel, or the cube), nudged
-    //    a quarter tolerance the way the ray goes: a point exactly on a
-    //    neighbour's split plane then lands on the side the ray continues
-    //    into (the `>` of the descent would otherwise pick one side for every
-    //    direction, and a ray through a voxel edge could step back and forth).
+    //    The other coordinates stay on the voxel's face (clamped as
+    //    `DVec3::clamp` does: a rounding error must not put the point outside
+    //    the voxel, or the cube), nudged a quarter tolerance the way the ray
+    //    goes: a point exactly on a neighbour's split plane then lands on the
+    //    side the ray continues into (the `>` of the descent would otherwise
+    //    pick one side for every direction, and a ray through a voxel edge
+    //    could step back and forth).
     let tau = tree.tol * 0.25;
-    let mut exits = 1u32 << nearest;
-    let mut q = [0.0; 3];
-    for a in 0..3 {
-        // Clamped as `DVec3::clamp` does (`>` then `<`).
+    let step = |a: usize| -> (u32, f64) {
         let lo = if p[a] > min[a] { p[a] } else { min[a] };
-        q[a] = if lo < max[a] { lo } else { max[a] };
+        let clamped = if lo < max[a] { lo } else { max[a] };
         if prep.dir[a] == 0.0 {
-            continue;
+            return (0, clamped);
         }
+        let pl = plane(a);
         let beyond = if prep.positive[a] {
-            p[a] - plane[a]
+            p[a] - pl
         } else {
-            plane[a] - p[a]
+            pl - p[a]
         };
         if a == nearest || beyond >= -tau {
-            exits |= 1 << a;
-            q[a] = if prep.positive[a] {
-                plane[a] + tree.step
+            let q = if prep.positive[a] {
+                pl + tree.step
             } else {
-                plane[a] - tree.step
+                pl - tree.step
             };
+            (1 << a, q)
         } else {
-            q[a] += if prep.positive[a] { tau } else { -tau };
+            (0, clamped + if prep.positive[a] { tau } else { -tau })
         }
-    }
-    (t_exit, exits, DVec3::from_array(q))
+    };
+    let ((e0, q0), (e1, q1), (e2, q2)) = (step(0), step(1), step(2));
+    (t_exit, 1 << nearest | e0 | e1 | e2, DVec3::new(q0, q1, q2))
 }
 
 /// True when `q` is in the closed box.
