@@ -62,23 +62,103 @@ impl Clock for TokioClock {
     }
 }
 
-/// A clock that moves only when told to (unit tests).
+/// A clock that moves only when told to (unit tests, and the discrete-event simulator in
+/// `simulate`, which needs sub-millisecond steps).
 #[derive(Debug, Clone, Default)]
 pub struct ManualClock {
-    /// Milliseconds since start, shared between clones.
-    ms: Arc<AtomicU64>,
+    /// Nanoseconds since start, shared between clones.
+    ns: Arc<AtomicU64>,
 }
 
 impl ManualClock {
     /// Move the clock forward.
     pub fn advance(&self, d: Duration) {
-        self.ms.fetch_add(d.as_millis() as u64, Ordering::SeqCst);
+        self.ns.fetch_add(d.as_nanos() as u64, Ordering::SeqCst);
+    }
+
+    /// Move the clock to `t` (never backwards).
+    pub fn advance_to(&self, t: Duration) {
+        self.ns.fetch_max(t.as_nanos() as u64, Ordering::SeqCst);
     }
 }
 
 impl Clock for ManualClock {
     fn now(&self) -> Duration {
-        Duration::from_millis(self.ms.load(Ordering::SeqCst))
+        Duration::from_nanos(self.ns.load(Ordering::SeqCst))
+    }
+}
+
+/// How a job is cut into tasks. Tasks are cut lazily, at lease time, from the part of the
+/// image not yet handed out (top to bottom, left to right), so a policy may look at how
+/// much is left and how many workers are live. `W` below = live workers (seen within the
+/// lease timeout), `H` = image rows.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TaskPolicy {
+    /// `n` whole scanlines per task (the thesis: n = 1).
+    Rows(u32),
+    /// Guided self-scheduling: `ceil(remaining rows / (k * W))` whole rows, at least 1.
+    Guided {
+        /// Chunks per worker of what is left (larger = smaller chunks).
+        k: u32,
+    },
+    /// One row per task, but when workers outnumber rows (`W > H`) each row is cut into
+    /// `ceil(W / H)` segments, so there are at least as many tasks as workers (the
+    /// thesis' remedy for a farm wider than the image).
+    Segments,
+    /// Guided self-scheduling over pixels: `ceil(remaining pixels / (k * W))` pixels, at
+    /// least [`MIN_SEGMENT_PIXELS`]; whole rows while the chunk is a row or more, row
+    /// segments once it is less (the tail of a job, or a farm wider than the image).
+    GuidedSegments {
+        /// Chunks per worker of what is left.
+        k: u32,
+    },
+}
+
+/// The smallest task `GuidedSegments` cuts, in pixels: below this the per-task message
+/// overhead outweighs any balance gained.
+pub const MIN_SEGMENT_PIXELS: u32 = 32;
+
+/// The policy the master runs when neither a submit nor `serve` says
+/// (chosen from the measurements and simulations in `docs/scaling.md`).
+pub const DEFAULT_POLICY: TaskPolicy = TaskPolicy::Rows(1);
+
+impl TaskPolicy {
+    /// Parse `rows:N`, `guided:K`, `segments`, `guided-segments:K` (`:K` defaults to 2,
+    /// `rows` alone means one row).
+    pub fn parse(s: &str) -> Result<TaskPolicy, String> {
+        let (name, arg) = match s.split_once(':') {
+            Some((n, a)) => (n, Some(a)),
+            None => (s, None),
+        };
+        let num = |default: u32| -> Result<u32, String> {
+            match arg {
+                None => Ok(default),
+                Some(a) => match a.parse::<u32>() {
+                    Ok(v) if v >= 1 => Ok(v),
+                    _ => Err(format!("policy {s:?}: {a:?} is not a whole number >= 1")),
+                },
+            }
+        };
+        match name {
+            "rows" => Ok(TaskPolicy::Rows(num(1)?)),
+            "guided" => Ok(TaskPolicy::Guided { k: num(2)? }),
+            "segments" if arg.is_none() => Ok(TaskPolicy::Segments),
+            "guided-segments" => Ok(TaskPolicy::GuidedSegments { k: num(2)? }),
+            _ => Err(format!(
+                "unknown policy {s:?} (rows:N, guided:K, segments, guided-segments:K)"
+            )),
+        }
+    }
+}
+
+impl std::fmt::Display for TaskPolicy {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            TaskPolicy::Rows(n) => write!(f, "rows:{n}"),
+            TaskPolicy::Guided { k } => write!(f, "guided:{k}"),
+            TaskPolicy::Segments => write!(f, "segments"),
+            TaskPolicy::GuidedSegments { k } => write!(f, "guided-segments:{k}"),
+        }
     }
 }
 
@@ -87,8 +167,10 @@ impl Clock for ManualClock {
 pub struct SchedulerConfig {
     /// A lease not extended for this long expires and its task is requeued.
     pub lease_timeout: Duration,
-    /// Scanlines per task when a submit does not say (thesis: 1).
+    /// Scanlines per task when a submit does not say; 0 = cut by `policy` instead.
     pub rows_per_task: u32,
+    /// How jobs are cut when neither the submit nor `rows_per_task` says.
+    pub policy: TaskPolicy,
     /// Failed tasks after which a worker is kept off a job.
     pub max_worker_failures: u32,
     /// Failures of one task after which its job fails.
@@ -99,7 +181,8 @@ impl Default for SchedulerConfig {
     fn default() -> Self {
         SchedulerConfig {
             lease_timeout: Duration::from_secs(10),
-            rows_per_task: 1,
+            rows_per_task: 0,
+            policy: DEFAULT_POLICY,
             max_worker_failures: 3,
             max_task_failures: 5,
         }
@@ -185,6 +268,52 @@ pub struct Assignment {
     pub y0: u32,
     /// One past the last scanline.
     pub y1: u32,
+    /// First pixel of the row when the task is a row segment (`y1 = y0 + 1`); 0 otherwise.
+    pub x0: u32,
+    /// One past the segment's last pixel; `width` for whole rows.
+    pub x1: u32,
+}
+
+impl Assignment {
+    /// Pixels the result must carry.
+    pub fn pixels(&self) -> usize {
+        (self.y1 - self.y0) as usize * (self.x1 - self.x0) as usize
+    }
+}
+
+/// Timing a worker reports with a result.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TaskReport {
+    /// Time spent rendering the task.
+    pub render: Duration,
+    /// Time the task sat in the worker's own queue (prefetched) before its render began.
+    pub worker_wait: Duration,
+}
+
+/// One accepted task's timing, as the master saw it (thesis ch. IV: where the time went).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TaskTiming {
+    /// Who rendered it.
+    pub worker_id: WorkerId,
+    /// First scanline.
+    pub y0: u32,
+    /// One past the last scanline.
+    pub y1: u32,
+    /// First pixel of a row segment (0 for whole rows).
+    pub x0: u32,
+    /// One past the last pixel (`width` for whole rows).
+    pub x1: u32,
+    /// Lease time, from the job's first lease.
+    pub leased_at: Duration,
+    /// Queue wait: from the task being ready (submit, or requeue) to its lease.
+    pub queue_wait: Duration,
+    /// Render time, as the worker measured it.
+    pub render: Duration,
+    /// Time it waited in the worker's prefetch queue, as the worker measured it.
+    pub worker_wait: Duration,
+    /// Transfer: lease to completion minus render and worker wait, i.e. the task's trip to
+    /// the worker and the result's trip back (both ends measured, see `docs/scaling.md`).
+    pub transfer: Duration,
 }
 
 /// Result of a lease request.
@@ -230,12 +359,38 @@ pub struct Share {
     pub worker_id: WorkerId,
     /// Worker name.
     pub name: String,
-    /// Rows accepted from it.
+    /// Rows accepted from it (rows it finished; a row cut into segments counts for the
+    /// worker that handed in its last piece).
     pub rows: u32,
+    /// Pixels accepted from it (exact under every policy).
+    pub pixels: u64,
     /// Tasks accepted from it.
     pub tasks: u32,
     /// Rendering time it reported.
     pub busy: Duration,
+}
+
+/// A read-only snapshot of a worker (for the dashboard; the gRPC API has no worker listing).
+#[derive(Debug, Clone, PartialEq)]
+pub struct WorkerView {
+    /// Id.
+    pub id: WorkerId,
+    /// Name it registered with.
+    pub name: String,
+    /// Render threads it registered with (0 = not told).
+    pub threads: u32,
+    /// Called within the lease timeout.
+    pub live: bool,
+    /// Its live leases as (job, y0, y1).
+    pub leases: Vec<(JobId, u32, u32)>,
+    /// Rows accepted from it over every job.
+    pub rows: u64,
+    /// Rendering time it reported over every job.
+    pub busy: Duration,
+    /// Time since it registered.
+    pub registered_for: Duration,
+    /// Time since its last call.
+    pub last_seen_ago: Duration,
 }
 
 /// A read-only snapshot of a job.
@@ -257,8 +412,13 @@ pub struct JobView {
     pub state: JobState,
     /// Rows done.
     pub rows_done: u32,
-    /// Scanlines per task.
+    /// Scanlines per task (`TaskPolicy::Rows`); 0 for the other policies.
     pub rows_per_task: u32,
+    /// How the job is cut into tasks.
+    pub policy: TaskPolicy,
+    /// Per-task timings, in completion order; filled once the job is Assembling or final
+    /// (empty while it runs, so progress snapshots stay small).
+    pub timings: Vec<TaskTiming>,
     /// Workers holding a live lease on it.
     pub active_workers: u32,
     /// Why it failed.
@@ -316,20 +476,33 @@ enum TaskState {
 struct Task {
     y0: u32,
     y1: u32,
+    /// Row segment `x0..x1` of row `y0` (whole rows: `0..width`).
+    x0: u32,
+    x1: u32,
     state: TaskState,
     failures: u32,
+    /// When it last became ready to lease (cut from a job counts from the submit).
+    ready_at: Duration,
 }
 
 #[derive(Debug)]
 struct Job {
     id: JobId,
     sub: Submission,
-    rows_per_task: u32,
+    policy: TaskPolicy,
     state: JobState,
     error: Option<String>,
+    /// Tasks cut so far, in cutting order (top to bottom, left to right).
     tasks: Vec<Task>,
-    /// Task indices waiting for a worker; requeued tasks go to the front.
+    /// Requeued task indices waiting for a worker (leased before anything new is cut).
     pending: VecDeque<usize>,
+    /// The first pixel not yet cut into a task: row `cut_y`, column `cut_x`.
+    cut_y: u32,
+    cut_x: u32,
+    /// Pixels done per row; a row is finished when it reaches `width`.
+    row_px_done: Vec<u32>,
+    /// Accepted tasks' timings.
+    timings: Vec<TaskTiming>,
     pixels: Vec<[f32; 3]>,
     rows_done: u32,
     counters: Counters,
@@ -352,6 +525,8 @@ struct Lease {
     task: usize,
     worker: WorkerId,
     expires: Duration,
+    /// When it was issued.
+    leased_at: Duration,
     /// False once expired, released, revoked or completed: kept to recognise late results.
     live: bool,
 }
@@ -359,6 +534,12 @@ struct Lease {
 #[derive(Debug)]
 struct Worker {
     name: String,
+    /// Last lease, heartbeat or result (guided policies count live workers).
+    last_seen: Duration,
+    /// Render threads it registered with (0 = not told); for the dashboard.
+    threads: u32,
+    /// When it registered; the dashboard's busy share counts from here.
+    registered_at: Duration,
 }
 
 /// The scheduler. Every method takes the time from its clock; none blocks.
@@ -405,20 +586,11 @@ impl Scheduler {
                 sub.width, sub.height
             )));
         }
-        let rows_per_task = sub
-            .rows_per_task
-            .filter(|&r| r > 0)
-            .unwrap_or(self.config.rows_per_task)
-            .max(1);
-        let tasks: Vec<Task> = (0..sub.height)
-            .step_by(rows_per_task as usize)
-            .map(|y0| Task {
-                y0,
-                y1: (y0 + rows_per_task).min(sub.height),
-                state: TaskState::Pending,
-                failures: 0,
-            })
-            .collect();
+        let policy = match sub.rows_per_task.filter(|&r| r > 0) {
+            Some(n) => TaskPolicy::Rows(n),
+            None if self.config.rows_per_task > 0 => TaskPolicy::Rows(self.config.rows_per_task),
+            None => self.config.policy,
+        };
         let id = self.next_job;
         self.next_job += 1;
         let pixels = vec![[0.0; 3]; sub.width as usize * sub.height as usize];
@@ -426,9 +598,13 @@ impl Scheduler {
             id,
             Job {
                 id,
-                pending: (0..tasks.len()).collect(),
-                tasks,
-                rows_per_task,
+                pending: VecDeque::new(),
+                tasks: Vec::new(),
+                cut_y: 0,
+                cut_x: 0,
+                row_px_done: vec![0; sub.height as usize],
+                timings: Vec::new(),
+                policy,
                 state: JobState::Queued,
                 error: None,
                 pixels,
@@ -459,6 +635,9 @@ impl Scheduler {
             id,
             Worker {
                 name: name.to_string(),
+                last_seen: self.clock.now(),
+                threads: 0,
+                registered_at: self.clock.now(),
             },
         );
         id
@@ -470,19 +649,87 @@ impl Scheduler {
             .ok_or(FarmError::UnknownWorker(worker))
     }
 
+    /// Note that a worker called (it counts as live for the lease timeout).
+    fn seen(&mut self, worker: WorkerId) {
+        let now = self.clock.now();
+        if let Some(w) = self.workers.get_mut(&worker) {
+            w.last_seen = now;
+        }
+    }
+
+    /// Workers that called within the lease timeout (at least 1): the `W` of the policies.
+    pub fn live_workers(&self) -> u32 {
+        let now = self.clock.now();
+        let n = self
+            .workers
+            .values()
+            .filter(|w| now.saturating_sub(w.last_seen) <= self.config.lease_timeout)
+            .count();
+        (n as u32).max(1)
+    }
+
+    /// Record the render threads a worker registered with (shown on the dashboard).
+    pub fn set_worker_threads(&mut self, worker: WorkerId, threads: u32) {
+        if let Some(w) = self.workers.get_mut(&worker) {
+            w.threads = threads;
+        }
+    }
+
+    /// Read-only snapshots of every registered worker, by id (the dashboard's farm page).
+    pub fn workers(&self) -> Vec<WorkerView> {
+        let now = self.clock.now();
+        let mut views: Vec<WorkerView> = self
+            .workers
+            .iter()
+            .map(|(&id, w)| {
+                let mut leases: Vec<(JobId, u32, u32)> = self
+                    .live
+                    .iter()
+                    .filter_map(|l| self.leases.get(l))
+                    .filter(|l| l.worker == id)
+                    .filter_map(|l| {
+                        let t = self.jobs.get(&l.job)?.tasks.get(l.task)?;
+                        Some((l.job, t.y0, t.y1))
+                    })
+                    .collect();
+                leases.sort_unstable();
+                let (mut rows, mut busy) = (0u64, Duration::ZERO);
+                for share in self.jobs.values().filter_map(|j| j.shares.get(&id)) {
+                    rows += u64::from(share.rows);
+                    busy += share.busy;
+                }
+                WorkerView {
+                    id,
+                    name: w.name.clone(),
+                    threads: w.threads,
+                    live: now.saturating_sub(w.last_seen) <= self.config.lease_timeout,
+                    leases,
+                    rows,
+                    busy,
+                    registered_for: now.saturating_sub(w.registered_at),
+                    last_seen_ago: now.saturating_sub(w.last_seen),
+                }
+            })
+            .collect();
+        views.sort_unstable_by_key(|v| v.id);
+        views
+    }
+
     /// Lease the oldest job's next task this worker may take, or nothing.
     pub fn lease(&mut self, worker: WorkerId) -> Result<LeaseOutcome, FarmError> {
         self.known_worker(worker)?;
+        self.seen(worker);
         self.expire_due();
         let now = self.clock.now();
+        let live = self.live_workers();
         let Some(job) = self.jobs.values_mut().find(|j| {
             matches!(j.state, JobState::Queued | JobState::Running)
-                && !j.pending.is_empty()
+                && (!j.pending.is_empty() || j.cut_y < j.sub.height)
                 && !j.banned.contains(&worker)
         }) else {
             return Ok(LeaseOutcome::NoTask);
         };
-        let Some(task_ix) = job.pending.pop_front() else {
+        let Some(task_ix) = job.pending.pop_front().or_else(|| cut(job, live)) else {
             return Ok(LeaseOutcome::NoTask);
         };
         let lease_id = self.next_lease;
@@ -498,6 +745,7 @@ impl Scheduler {
                 task: task_ix,
                 worker,
                 expires: now + self.config.lease_timeout,
+                leased_at: now,
                 live: true,
             },
         );
@@ -512,6 +760,8 @@ impl Scheduler {
             height: job.sub.height,
             y0: task.y0,
             y1: task.y1,
+            x0: task.x0,
+            x1: task.x1,
         }))
     }
 
@@ -522,6 +772,7 @@ impl Scheduler {
         leases: &[LeaseId],
     ) -> Result<Vec<LeaseId>, FarmError> {
         self.known_worker(worker)?;
+        self.seen(worker);
         self.expire_due();
         let expires = self.clock.now() + self.config.lease_timeout;
         let mut revoked = Vec::new();
@@ -552,7 +803,7 @@ impl Scheduler {
             lease.live = false;
             if let Some(job) = self.jobs.get_mut(&lease.job) {
                 job.expired_leases += 1;
-                requeue(job, lease.task, id);
+                requeue(job, lease.task, id, now);
                 touched.push(job.id);
             }
         }
@@ -561,7 +812,7 @@ impl Scheduler {
         touched
     }
 
-    /// Hand in a task's pixels. Errors leave the image untouched.
+    /// Hand in a task's pixels with its render time only. Errors leave the image untouched.
     pub fn complete(
         &mut self,
         worker: WorkerId,
@@ -570,7 +821,26 @@ impl Scheduler {
         counters: &Counters,
         busy: Duration,
     ) -> Result<Completion, FarmError> {
+        let report = TaskReport {
+            render: busy,
+            worker_wait: Duration::ZERO,
+        };
+        self.complete_timed(worker, lease_id, pixels, counters, report)
+    }
+
+    /// Hand in a task's pixels with the worker's timing. Errors leave the image untouched.
+    /// A segment that does not finish its row is `Accepted` with `y0 == y1` (no new row).
+    pub fn complete_timed(
+        &mut self,
+        worker: WorkerId,
+        lease_id: LeaseId,
+        pixels: &[[f32; 3]],
+        counters: &Counters,
+        report: TaskReport,
+    ) -> Result<Completion, FarmError> {
+        let busy = report.render;
         let worker_name = self.known_worker(worker)?.name.clone();
+        self.seen(worker);
         let now = self.clock.now();
         let lease = self
             .leases
@@ -584,8 +854,10 @@ impl Scheduler {
             .get_mut(&lease.job)
             .ok_or(FarmError::UnknownJob(lease.job))?;
         let task_ix = lease.task;
-        let (y0, y1) = (job.tasks[task_ix].y0, job.tasks[task_ix].y1);
-        let expected = (y1 - y0) as usize * job.sub.width as usize;
+        let leased_at = lease.leased_at;
+        let t = &job.tasks[task_ix];
+        let (y0, y1, x0, x1, ready_at) = (t.y0, t.y1, t.x0, t.x1, t.ready_at);
+        let expected = (y1 - y0) as usize * (x1 - x0) as usize;
         if pixels.len() != expected {
             return Err(FarmError::WrongLength {
                 expected,
@@ -615,16 +887,48 @@ impl Scheduler {
         job.pending.retain(|&t| t != task_ix);
         job.tasks[task_ix].state = TaskState::Done;
         let w = job.sub.width as usize;
-        job.pixels[y0 as usize * w..y1 as usize * w].copy_from_slice(pixels);
+        let first = y0 as usize * w + x0 as usize;
+        job.pixels[first..first + pixels.len()].copy_from_slice(pixels);
+        // Rows this task finished (a segment finishes its row only with the row's last piece).
+        let mut finished = (y1, y0);
+        for y in y0..y1 {
+            let done = &mut job.row_px_done[y as usize];
+            *done += x1 - x0;
+            if *done == job.sub.width {
+                finished = (finished.0.min(y), finished.1.max(y + 1));
+            }
+        }
+        let (y0, y1) = if finished.0 < finished.1 {
+            finished
+        } else {
+            (y0, y0)
+        };
         job.rows_done += y1 - y0;
         job.counters.merge(counters);
         job.last_row_at = Some(now);
+        let lease_to_complete = now.saturating_sub(leased_at);
+        job.timings.push(TaskTiming {
+            worker_id: worker,
+            y0: job.tasks[task_ix].y0,
+            y1: job.tasks[task_ix].y1,
+            x0,
+            x1,
+            leased_at: leased_at.saturating_sub(job.first_lease_at.unwrap_or(leased_at)),
+            queue_wait: leased_at.saturating_sub(ready_at),
+            render: report.render,
+            worker_wait: report.worker_wait,
+            transfer: lease_to_complete
+                .saturating_sub(report.render)
+                .saturating_sub(report.worker_wait),
+        });
         let share = job.shares.entry(worker).or_insert_with(|| Share {
             worker_id: worker,
             name: worker_name,
             ..Share::default()
         });
         share.rows += y1 - y0;
+        share.pixels +=
+            u64::from(x1 - x0) * u64::from(job.tasks[task_ix].y1 - job.tasks[task_ix].y0);
         share.tasks += 1;
         share.busy += busy;
         let job_complete = job.rows_done == job.sub.height;
@@ -648,6 +952,7 @@ impl Scheduler {
         message: &str,
     ) -> Result<JobId, FarmError> {
         self.known_worker(worker)?;
+        let now = self.clock.now();
         let lease = self
             .leases
             .get_mut(&lease_id)
@@ -665,7 +970,7 @@ impl Scheduler {
         let Some(job) = self.jobs.get_mut(&job_id) else {
             return Ok(job_id);
         };
-        requeue(job, task_ix, lease_id);
+        requeue(job, task_ix, lease_id, now);
         if reason == ReleaseReason::Failed {
             job.failed_tasks += 1;
             let fails = job.failures.entry(worker).or_insert(0);
@@ -783,10 +1088,10 @@ impl Scheduler {
         };
         let w = job.sub.width as usize;
         let mut runs: Vec<(u32, u32)> = Vec::new();
-        for t in job.tasks.iter().filter(|t| t.state == TaskState::Done) {
+        for y in (0..job.sub.height).filter(|&y| job.row_px_done[y as usize] == job.sub.width) {
             match runs.last_mut() {
-                Some(last) if last.1 == t.y0 => last.1 = t.y1,
-                _ => runs.push((t.y0, t.y1)),
+                Some(last) if last.1 == y => last.1 = y + 1,
+                _ => runs.push((y, y + 1)),
             }
         }
         runs.into_iter()
@@ -848,7 +1153,16 @@ impl Scheduler {
             height: job.sub.height,
             state: job.state,
             rows_done: job.rows_done,
-            rows_per_task: job.rows_per_task,
+            rows_per_task: match job.policy {
+                TaskPolicy::Rows(n) => n,
+                _ => 0,
+            },
+            policy: job.policy,
+            timings: if job.state.is_final() || job.state == JobState::Assembling {
+                job.timings.clone()
+            } else {
+                Vec::new()
+            },
             active_workers: active.len() as u32,
             error: job.error.clone(),
             image_path: job.image_path.clone(),
@@ -868,14 +1182,85 @@ impl Scheduler {
 
 /// Put a task back at the front of its job's queue, unless it is done or held by another
 /// lease, or the job no longer runs.
-fn requeue(job: &mut Job, task_ix: usize, lease_id: LeaseId) {
+fn requeue(job: &mut Job, task_ix: usize, lease_id: LeaseId, now: Duration) {
     let task = &mut job.tasks[task_ix];
     if task.state == TaskState::Leased(lease_id) {
         task.state = TaskState::Pending;
+        task.ready_at = now;
         if matches!(job.state, JobState::Queued | JobState::Running) {
             job.pending.push_front(task_ix);
         }
     }
+}
+
+/// Cut the next task from the part of `job` not yet handed out, by its policy, with
+/// `workers` live workers; returns its index, or `None` when everything is cut.
+fn cut(job: &mut Job, workers: u32) -> Option<usize> {
+    let (w, h) = (job.sub.width, job.sub.height);
+    if job.cut_y >= h {
+        return None;
+    }
+    let rows_left = h - job.cut_y;
+    // Whole rows (`Ok(n)`) or a segment of `Err(px)` pixels of the current row.
+    let size: Result<u32, u32> = if job.cut_x > 0 {
+        // Finish the row in progress, in pieces as the policy would cut them now.
+        Err(match job.policy {
+            TaskPolicy::GuidedSegments { k } => guided_pixels(job, k, workers),
+            _ => segment_width(w, h, workers),
+        })
+    } else {
+        match job.policy {
+            TaskPolicy::Rows(n) => Ok(n.max(1)),
+            TaskPolicy::Guided { k } => Ok(rows_left.div_ceil(k.max(1) * workers).max(1)),
+            TaskPolicy::Segments => match segment_width(w, h, workers) {
+                px if px >= w => Ok(1),
+                px => Err(px),
+            },
+            TaskPolicy::GuidedSegments { k } => match guided_pixels(job, k, workers) {
+                px if px >= w => Ok(px / w),
+                px => Err(px),
+            },
+        }
+    };
+    let (y0, y1, x0, x1) = match size {
+        Ok(n) => (job.cut_y, (job.cut_y + n).min(h), 0, w),
+        Err(px) => {
+            let x1 = (job.cut_x + px.max(1)).min(w);
+            (job.cut_y, job.cut_y + 1, job.cut_x, x1)
+        }
+    };
+    if x1 == w {
+        (job.cut_y, job.cut_x) = (y1, 0);
+    } else {
+        job.cut_x = x1;
+    }
+    job.tasks.push(Task {
+        y0,
+        y1,
+        x0,
+        x1,
+        state: TaskState::Pending,
+        failures: 0,
+        ready_at: job.submitted_at,
+    });
+    Some(job.tasks.len() - 1)
+}
+
+/// `Segments`: a whole row while rows >= workers, else `ceil(W / H)` pieces of a row.
+fn segment_width(w: u32, h: u32, workers: u32) -> u32 {
+    if workers <= h {
+        w
+    } else {
+        w.div_ceil(workers.div_ceil(h).min(w))
+    }
+}
+
+/// `GuidedSegments`: `ceil(remaining pixels / (k * W))`, at least [`MIN_SEGMENT_PIXELS`].
+fn guided_pixels(job: &Job, k: u32, workers: u32) -> u32 {
+    let (w, h) = (u64::from(job.sub.width), u64::from(job.sub.height));
+    let left = (h - u64::from(job.cut_y)) * w - u64::from(job.cut_x);
+    let chunk = left.div_ceil(u64::from(k.max(1)) * u64::from(workers));
+    chunk.clamp(u64::from(MIN_SEGMENT_PIXELS), u64::from(u32::MAX)) as u32
 }
 
 #[cfg(test)]
@@ -1180,6 +1565,183 @@ mod tests {
             .map(|(a, b, _)| (a, b))
             .collect();
         assert_eq!(runs, vec![(0, 2), (3, 4)]);
+    }
+
+    /// Lease and complete everything with `workers` workers taking turns; returns the
+    /// tasks' `(y0, y1, x0, x1)` in lease order and checks every pixel is written once.
+    fn run_policy(
+        policy: TaskPolicy,
+        width: u32,
+        height: u32,
+        workers: u32,
+    ) -> Vec<(u32, u32, u32, u32)> {
+        let clock = ManualClock::default();
+        let config = SchedulerConfig {
+            policy,
+            ..SchedulerConfig::default()
+        };
+        let mut s = Scheduler::new(config, Arc::new(clock.clone()));
+        let ws: Vec<WorkerId> = (0..workers).map(|i| s.register(&format!("w{i}"))).collect();
+        let job = s
+            .submit(Submission {
+                width,
+                height,
+                ..submission(height)
+            })
+            .unwrap();
+        let mut spans = Vec::new();
+        let mut seen = vec![0u32; (width * height) as usize];
+        'outer: loop {
+            let mut held = Vec::new();
+            for &w in &ws {
+                match s.lease(w).unwrap() {
+                    LeaseOutcome::Task(a) => held.push((w, a)),
+                    LeaseOutcome::NoTask => {}
+                }
+            }
+            if held.is_empty() {
+                break 'outer;
+            }
+            clock.advance(Duration::from_micros(100));
+            for (w, a) in held {
+                spans.push((a.y0, a.y1, a.x0, a.x1));
+                for y in a.y0..a.y1 {
+                    for x in a.x0..a.x1 {
+                        seen[(y * width + x) as usize] += 1;
+                    }
+                }
+                let px = vec![[1.0; 3]; a.pixels()];
+                let report = TaskReport {
+                    render: Duration::from_micros(60),
+                    worker_wait: Duration::from_micros(10),
+                };
+                s.complete_timed(w, a.lease_id, &px, &Counters::default(), report)
+                    .unwrap();
+            }
+        }
+        assert!(
+            seen.iter().all(|&n| n == 1),
+            "{policy}: every pixel exactly once"
+        );
+        let v = s.job(job).unwrap();
+        assert_eq!(v.state, JobState::Assembling, "{policy}");
+        assert_eq!(v.rows_done, height, "{policy}");
+        assert_eq!(
+            v.shares.iter().map(|s| s.pixels).sum::<u64>(),
+            u64::from(width * height)
+        );
+        assert_eq!(
+            s.finished_rows(job).len(),
+            1,
+            "{policy}: one run of finished rows"
+        );
+        spans
+    }
+
+    #[test]
+    fn every_policy_cuts_every_pixel_exactly_once() {
+        // Proves: each policy, for farms narrower and wider than the image, hands out every
+        // pixel exactly once and finishes the job.
+        for policy in [
+            TaskPolicy::Rows(1),
+            TaskPolicy::Rows(3),
+            TaskPolicy::Guided { k: 2 },
+            TaskPolicy::Segments,
+            TaskPolicy::GuidedSegments { k: 2 },
+        ] {
+            for workers in [1, 3, 8, 40] {
+                run_policy(policy, 37, 7, workers);
+            }
+        }
+    }
+
+    #[test]
+    fn guided_chunks_shrink_to_one_row() {
+        // Proves: guided self-scheduling cuts ceil(remaining / (k * W)) rows: 100 rows,
+        // 2 workers, k = 2 -> 25, 19, 14, ... down to single rows.
+        let spans = run_policy(TaskPolicy::Guided { k: 2 }, 4, 100, 2);
+        let sizes: Vec<u32> = spans.iter().map(|t| t.1 - t.0).collect();
+        assert_eq!(&sizes[..4], &[25, 19, 14, 11]);
+        assert!(sizes.windows(2).all(|p| p[1] <= p[0]));
+        assert_eq!(*sizes.last().unwrap(), 1);
+    }
+
+    #[test]
+    fn segments_split_rows_when_workers_outnumber_them() {
+        // Proves: with 10 workers and 4 rows, `Segments` cuts each row into ceil(10/4) = 3
+        // pieces (12 tasks >= 10 workers); with 4 workers it cuts whole rows.
+        let spans = run_policy(TaskPolicy::Segments, 30, 4, 10);
+        assert_eq!(spans.len(), 12);
+        assert_eq!(spans[0], (0, 1, 0, 10));
+        assert_eq!(spans[2], (0, 1, 20, 30));
+        let spans = run_policy(TaskPolicy::Segments, 30, 4, 4);
+        assert!(spans.iter().all(|t| t.2 == 0 && t.3 == 30));
+    }
+
+    #[test]
+    fn guided_segments_use_pixels_then_segments() {
+        // Proves: the pixel-guided policy starts with whole rows and ends in row segments no
+        // smaller than MIN_SEGMENT_PIXELS (except a row's remainder).
+        let spans = run_policy(TaskPolicy::GuidedSegments { k: 2 }, 100, 50, 4);
+        assert!(spans[0].1 - spans[0].0 > 1 && spans[0].3 == 100);
+        assert!(spans.iter().any(|t| t.3 - t.2 < 100));
+        assert!(
+            spans
+                .iter()
+                .all(|t| t.3 - t.2 >= MIN_SEGMENT_PIXELS || t.3 == 100)
+        );
+    }
+
+    #[test]
+    fn task_timings_are_recorded() {
+        // Proves: each accepted task records its worker, queue wait (submit -> lease), the
+        // reported render and worker wait, and transfer = lease->complete - both.
+        let (mut s, clock) = farm();
+        let job = s.submit(submission(2)).unwrap();
+        let w = s.register("w");
+        clock.advance(Duration::from_millis(5));
+        let a = lease(&mut s, w);
+        clock.advance(Duration::from_millis(30));
+        let report = TaskReport {
+            render: Duration::from_millis(20),
+            worker_wait: Duration::from_millis(4),
+        };
+        s.complete_timed(w, a.lease_id, &row(0.0, 1), &Counters::default(), report)
+            .unwrap();
+        assert!(
+            s.job(job).unwrap().timings.is_empty(),
+            "empty while running"
+        );
+        let b = lease(&mut s, w);
+        done(&mut s, w, &b);
+        let t = s.job(job).unwrap().timings;
+        assert_eq!(t.len(), 2);
+        assert_eq!(t[0].worker_id, w);
+        assert_eq!(t[0].queue_wait, Duration::from_millis(5));
+        assert_eq!(t[0].render, Duration::from_millis(20));
+        assert_eq!(t[0].transfer, Duration::from_millis(6));
+        assert_eq!(t[1].queue_wait, Duration::from_millis(35));
+        assert_eq!(t[1].leased_at, Duration::from_millis(30));
+    }
+
+    #[test]
+    fn policies_parse_and_print() {
+        // Proves: the flag syntax round-trips and bad names are refused.
+        for s in [
+            "rows:1",
+            "rows:8",
+            "guided:2",
+            "segments",
+            "guided-segments:3",
+        ] {
+            assert_eq!(TaskPolicy::parse(s).unwrap().to_string(), s);
+        }
+        assert_eq!(
+            TaskPolicy::parse("guided").unwrap(),
+            TaskPolicy::Guided { k: 2 }
+        );
+        assert!(TaskPolicy::parse("rows:0").is_err());
+        assert!(TaskPolicy::parse("fifo").is_err());
     }
 
     #[tokio::test(start_paused = true)]

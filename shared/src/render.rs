@@ -283,6 +283,31 @@ impl Renderer {
         RowBlock { pixels, counters }
     }
 
+    /// Render pixels `xs` of row `y` (a row segment; clipped to the image), like
+    /// [`Renderer::render_rows`]: the same pixels whatever the split.
+    pub fn render_segment(&self, y: u32, xs: Range<u32>) -> RowBlock {
+        let xs = xs.start.min(self.width())..xs.end.min(self.width());
+        let tracer = Tracer::new(&self.scene, &self.accel, self.params).with_plan(&self.plan);
+        let mut pixels = vec![[0f32; 3]; xs.len()];
+        let counters = pixels
+            .par_chunks_mut(PIXELS_PER_CHUNK)
+            .enumerate()
+            .map(|(k, chunk)| {
+                let mut c = Counters::default();
+                let mut scratch = Scratch::default();
+                for (n, px) in chunk.iter_mut().enumerate() {
+                    let i = xs.start + (k * PIXELS_PER_CHUNK + n) as u32;
+                    *px = self.pixel(&tracer, i, y, &mut scratch, &mut c);
+                }
+                c
+            })
+            .reduce(Counters::default, |mut a, b| {
+                a.merge(&b);
+                a
+            });
+        RowBlock { pixels, counters }
+    }
+
     /// Colour of pixel `(i, j)`.
     fn pixel(
         &self,
