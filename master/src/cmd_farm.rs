@@ -58,6 +58,11 @@ pub struct ServeArgs {
     /// Seconds without a heartbeat after which a lease expires and its task is requeued.
     #[arg(long, default_value_t = 10.0, value_name = "SECS")]
     pub lease_timeout: f64,
+    /// Also serve the web dashboard and Prometheus /metrics over HTTP here
+    /// (e.g. 127.0.0.1:8080; 0.0.0.0:8080 for other hosts). With --token the pages want
+    /// it too: open http://ADDR/?token=TOKEN once, or send Authorization: Bearer.
+    #[arg(long, value_name = "ADDR")]
+    pub http: Option<SocketAddr>,
 }
 
 /// Arguments of `octofarm submit`.
@@ -188,7 +193,27 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
             "--lease-timeout must be a positive number of seconds".into(),
         ));
     }
+    let http = match a.http {
+        Some(addr) => {
+            let l = std::net::TcpListener::bind(addr).map_err(|source| FarmError::Io {
+                path: addr.to_string().into(),
+                source,
+            })?;
+            let at = l.local_addr().map_err(|source| FarmError::Io {
+                path: addr.to_string().into(),
+                source,
+            })?;
+            eprintln!("octofarm dashboard on http://{at}/ (metrics at /metrics)");
+            Some(octofarm_master::http::HttpConfig {
+                listen: octofarm_master::http::HttpListen::Bound(std::sync::Arc::new(l)),
+                // None: the dashboard wants the master's --token, when there is one.
+                token: None,
+            })
+        }
+        None => None,
+    };
     let config = MasterConfig {
+        http,
         data_dir: Some(a.data_dir.clone()),
         scheduler: SchedulerConfig {
             lease_timeout: Duration::from_secs_f64(a.lease_timeout),

@@ -42,6 +42,8 @@ pub struct MasterConfig {
     pub scheduler: SchedulerConfig,
     /// Largest scene accepted at submit, in bytes.
     pub max_scene_bytes: usize,
+    /// The web dashboard and `/metrics` (`serve --http ADDR`); `None` = no HTTP server.
+    pub http: Option<crate::http::HttpConfig>,
 }
 
 impl Default for MasterConfig {
@@ -50,34 +52,38 @@ impl Default for MasterConfig {
             data_dir: Some(PathBuf::from("octofarm-data")),
             scheduler: SchedulerConfig::default(),
             max_scene_bytes: MAX_MESSAGE_BYTES - (1 << 20),
+            http: None,
         }
     }
 }
 
 /// Something changed in a job; watchers re-read it. `rows` = rows newly finished.
 #[derive(Debug, Clone, Copy)]
-struct Event {
-    job: JobId,
-    rows: Option<(u32, u32)>,
+pub(crate) struct Event {
+    pub(crate) job: JobId,
+    pub(crate) rows: Option<(u32, u32)>,
 }
 
 /// State shared by both services and the background tasks.
-struct Farm {
+/// (`pub(crate)` for the HTTP dashboard, which reads it and follows `events`.)
+pub(crate) struct Farm {
     sched: Mutex<Scheduler>,
-    config: MasterConfig,
-    events: broadcast::Sender<Event>,
+    pub(crate) config: MasterConfig,
+    pub(crate) events: broadcast::Sender<Event>,
     work: Notify,
-    shutdown: watch::Receiver<bool>,
+    pub(crate) shutdown: watch::Receiver<bool>,
+    /// gRPC call latencies, for `/metrics`.
+    pub(crate) rpc: Arc<crate::http::metrics::RpcLatency>,
 }
 
 impl Farm {
-    fn sched(&self) -> MutexGuard<'_, Scheduler> {
+    pub(crate) fn sched(&self) -> MutexGuard<'_, Scheduler> {
         // A panic while holding the lock is a bug; the data is still consistent enough to
         // report on, so keep serving.
         self.sched.lock().unwrap_or_else(|p| p.into_inner())
     }
 
-    fn publish(&self, job: JobId, rows: Option<(u32, u32)>) {
+    pub(crate) fn publish(&self, job: JobId, rows: Option<(u32, u32)>) {
         let _ = self.events.send(Event { job, rows });
     }
 
@@ -350,6 +356,7 @@ impl WorkerService for Workers {
         }
         let mut s = self.0.sched();
         let worker_id = s.register(&req.name);
+        s.set_worker_threads(worker_id, req.threads);
         let timeout = s.config().lease_timeout;
         Ok(Response::new(v1::RegisterResponse {
             worker_id,
@@ -510,7 +517,9 @@ pub async fn run_with_clock(
         events: broadcast::channel(1024).0,
         work: Notify::new(),
         shutdown: stop_rx,
+        rpc: Arc::default(),
     });
+    let http = crate::http::start(farm.clone()).await?;
 
     // Lease expiry: tick a few times per timeout, requeue, wake waiting workers.
     let ticker = {
@@ -546,12 +555,14 @@ pub async fn run_with_clock(
     let workers = WorkerServiceServer::new(Workers(farm.clone()))
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    let rpc_layer = crate::http::metrics::RpcLayer(farm.rpc.clone());
     let signal = async move {
         shutdown.await;
         let _ = stop_tx.send(true);
         farm.work.notify_waiters();
     };
     let served = tonic::transport::Server::builder()
+        .layer(rpc_layer)
         .add_service(health_service)
         .add_service(reflection)
         .add_service(jobs)
@@ -559,6 +570,12 @@ pub async fn run_with_clock(
         .serve_with_incoming_shutdown(TcpIncoming::from(listener).with_nodelay(Some(true)), signal)
         .await;
     ticker.abort();
+    if let Some(http) = http {
+        // Its event streams end on the same shutdown signal; do not wait on a stuck client.
+        if tokio::time::timeout(Duration::from_secs(5), http).await.is_err() {
+            // The server task is dropped with the runtime; nothing more to do here.
+        }
+    }
     served?;
     Ok(())
 }

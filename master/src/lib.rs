@@ -15,6 +15,7 @@
 //! | [`farm_client`] | client calls and the job summary text |
 //! | [`farm_local`] | a private master + N in-process workers for `octofarm render --workers N` |
 //! | [`farm_error`] | the crate's one error enum and its gRPC `Status` mapping |
+//! | [`http`] | the web dashboard (live job pages, farm, job list), `/metrics`, on `serve --http` |
 //!
 //! Must not touch: the renderer's internals (`octofarm-shared`), the worker's loop
 //! (`octofarm-worker`).
@@ -25,6 +26,7 @@ pub mod farm_error;
 pub mod farm_local;
 pub mod farm_scheduler;
 pub mod farm_service;
+pub mod http;
 
 pub use farm_error::FarmError;
 pub use farm_service::{MasterConfig, run};
