@@ -41,6 +41,23 @@ pub struct MasterArg {
     /// The master's URL.
     #[arg(long, env = "OCTOFARM_MASTER", default_value = DEFAULT_MASTER, value_name = "URL")]
     pub master: String,
+    /// The master's shared token (sent as `authorization: Bearer` on every call).
+    #[arg(long, env = "OCTOFARM_TOKEN", value_name = "TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
+    #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]
+    pub ca: Option<PathBuf>,
+}
+
+impl MasterArg {
+    /// Connect to the master's client face with this token and CA.
+    pub async fn connect(&self) -> Result<farm_client::JobClient, FarmError> {
+        let access = octofarm_proto::auth::Access {
+            token: self.token.clone().filter(|t| !t.is_empty()),
+            ca: self.ca.clone(),
+        };
+        farm_client::connect_with(&self.master, &access).await
+    }
 }
 
 /// Arguments of `octofarm serve`.
@@ -63,6 +80,16 @@ pub struct ServeArgs {
     /// it too: open http://ADDR/?token=TOKEN once, or send Authorization: Bearer.
     #[arg(long, value_name = "ADDR")]
     pub http: Option<SocketAddr>,
+    /// Shared token every worker and client must send (`authorization: Bearer`) on every
+    /// RPC but health; without it anyone who reaches --listen may submit, cancel or work.
+    #[arg(long, env = "OCTOFARM_TOKEN", value_name = "TOKEN", hide_env_values = true)]
+    pub token: Option<String>,
+    /// TLS certificate chain (PEM) to serve with; needs --tls-key.
+    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    pub tls_cert: Option<PathBuf>,
+    /// TLS private key (PEM) of --tls-cert.
+    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    pub tls_key: Option<PathBuf>,
 }
 
 /// Arguments of `octofarm submit`.
@@ -220,13 +247,34 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
             rows_per_task: a.rows_per_task,
             ..SchedulerConfig::default()
         },
+        token: a.token.clone().filter(|t| !t.is_empty()),
+        tls: match (&a.tls_cert, &a.tls_key) {
+            (Some(cert), Some(key)) => Some(octofarm_master::TlsIdentity {
+                cert_pem: read_file(cert)?,
+                key_pem: read_file(key)?,
+            }),
+            _ => None,
+        },
         ..MasterConfig::default()
     };
     eprintln!(
-        "octofarm master listening on {bound}, images in {}",
+        "octofarm master listening on {bound}{}{}, data in {}",
+        if config.tls.is_some() { " (TLS)" } else { "" },
+        if config.token.is_some() {
+            ", token required"
+        } else {
+            ", NO token: trusted networks only"
+        },
         a.data_dir.display()
     );
     octofarm_master::run(config, listener, signalled()).await
+}
+
+fn read_file(path: &Path) -> Result<Vec<u8>, FarmError> {
+    std::fs::read(path).map_err(|source| FarmError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
 }
 
 /// Resolves on ctrl-c or SIGTERM.

@@ -5,28 +5,37 @@
 //! (progress bars live in `cmd_farm`) or the server.
 
 use crate::farm_error::FarmError;
+use octofarm_proto::auth::{Access, Bearer};
 use octofarm_proto::v1::job_service_client::JobServiceClient;
 use octofarm_proto::{MAX_MESSAGE_BYTES, v1};
 use octofarm_shared::RenderSettings;
 use std::fmt::Write as _;
 use tokio_stream::StreamExt;
+use tonic::service::interceptor::InterceptedService;
 use tonic::transport::Channel;
 
-/// A connected job client.
-pub type JobClient = JobServiceClient<Channel>;
+/// A connected job client (sending the token, if any, on every call).
+pub type JobClient = JobServiceClient<InterceptedService<Channel, Bearer>>;
 
 /// The master URL when neither `--master` nor `OCTOFARM_MASTER` says.
 pub const DEFAULT_MASTER: &str = "http://127.0.0.1:50051";
 
-/// Connect to a master's client face.
+/// Connect to a master's client face (no token, plain TCP).
 pub async fn connect(url: &str) -> Result<JobClient, FarmError> {
-    let channel = Channel::from_shared(url.to_string())
-        .map_err(|e| FarmError::Other(format!("bad master URL {url:?}: {e}")))?
+    connect_with(url, &Access::default()).await
+}
+
+/// Connect to a master's client face with a token and/or a CA to trust.
+pub async fn connect_with(url: &str, access: &Access) -> Result<JobClient, FarmError> {
+    let bearer = access.bearer().map_err(FarmError::Other)?;
+    let channel = access
+        .endpoint(url)
+        .map_err(FarmError::Other)?
         .tcp_nodelay(true)
         .connect()
         .await
         .map_err(|e| FarmError::Other(format!("cannot reach the master at {url}: {e}")))?;
-    Ok(JobServiceClient::new(channel)
+    Ok(JobServiceClient::with_interceptor(channel, bearer)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES))
 }

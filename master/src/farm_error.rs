@@ -31,6 +31,14 @@ pub enum FarmError {
         /// Pixels sent.
         got: usize,
     },
+    /// A result with a value the renderer never makes (NaN, infinite, negative).
+    #[error("pixel {index} has the value {value}: results must be finite and >= 0")]
+    BadPixels {
+        /// Index of the first bad pixel in the result.
+        index: usize,
+        /// Its bad channel value.
+        value: f32,
+    },
     /// The scene does not parse (the parser's "file:line:col: message").
     #[error("{0}")]
     InvalidScene(String),
@@ -98,6 +106,7 @@ impl From<FarmError> for tonic::Status {
             | FarmError::UnknownScene(_) => Status::not_found(msg),
             FarmError::NotYourLease { .. } => Status::permission_denied(msg),
             FarmError::WrongLength { .. }
+            | FarmError::BadPixels { .. }
             | FarmError::InvalidScene(_)
             | FarmError::InvalidSettings(_)
             | FarmError::Convert(_) => Status::invalid_argument(msg),

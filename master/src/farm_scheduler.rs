@@ -864,6 +864,7 @@ impl Scheduler {
                 got: pixels.len(),
             });
         }
+        crate::limits::check_pixels(pixels)?;
         lease.live = false;
         self.live.remove(&lease_id);
         if job.tasks[task_ix].state == TaskState::Done {

@@ -27,6 +27,9 @@ use tokio::net::TcpListener;
 use tokio::sync::{Notify, broadcast, mpsc, watch};
 use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
+use crate::auth::RequireToken;
+use crate::limits;
+use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TcpIncoming;
 use tonic::{Request, Response, Status};
 
@@ -44,6 +47,28 @@ pub struct MasterConfig {
     pub max_scene_bytes: usize,
     /// The web dashboard and `/metrics` (`serve --http ADDR`); `None` = no HTTP server.
     pub http: Option<crate::http::HttpConfig>,
+    /// The shared token every gRPC call but health must carry as `authorization: Bearer
+    /// <token>` (`serve --token` / `OCTOFARM_TOKEN`); `None` = no authentication.
+    /// (The dashboard may reuse it.)
+    pub token: Option<String>,
+    /// Certificate and key for TLS (`serve --tls-cert/--tls-key`); `None` = plain TCP.
+    pub tls: Option<TlsIdentity>,
+}
+
+/// The master's TLS certificate chain and private key, PEM.
+#[derive(Clone)]
+pub struct TlsIdentity {
+    /// Certificate chain, PEM.
+    pub cert_pem: Vec<u8>,
+    /// Private key, PEM.
+    pub key_pem: Vec<u8>,
+}
+
+impl std::fmt::Debug for TlsIdentity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The key stays out of logs.
+        write!(f, "TlsIdentity({} bytes of certificate)", self.cert_pem.len())
+    }
 }
 
 impl Default for MasterConfig {
@@ -53,6 +78,8 @@ impl Default for MasterConfig {
             scheduler: SchedulerConfig::default(),
             max_scene_bytes: MAX_MESSAGE_BYTES - (1 << 20),
             http: None,
+            token: None,
+            tls: None,
         }
     }
 }
@@ -129,6 +156,7 @@ fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Submission, Far
             limit: max,
         });
     }
+    limits::check_name("scene name", &req.scene_name)?;
     let name = if req.scene_name.is_empty() {
         "scene.nff".to_string()
     } else {
@@ -141,6 +169,7 @@ fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Submission, Far
         .validate()
         .map_err(|e| FarmError::InvalidSettings(e.to_string()))?;
     let (width, height) = output_size(&scene, &settings);
+    limits::check_image_size(width, height)?;
     settings.width = Some(width);
     settings.height = Some(height);
     Ok(Submission {
@@ -354,6 +383,15 @@ impl WorkerService for Workers {
         if req.threads == 0 {
             return Err(FarmError::InvalidSettings("threads must be at least 1".into()).into());
         }
+        if req.threads > limits::MAX_WORKER_THREADS {
+            return Err(FarmError::InvalidSettings(format!(
+                "threads {} is over the limit of {}",
+                req.threads,
+                limits::MAX_WORKER_THREADS
+            ))
+            .into());
+        }
+        limits::check_name("worker name", &req.name)?;
         let mut s = self.0.sched();
         let worker_id = s.register(&req.name);
         s.set_worker_threads(worker_id, req.threads);
@@ -414,6 +452,7 @@ impl WorkerService for Workers {
         req: Request<v1::HeartbeatRequest>,
     ) -> Result<Response<v1::HeartbeatResponse>, Status> {
         let req = req.into_inner();
+        limits::check_heartbeat(req.lease_ids.len())?;
         let revoked = self.0.sched().heartbeat(req.worker_id, &req.lease_ids)?;
         Ok(Response::new(v1::HeartbeatResponse { revoked }))
     }
@@ -468,7 +507,7 @@ impl WorkerService for Workers {
         let job = self
             .0
             .sched()
-            .release(req.worker_id, req.lease_id, reason, &req.message)?;
+            .release(req.worker_id, req.lease_id, reason, limits::clip(&req.message))?;
         self.0.work.notify_waiters();
         self.0.publish(job, None);
         Ok(Response::new(v1::ReleaseTaskResponse {}))
@@ -549,19 +588,33 @@ pub async fn run_with_clock(
         .build_v1()
         .map_err(|e| FarmError::Other(format!("reflection: {e}")))?;
 
-    let jobs = JobServiceServer::new(Jobs(farm.clone()))
-        .max_decoding_message_size(MAX_MESSAGE_BYTES)
-        .max_encoding_message_size(MAX_MESSAGE_BYTES);
-    let workers = WorkerServiceServer::new(Workers(farm.clone()))
-        .max_decoding_message_size(MAX_MESSAGE_BYTES)
-        .max_encoding_message_size(MAX_MESSAGE_BYTES);
+    // Every service but health checks the token before anything is decoded.
+    let door = RequireToken::new(farm.config.token.as_deref());
+    let reflection = InterceptedService::new(reflection, door.clone());
+    let jobs = InterceptedService::new(
+        JobServiceServer::new(Jobs(farm.clone()))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES),
+        door.clone(),
+    );
+    let workers = InterceptedService::new(
+        WorkerServiceServer::new(Workers(farm.clone()))
+            .max_decoding_message_size(MAX_MESSAGE_BYTES)
+            .max_encoding_message_size(MAX_MESSAGE_BYTES),
+        door,
+    );
+    let mut builder = tonic::transport::Server::builder();
+    if let Some(tls) = &farm.config.tls {
+        let identity = tonic::transport::Identity::from_pem(&tls.cert_pem, &tls.key_pem);
+        builder = builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))?;
+    }
     let rpc_layer = crate::http::metrics::RpcLayer(farm.rpc.clone());
     let signal = async move {
         shutdown.await;
         let _ = stop_tx.send(true);
         farm.work.notify_waiters();
     };
-    let served = tonic::transport::Server::builder()
+    let served = builder
         .layer(rpc_layer)
         .add_service(health_service)
         .add_service(reflection)

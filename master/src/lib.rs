@@ -14,12 +14,15 @@
 //! | [`farm_convert`] | scheduler snapshots -> wire messages |
 //! | [`farm_client`] | client calls and the job summary text |
 //! | [`farm_local`] | a private master + N in-process workers for `octofarm render --workers N` |
+//! | [`auth`] | the token every RPC but health must carry (`serve --token`) |
+//! | [`limits`] | what the master accepts from a peer: sizes, names, finite pixels |
 //! | [`farm_error`] | the crate's one error enum and its gRPC `Status` mapping |
 //! | [`http`] | the web dashboard (live job pages, farm, job list), `/metrics`, on `serve --http` |
 //!
 //! Must not touch: the renderer's internals (`octofarm-shared`), the worker's loop
 //! (`octofarm-worker`).
 
+pub mod auth;
 pub mod farm_client;
 pub mod farm_convert;
 pub mod farm_error;
@@ -27,6 +30,7 @@ pub mod farm_local;
 pub mod farm_scheduler;
 pub mod farm_service;
 pub mod http;
+pub mod limits;
 
 pub use farm_error::FarmError;
-pub use farm_service::{MasterConfig, run};
+pub use farm_service::{MasterConfig, TlsIdentity, run};

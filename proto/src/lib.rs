@@ -9,8 +9,10 @@
 //! - [`v1`]: generated code (`job_service_{client,server}`, `worker_service_{client,server}`).
 //! - [`convert`]: `TryFrom`/`From` between wire messages and `octofarm_shared` types,
 //!   pixel packing, the scene content hash.
+//! - [`auth`]: what a client or worker sends to be let in (token, CA), shared by both.
 //! - [`FILE_DESCRIPTOR_SET`]: for `tonic-reflection`.
 
+pub mod auth;
 pub mod convert;
 
 /// Generated code for package `octofarm.v1`.

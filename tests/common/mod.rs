@@ -119,11 +119,22 @@ pub struct Worker {
 impl Worker {
     /// Start a worker with `threads` render threads.
     pub fn start(url: &str, name: &str, threads: usize) -> Worker {
+        Self::start_with(url, name, threads, Default::default())
+    }
+
+    /// Start a worker that sends `access` (token, CA).
+    pub fn start_with(
+        url: &str,
+        name: &str,
+        threads: usize,
+        access: octofarm_proto::auth::Access,
+    ) -> Worker {
         let config = WorkerConfig {
             name: name.to_string(),
             threads,
             min_backoff: Duration::from_millis(50),
             max_backoff: Duration::from_millis(500),
+            access,
             ..WorkerConfig::new(url)
         };
         let (stop, stopped) = oneshot::channel::<()>();

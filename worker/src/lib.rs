@@ -70,6 +70,8 @@ pub struct WorkerConfig {
     pub min_backoff: Duration,
     /// Longest reconnect delay.
     pub max_backoff: Duration,
+    /// The master's token and the CA to trust (`--token`, `--ca`); default: none, plain TCP.
+    pub access: octofarm_proto::auth::Access,
 }
 
 impl WorkerConfig {
@@ -81,6 +83,7 @@ impl WorkerConfig {
             name: default_name(),
             min_backoff: Duration::from_millis(100),
             max_backoff: Duration::from_secs(2),
+            access: octofarm_proto::auth::Access::default(),
         }
     }
 }
@@ -122,8 +125,11 @@ pub async fn run(
             .thread_name(|i| format!("octofarm-render-{i}"))
             .build()?,
     );
-    let endpoint = Channel::from_shared(config.master.clone())
-        .map_err(|e| WorkerError::Config(format!("bad master URL {:?}: {e}", config.master)))?
+    let bearer = config.access.bearer().map_err(WorkerError::Config)?;
+    let endpoint = config
+        .access
+        .endpoint(&config.master)
+        .map_err(WorkerError::Config)?
         .connect_timeout(Duration::from_secs(2))
         .tcp_nodelay(true);
     let (stop_tx, stop) = watch::channel(false);
@@ -148,7 +154,7 @@ pub async fn run(
         };
         let ended = match channel {
             Ok(channel) => {
-                let client = WorkerServiceClient::new(channel)
+                let client = WorkerServiceClient::with_interceptor(channel, bearer.clone())
                     .max_decoding_message_size(MAX_MESSAGE_BYTES)
                     .max_encoding_message_size(MAX_MESSAGE_BYTES);
                 worker
@@ -209,7 +215,9 @@ struct Done {
     request: v1::CompleteTaskRequest,
 }
 
-type Client = WorkerServiceClient<Channel>;
+type Client = WorkerServiceClient<
+    tonic::service::interceptor::InterceptedService<Channel, octofarm_proto::auth::Bearer>,
+>;
 
 impl Worker {
     fn stopping(&self) -> bool {

@@ -17,6 +17,12 @@ struct Args {
     /// Name shown in job summaries (default: the host name).
     #[arg(long, env = "OCTOFARM_NAME", value_name = "NAME")]
     name: Option<String>,
+    /// The master's shared token (sent as `authorization: Bearer` on every call).
+    #[arg(long, env = "OCTOFARM_TOKEN", value_name = "TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
+    #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]
+    ca: Option<std::path::PathBuf>,
 }
 
 /// Resolves on ctrl-c or SIGTERM.
@@ -45,6 +51,10 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let mut config = octofarm_worker::WorkerConfig::new(&args.master);
     config.threads = args.threads;
+    config.access = octofarm_proto::auth::Access {
+        token: args.token,
+        ca: args.ca,
+    };
     if let Some(name) = args.name {
         config.name = name;
     }

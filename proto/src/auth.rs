@@ -1,0 +1,105 @@
+//! How a client or worker reaches a master: the shared token it sends and the CA it trusts.
+//!
+//! Owns: [`Access`] (token + CA, from `--token`/`OCTOFARM_TOKEN` and `--ca`), the
+//! [`Bearer`] interceptor that puts `authorization: Bearer <token>` on every call, and
+//! [`Access::endpoint`] (a tonic endpoint with TLS when the URL is `https://` or a CA is
+//! given). Must not touch: the master's check of the token (`octofarm-master`'s `auth`
+//! module) or any retry policy.
+
+use std::path::PathBuf;
+use tonic::metadata::{Ascii, MetadataValue};
+use tonic::service::Interceptor;
+use tonic::transport::{Certificate, ClientTlsConfig, Endpoint};
+
+/// The metadata key the token travels in (gRPC metadata keys are lowercase).
+pub const AUTHORIZATION: &str = "authorization";
+
+/// The scheme before the token in [`AUTHORIZATION`].
+pub const BEARER_PREFIX: &str = "Bearer ";
+
+/// What a client or worker needs to be let in: the token and the CA to trust.
+#[derive(Debug, Clone, Default)]
+pub struct Access {
+    /// The shared token (`None` = send none: a master with a token refuses every call).
+    pub token: Option<String>,
+    /// PEM file of the CA that signed the master's certificate (implies TLS).
+    pub ca: Option<PathBuf>,
+}
+
+impl Access {
+    /// The interceptor sending this access' token.
+    pub fn bearer(&self) -> Result<Bearer, String> {
+        Bearer::new(self.token.as_deref())
+    }
+
+    /// An endpoint for `url`: TLS with the CA when one is given (or the URL is
+    /// `https://`, then the system's roots are not used: give `--ca`).
+    pub fn endpoint(&self, url: &str) -> Result<Endpoint, String> {
+        let mut ep = Endpoint::from_shared(url.to_string())
+            .map_err(|e| format!("bad master URL {url:?}: {e}"))?;
+        if let Some(ca) = &self.ca {
+            let pem = std::fs::read(ca).map_err(|e| format!("{}: {e}", ca.display()))?;
+            let tls = ClientTlsConfig::new().ca_certificate(Certificate::from_pem(pem));
+            ep = ep
+                .tls_config(tls)
+                .map_err(|e| format!("TLS with {}: {e}", ca.display()))?;
+        } else if url.starts_with("https://") {
+            return Err(format!(
+                "{url}: an https:// master needs --ca (the PEM of the CA that signed its certificate)"
+            ));
+        }
+        Ok(ep)
+    }
+}
+
+/// Adds `authorization: Bearer <token>` to every request (nothing when there is no token).
+#[derive(Debug, Clone, Default)]
+pub struct Bearer(Option<MetadataValue<Ascii>>);
+
+impl Bearer {
+    /// The interceptor for `token`; a token that cannot travel as metadata is an error.
+    pub fn new(token: Option<&str>) -> Result<Bearer, String> {
+        match token {
+            None => Ok(Bearer(None)),
+            Some(t) => format!("{BEARER_PREFIX}{t}")
+                .parse()
+                .map(|v| Bearer(Some(v)))
+                .map_err(|_| "the token must be printable ASCII".to_string()),
+        }
+    }
+}
+
+impl Interceptor for Bearer {
+    fn call(&mut self, mut req: tonic::Request<()>) -> Result<tonic::Request<()>, tonic::Status> {
+        if let Some(v) = &self.0 {
+            req.metadata_mut().insert(AUTHORIZATION, v.clone());
+        }
+        Ok(req)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bearer_sets_the_header_only_with_a_token() {
+        let mut none = Bearer::new(None).unwrap();
+        let req = none.call(tonic::Request::new(())).unwrap();
+        assert!(req.metadata().get(AUTHORIZATION).is_none());
+        let mut some = Bearer::new(Some("s3cret")).unwrap();
+        let req = some.call(tonic::Request::new(())).unwrap();
+        assert_eq!(req.metadata().get(AUTHORIZATION).unwrap(), "Bearer s3cret");
+    }
+
+    #[test]
+    fn a_token_with_a_newline_is_refused() {
+        assert!(Bearer::new(Some("a\nb")).is_err());
+    }
+
+    #[test]
+    fn https_without_a_ca_is_refused() {
+        assert!(Access::default().endpoint("https://x:1").is_err());
+        assert!(Access::default().endpoint("http://x:1").is_ok());
+    }
+}

@@ -1,0 +1,254 @@
+//! Forged and hostile requests are refused with the documented code and leave the image
+//! exactly the local render: non-finite or negative pixels, wrong lengths, another worker's
+//! lease, unknown workers, jobs, leases and scenes, names and images over the limits.
+
+mod common;
+use common::*;
+use octofarm_proto::convert::pixels_to_wire;
+use octofarm_proto::v1;
+use octofarm_proto::v1::lease_task_response::Outcome;
+use octofarm_proto::v1::worker_service_client::WorkerServiceClient;
+use octofarm_shared::{Renderer, nff};
+use std::time::Duration;
+use tokio_stream::StreamExt;
+use tonic::Code;
+
+fn complete(worker: u64, lease_id: u64, pixels: Vec<f32>) -> v1::CompleteTaskRequest {
+    v1::CompleteTaskRequest {
+        worker_id: worker,
+        lease_id,
+        pixels,
+        render_ms: 1,
+        ..Default::default()
+    }
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn forged_results_are_refused_and_the_image_is_unaffected() {
+    // Proves: NaN, +inf, -inf and negative values, one pixel too many, another worker's
+    // lease with plausible pixels and an unknown worker are each refused (INVALID_ARGUMENT,
+    // PERMISSION_DENIED, NOT_FOUND) without counting a row; honest results then finish a
+    // byte-identical image.
+    let path = scene("spd/balls-2.nff");
+    let settings = sized(24, 6);
+    let master = Master::start(test_config(Duration::from_secs(10))).await;
+    let mut client = master.client().await;
+    let job = submit(&mut client, &path, &settings).await;
+    let channel = tonic::transport::Channel::from_shared(master.url.clone())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut w = WorkerServiceClient::new(channel);
+    let register = async |name: &str| {
+        w.clone()
+            .register(v1::RegisterRequest {
+                name: name.into(),
+                threads: 1,
+                version: "test".into(),
+            })
+            .await
+            .unwrap()
+            .into_inner()
+            .worker_id
+    };
+    let (a, b) = (register("a").await, register("b").await);
+    let renderer = Renderer::new(nff::load(&path).unwrap(), &settings).unwrap();
+    let mut forged_tried = 0;
+    loop {
+        let resp = w
+            .lease_task(v1::LeaseTaskRequest {
+                worker_id: a,
+                wait_ms: 0,
+            })
+            .await
+            .unwrap()
+            .into_inner();
+        let Some(Outcome::Task(task)) = resp.outcome else {
+            break;
+        };
+        let good = pixels_to_wire(&renderer.render_rows(task.y0..task.y1).pixels);
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY, -1.0] {
+            let mut px = good.clone();
+            px[good.len() / 2] = bad;
+            let e = w
+                .complete_task(complete(a, task.lease_id, px))
+                .await
+                .unwrap_err();
+            assert_eq!(e.code(), Code::InvalidArgument, "{bad}: {e:?}");
+            forged_tried += 1;
+        }
+        let mut long = good.clone();
+        long.extend([0.0; 3]);
+        let e = w
+            .complete_task(complete(a, task.lease_id, long))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+        let e = w
+            .complete_task(complete(b, task.lease_id, vec![0.5; good.len()]))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+        let e = w
+            .complete_task(complete(u64::MAX, task.lease_id, good.clone()))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::NotFound, "{e:?}");
+        let e = w
+            .release_task(v1::ReleaseTaskRequest {
+                worker_id: b,
+                lease_id: task.lease_id,
+                reason: v1::ReleaseReason::Failed as i32,
+                message: "x".repeat(1 << 20),
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
+        forged_tried += 4;
+        let rows_before = client
+            .get_job(v1::GetJobRequest { job_id: job })
+            .await
+            .unwrap()
+            .into_inner()
+            .rows_done;
+        assert_eq!(rows_before, task.y0, "refused results counted no rows");
+        let ok = w
+            .complete_task(complete(a, task.lease_id, good))
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(ok.accepted, "{ok:?}");
+    }
+    assert_eq!(forged_tried, 6 * 8);
+    let done = wait_final(&mut client, job).await;
+    assert_eq!(done.state(), v1::JobState::Finished);
+    assert!(
+        fetch(&mut client, job).await == local_png(&path, &settings),
+        "image unaffected"
+    );
+    master.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn unknown_ids_are_not_found_and_limits_are_enforced() {
+    // Proves: every RPC that names a job, worker, lease or scene answers NOT_FOUND for one
+    // the master never issued; over-long names, an image over the pixel limit, too many
+    // threads and a heartbeat with too many leases are INVALID_ARGUMENT; nothing is queued.
+    let master = Master::start(test_config(Duration::from_secs(10))).await;
+    let mut client = master.client().await;
+    let channel = tonic::transport::Channel::from_shared(master.url.clone())
+        .unwrap()
+        .connect()
+        .await
+        .unwrap();
+    let mut w = WorkerServiceClient::new(channel);
+    let nope = 424_242;
+    let codes = [
+        client.get_job(v1::GetJobRequest { job_id: nope }).await.map(|_| ()),
+        client.cancel_job(v1::CancelJobRequest { job_id: nope }).await.map(|_| ()),
+        client
+            .watch_job(v1::WatchJobRequest {
+                job_id: nope,
+                include_pixels: true,
+            })
+            .await
+            .map(|_| ()),
+        match client.fetch_image(v1::FetchImageRequest { job_id: nope }).await {
+            Ok(s) => s.into_inner().next().await.unwrap().map(|_| ()),
+            Err(e) => Err(e),
+        },
+        w.fetch_scene(v1::FetchSceneRequest {
+            scene_hash: "0000-0".into(),
+        })
+        .await
+        .map(|_| ()),
+        w.lease_task(v1::LeaseTaskRequest {
+            worker_id: nope,
+            wait_ms: 0,
+        })
+        .await
+        .map(|_| ()),
+        w.heartbeat(v1::HeartbeatRequest {
+            worker_id: nope,
+            lease_ids: vec![1],
+        })
+        .await
+        .map(|_| ()),
+        w.complete_task(complete(nope, nope, vec![])).await.map(|_| ()),
+        w.release_task(v1::ReleaseTaskRequest {
+            worker_id: nope,
+            lease_id: nope,
+            ..Default::default()
+        })
+        .await
+        .map(|_| ()),
+    ];
+    for (i, r) in codes.into_iter().enumerate() {
+        assert_eq!(r.unwrap_err().code(), Code::NotFound, "call {i}");
+    }
+    let worker = w
+        .register(v1::RegisterRequest {
+            name: "ok".into(),
+            threads: 1,
+            version: String::new(),
+        })
+        .await
+        .unwrap()
+        .into_inner()
+        .worker_id;
+    let e = w
+        .release_task(v1::ReleaseTaskRequest {
+            worker_id: worker,
+            lease_id: nope,
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::NotFound, "unknown lease of a known worker");
+
+    let scene = std::fs::read(scene("spd/balls-2.nff")).unwrap();
+    let bad_submits = [
+        v1::SubmitJobRequest {
+            scene: scene.clone(),
+            scene_name: "n".repeat(5000),
+            ..Default::default()
+        },
+        v1::SubmitJobRequest {
+            scene: scene.clone(),
+            settings: Some((&sized(8192, 8192)).into()),
+            ..Default::default()
+        },
+        v1::SubmitJobRequest {
+            scene: scene.clone(),
+            scene_name: "a\nb".into(),
+            ..Default::default()
+        },
+    ];
+    for (i, req) in bad_submits.into_iter().enumerate() {
+        let e = client.submit_job(req).await.unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "submit {i}: {e:?}");
+    }
+    for (name, threads) in [("x".repeat(5000), 1), ("ok".into(), 1_000_000)] {
+        let e = w
+            .register(v1::RegisterRequest {
+                name,
+                threads,
+                version: String::new(),
+            })
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    }
+    let e = w
+        .heartbeat(v1::HeartbeatRequest {
+            worker_id: worker,
+            lease_ids: (0..100_000).collect(),
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+    let list = client.list_jobs(v1::ListJobsRequest {}).await.unwrap().into_inner();
+    assert!(list.jobs.is_empty(), "nothing queued");
+    master.stop().await;
+}
