@@ -33,6 +33,8 @@ pub enum FarmCommand {
     Fetch(FetchArgs),
     /// Cancel a job.
     Cancel(JobArgs),
+    /// Delete a finished, cancelled or failed job and its stored data from the master.
+    Rm(JobArgs),
 }
 
 /// Where the master is.
@@ -170,6 +172,7 @@ pub fn run(cmd: &FarmCommand) -> Result<(), FarmError> {
             FarmCommand::Watch(a) => watch(a).await,
             FarmCommand::Fetch(a) => fetch(a).await,
             FarmCommand::Cancel(a) => cancel(a).await,
+            FarmCommand::Rm(a) => rm(a).await,
         }
     })
 }
@@ -296,7 +299,7 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
         path: a.scene.clone(),
         source,
     })?;
-    let mut client = farm_client::connect(&a.master.master).await?;
+    let mut client = a.master.connect().await?;
     let name = a.scene.display().to_string();
     let job = farm_client::submit(
         &mut client,
@@ -320,7 +323,7 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
 }
 
 async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
-    let mut client = farm_client::connect(&a.master.master).await?;
+    let mut client = a.master.connect().await?;
     let list = client.list_jobs(v1::ListJobsRequest {}).await?.into_inner();
     if list.jobs.is_empty() {
         eprintln!("no jobs");
@@ -332,12 +335,12 @@ async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
 }
 
 async fn watch(a: &JobArgs) -> Result<(), FarmError> {
-    let mut client = farm_client::connect(&a.master.master).await?;
+    let mut client = a.master.connect().await?;
     follow(&mut client, a.job, a.quiet).await.map(|_| ())
 }
 
 async fn fetch(a: &FetchArgs) -> Result<(), FarmError> {
-    let mut client = farm_client::connect(&a.master.master).await?;
+    let mut client = a.master.connect().await?;
     if a.wait {
         follow(&mut client, a.job, a.quiet).await?;
     }
@@ -346,12 +349,21 @@ async fn fetch(a: &FetchArgs) -> Result<(), FarmError> {
 }
 
 async fn cancel(a: &JobArgs) -> Result<(), FarmError> {
-    let mut client = farm_client::connect(&a.master.master).await?;
+    let mut client = a.master.connect().await?;
     let job = client
         .cancel_job(v1::CancelJobRequest { job_id: a.job })
         .await?
         .into_inner();
     println!("job {} {}", job.job_id, farm_client::state_name(&job));
+    Ok(())
+}
+
+async fn rm(a: &JobArgs) -> Result<(), FarmError> {
+    let mut client = a.master.connect().await?;
+    client
+        .delete_job(v1::DeleteJobRequest { job_id: a.job })
+        .await?;
+    println!("job {} deleted", a.job);
     Ok(())
 }
 

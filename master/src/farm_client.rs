@@ -133,6 +133,54 @@ pub fn format_job_line(job: &v1::Job) -> String {
     )
 }
 
+/// Per-worker task timings (render, transfer, worker-side wait, queue wait), from the
+/// summary's task records: count, mean and max in milliseconds.
+fn write_task_timings(out: &mut String, s: &v1::JobSummary) {
+    if s.tasks.is_empty() {
+        return;
+    }
+    let mut ids: Vec<u64> = s.tasks.iter().map(|t| t.worker_id).collect();
+    ids.sort_unstable();
+    ids.dedup();
+    let _ = writeln!(
+        out,
+        "task timings, ms (mean / max): render, transfer (lease to result minus render and worker wait), worker wait, queue wait (ready to lease)"
+    );
+    let stat = |ts: &[&v1::TaskTiming], f: fn(&v1::TaskTiming) -> u64| -> String {
+        let sum: u64 = ts.iter().map(|t| f(t)).sum();
+        let max = ts.iter().map(|t| f(t)).max().unwrap_or(0);
+        format!(
+            "{:.2} / {:.2}",
+            sum as f64 / ts.len().max(1) as f64 / 1000.0,
+            max as f64 / 1000.0
+        )
+    };
+    let all: Vec<&v1::TaskTiming> = s.tasks.iter().collect();
+    let groups = ids
+        .iter()
+        .map(|id| {
+            (
+                format!("worker {id:>3}"),
+                all.iter()
+                    .copied()
+                    .filter(|t| t.worker_id == *id)
+                    .collect::<Vec<_>>(),
+            )
+        })
+        .chain(std::iter::once(("all       ".to_string(), all.clone())));
+    for (label, ts) in groups {
+        let _ = writeln!(
+            out,
+            "  {label} {:>6} tasks  render {}  transfer {}  worker wait {}  queue wait {}",
+            ts.len(),
+            stat(&ts, |t| t.render_us),
+            stat(&ts, |t| t.transfer_us),
+            stat(&ts, |t| t.worker_wait_us),
+            stat(&ts, |t| t.queue_wait_us),
+        );
+    }
+}
+
 /// The job summary: wall time, per-worker rows/busy/share, EU, counters.
 pub fn format_summary(job: &v1::Job) -> String {
     let mut out = String::new();
@@ -174,6 +222,7 @@ pub fn format_summary(job: &v1::Job) -> String {
             busy_share
         );
     }
+    write_task_timings(&mut out, &s);
     if s.effective_utilisation > 0.0 {
         let _ = writeln!(
             out,

@@ -3,7 +3,7 @@
 //!
 //! Owns: `JobView` -> `v1::Job`, states, assignments. Must not touch: scheduling decisions.
 
-use crate::farm_scheduler::{Assignment, JobState, JobView};
+use crate::farm_scheduler::{Assignment, JobState, JobView, TaskTiming};
 use octofarm_proto::convert::counters_to_wire;
 use octofarm_proto::v1;
 use std::time::Duration;
@@ -25,6 +25,27 @@ fn ms(d: Duration) -> u64 {
     d.as_millis() as u64
 }
 
+fn us(d: Duration) -> u64 {
+    d.as_micros() as u64
+}
+
+impl From<&TaskTiming> for v1::TaskTiming {
+    fn from(t: &TaskTiming) -> Self {
+        v1::TaskTiming {
+            worker_id: t.worker_id,
+            y0: t.y0,
+            y1: t.y1,
+            x0: t.x0,
+            x1: t.x1,
+            leased_at_us: us(t.leased_at),
+            queue_wait_us: us(t.queue_wait),
+            render_us: us(t.render),
+            worker_wait_us: us(t.worker_wait),
+            transfer_us: us(t.transfer),
+        }
+    }
+}
+
 impl From<&JobView> for v1::Job {
     fn from(v: &JobView) -> Self {
         let workers = v
@@ -37,6 +58,7 @@ impl From<&JobView> for v1::Job {
                 tasks: s.tasks,
                 busy_ms: ms(s.busy),
                 share: f64::from(s.rows) / f64::from(v.height.max(1)),
+                pixels: s.pixels,
             })
             .collect();
         v1::Job {
@@ -68,7 +90,9 @@ impl From<&JobView> for v1::Job {
                 late_results: v.late_results,
                 expired_leases: v.expired_leases,
                 failed_tasks: v.failed_tasks,
+                tasks: v.timings.iter().map(Into::into).collect(),
             }),
+            policy: v.policy.to_string(),
         }
     }
 }
@@ -86,5 +110,7 @@ pub fn task_to_wire(a: &Assignment, lease_timeout: Duration) -> v1::Task {
         y0: a.y0,
         y1: a.y1,
         lease_timeout_ms: ms(lease_timeout),
+        x0: a.x0,
+        x1: a.x1,
     }
 }

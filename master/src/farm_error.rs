@@ -61,6 +61,14 @@ pub enum FarmError {
         /// Its state's name.
         state: &'static str,
     },
+    /// The job is still running (cancel it first).
+    #[error("job {job} is {state}: only a finished, cancelled or failed job can be removed")]
+    NotFinal {
+        /// The job.
+        job: JobId,
+        /// Its state's name.
+        state: &'static str,
+    },
     /// No job has a scene with this hash.
     #[error("no scene with hash {0}")]
     UnknownScene(String),
@@ -111,7 +119,9 @@ impl From<FarmError> for tonic::Status {
             | FarmError::InvalidSettings(_)
             | FarmError::Convert(_) => Status::invalid_argument(msg),
             FarmError::SceneTooLarge { .. } => Status::resource_exhausted(msg),
-            FarmError::NotFinished { .. } => Status::failed_precondition(msg),
+            FarmError::NotFinished { .. } | FarmError::NotFinal { .. } => {
+                Status::failed_precondition(msg)
+            }
             FarmError::ShuttingDown => Status::unavailable(msg),
             FarmError::Rpc(s) => s,
             FarmError::Transport(_)

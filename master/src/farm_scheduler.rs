@@ -1023,6 +1023,138 @@ impl Scheduler {
         self.job(job_id)
     }
 
+    /// Lease and worker ids start at `first` (a restarted durable master picks a fresh
+    /// range, so a result on a lease from before the restart can never match a new one).
+    pub fn start_ids_at(&mut self, first: u64) {
+        self.next_worker = self.next_worker.max(first);
+        self.next_lease = self.next_lease.max(first);
+    }
+
+    /// The job and the piece `(y0, y1, x0, x1)` a lease covers (for storing its result).
+    pub fn lease_piece(&self, lease_id: LeaseId) -> Option<(JobId, u32, u32, u32, u32)> {
+        let l = self.leases.get(&lease_id)?;
+        let t = self.jobs.get(&l.job)?.tasks.get(l.task)?;
+        Some((l.job, t.y0, t.y1, t.x0, t.x1))
+    }
+
+    /// Bring back a job from the store after a restart, under its old id: its accepted
+    /// pieces go into the image, and only what they do not cover is leased again (rows
+    /// with a gap are requeued as segments; untouched rows below are cut by the policy).
+    /// A corrupt log comes back Failed, its pieces unused. Returns whether the job has all
+    /// its rows and still needs its image written.
+    pub fn restore(&mut self, stored: crate::store::StoredJob) -> Result<bool, FarmError> {
+        let id = stored.id;
+        if self.jobs.contains_key(&id) {
+            return Err(FarmError::Other(format!("job {id} restored twice")));
+        }
+        let keep_next = self.next_job.max(id + 1);
+        self.next_job = id;
+        self.submit(stored.sub)?;
+        self.next_job = keep_next;
+        let now = self.clock.now();
+        let Some(job) = self.jobs.get_mut(&id) else {
+            return Err(FarmError::UnknownJob(id));
+        };
+        job.policy = stored.policy;
+        if stored.corrupt {
+            job.state = JobState::Failed;
+            job.error = Some(format!(
+                "the store's log of this job is corrupt ({}); its pieces were not used",
+                stored.problem.unwrap_or_default()
+            ));
+            return Ok(false);
+        }
+        let w = job.sub.width;
+        let mut covered: Vec<Vec<(u32, u32)>> = vec![Vec::new(); job.sub.height as usize];
+        for p in &stored.pieces {
+            let n = (p.x1 - p.x0) as usize;
+            for y in p.y0..p.y1 {
+                let src = (y - p.y0) as usize * n;
+                let dst = y as usize * w as usize + p.x0 as usize;
+                job.pixels[dst..dst + n].copy_from_slice(&p.pixels[src..src + n]);
+                covered[y as usize].push((p.x0, p.x1));
+            }
+        }
+        // The untouched rows at the bottom are cut lazily as usual; above them, every gap.
+        let first_untouched = covered
+            .iter()
+            .rposition(|c| !c.is_empty())
+            .map_or(0, |y| y as u32 + 1);
+        for (y, spans) in covered.iter_mut().enumerate() {
+            spans.sort_unstable();
+            let mut x = 0;
+            let mut done = 0;
+            for &(a, b) in spans.iter() {
+                if a > x && (y as u32) < first_untouched {
+                    job.tasks.push(Task {
+                        y0: y as u32,
+                        y1: y as u32 + 1,
+                        x0: x,
+                        x1: a,
+                        state: TaskState::Pending,
+                        failures: 0,
+                        ready_at: now,
+                    });
+                    job.pending.push_back(job.tasks.len() - 1);
+                }
+                done += b.saturating_sub(a.max(x));
+                x = x.max(b);
+            }
+            if x < w && (y as u32) < first_untouched {
+                job.tasks.push(Task {
+                    y0: y as u32,
+                    y1: y as u32 + 1,
+                    x0: x,
+                    x1: w,
+                    state: TaskState::Pending,
+                    failures: 0,
+                    ready_at: now,
+                });
+                job.pending.push_back(job.tasks.len() - 1);
+            }
+            job.row_px_done[y] = done.min(w);
+            if done >= w {
+                job.rows_done += 1;
+            }
+        }
+        job.cut_y = first_untouched;
+        job.cut_x = 0;
+        if !stored.pieces.is_empty() {
+            job.state = JobState::Running;
+        }
+        match stored.end {
+            Some((state, error)) if state != JobState::Finished => {
+                job.state = state;
+                job.error = error;
+                job.pending.clear();
+                Ok(false)
+            }
+            _ if job.rows_done == job.sub.height => {
+                // Finished, or every row stored before the image was: (re)write it.
+                job.state = JobState::Assembling;
+                Ok(true)
+            }
+            _ => Ok(false),
+        }
+    }
+
+    /// Forget a job that is in a final state (`octofarm rm`).
+    pub fn remove(&mut self, job_id: JobId) -> Result<(), FarmError> {
+        let job = self
+            .jobs
+            .get(&job_id)
+            .ok_or(FarmError::UnknownJob(job_id))?;
+        if !job.state.is_final() {
+            return Err(FarmError::NotFinal {
+                job: job_id,
+                state: job.state.name(),
+            });
+        }
+        self.jobs.remove(&job_id);
+        self.leases.retain(|_, l| l.job != job_id);
+        Ok(())
+    }
+
     /// The pixels of a job in `Assembling`, for writing its image.
     pub fn image_input(&self, job_id: JobId) -> Result<(u32, u32, Vec<[f32; 3]>), FarmError> {
         let job = self

@@ -10,8 +10,8 @@
 use crate::farm_convert::task_to_wire;
 use crate::farm_error::FarmError;
 use crate::farm_scheduler::{
-    Clock, Completion, JobId, LeaseOutcome, ReleaseReason, Scheduler, SchedulerConfig, Submission,
-    TokioClock,
+    Clock, Completion, JobId, JobState, LeaseOutcome, ReleaseReason, Scheduler, SchedulerConfig,
+    Submission, TaskReport, TokioClock,
 };
 use octofarm_proto::convert::{counters_from_wire, pixels_from_wire, pixels_to_wire};
 use octofarm_proto::v1::job_service_server::{JobService, JobServiceServer};
@@ -29,9 +29,13 @@ use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
 use crate::auth::RequireToken;
 use crate::limits;
+use crate::store::{Piece, Store};
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TcpIncoming;
 use tonic::{Request, Response, Status};
+
+/// Shortest gap between two messages of one WatchJob stream (changes in between are merged).
+pub const WATCH_INTERVAL: Duration = Duration::from_millis(50);
 
 /// Longest a LeaseTask call is held waiting for work.
 pub const MAX_LEASE_WAIT: Duration = Duration::from_secs(5);
@@ -101,6 +105,8 @@ pub(crate) struct Farm {
     pub(crate) shutdown: watch::Receiver<bool>,
     /// gRPC call latencies, for `/metrics`.
     pub(crate) rpc: Arc<crate::http::metrics::RpcLatency>,
+    /// The durable store of `data_dir` (`None` = memory only).
+    store: Option<Arc<Store>>,
 }
 
 impl Farm {
@@ -140,6 +146,14 @@ impl Farm {
         })
         .await
         .unwrap_or_else(|e| Err(format!("image task panicked: {e}")));
+        let stored = match (&self.store, &result) {
+            (Some(store), Ok(_)) => store.append_end(job, JobState::Finished, None),
+            (Some(store), Err(e)) => store.append_end(job, JobState::Failed, Some(e)),
+            (None, _) => Ok(()),
+        };
+        if let Err(e) = stored {
+            eprintln!("octofarm master: store: {e}");
+        }
         let _ = self.sched().image_written(job, result);
         self.publish(job, None);
     }
@@ -232,8 +246,19 @@ impl JobService for Jobs {
             .map_err(|e| Status::internal(e.to_string()))??;
         let (id, view) = {
             let mut s = self.0.sched();
+            let copy = self.0.store.as_ref().map(|_| sub.clone());
             let id = s.submit(sub)?;
-            (id, s.job(id)?)
+            let view = s.job(id)?;
+            // Durable before acknowledged (under the lock, so no worker can lease from a
+            // job that is not on disk yet).
+            if let (Some(store), Some(copy)) = (&self.0.store, copy)
+                && let Err(e) = store.create(id, &copy, view.policy)
+            {
+                let _ = s.cancel(id);
+                let _ = s.remove(id);
+                return Err(Status::internal(format!("storing the job failed: {e}")));
+            }
+            (id, view)
         };
         self.0.work.notify_waiters();
         self.0.publish(id, None);
@@ -272,21 +297,54 @@ impl JobService for Jobs {
         let (tx, rx) = mpsc::channel(16);
         let farm = self.0.clone();
         tokio::spawn(async move {
+            use broadcast::error::{RecvError, TryRecvError};
             let mut shutdown = farm.shutdown.clone();
             let mut done = first.job.as_ref().is_some_and(is_final);
             if tx.send(Ok(first)).await.is_err() {
                 return;
             }
+            let mut last_sent = tokio::time::Instant::now();
             while !done {
-                let msg = tokio::select! {
+                // Wait for a change to this job.
+                let mut rows: Vec<(u32, u32)> = Vec::new();
+                let mut resync = false;
+                let stopping = tokio::select! {
                     ev = events.recv() => match ev {
-                        Ok(Event { job, rows }) if job == job_id => progress(&farm, job_id, include_pixels.then_some(rows).flatten()),
+                        Ok(Event { job, rows: r }) if job == job_id => {
+                            rows.extend(r);
+                            false
+                        }
                         Ok(_) => continue,
-                        // Missed events: send everything again.
-                        Err(broadcast::error::RecvError::Lagged(_)) => snapshot(&farm, job_id, include_pixels),
-                        Err(broadcast::error::RecvError::Closed) => Err(FarmError::ShuttingDown.into()),
+                        Err(RecvError::Lagged(_)) => {
+                            resync = true;
+                            false
+                        }
+                        Err(RecvError::Closed) => true,
                     },
-                    _ = shutdown.wait_for(|s| *s) => Err(FarmError::ShuttingDown.into()),
+                    _ = shutdown.wait_for(|s| *s) => true,
+                };
+                if stopping {
+                    let _ = tx.send(Err(FarmError::ShuttingDown.into())).await;
+                    return;
+                }
+                // Coalesce: at most one message per WATCH_INTERVAL, carrying every change
+                // since the last one (a snapshot is complete; rows are accumulated).
+                tokio::select! {
+                    _ = tokio::time::sleep_until(last_sent + WATCH_INTERVAL) => {}
+                    _ = shutdown.wait_for(|s| *s) => {}
+                }
+                loop {
+                    match events.try_recv() {
+                        Ok(Event { job, rows: r }) if job == job_id => rows.extend(r),
+                        Ok(_) => {}
+                        Err(TryRecvError::Lagged(_)) => resync = true,
+                        Err(TryRecvError::Empty | TryRecvError::Closed) => break,
+                    }
+                }
+                let msg = if resync {
+                    snapshot(&farm, job_id, include_pixels)
+                } else {
+                    progress(&farm, job_id, if include_pixels { &rows } else { &[] })
                 };
                 done = match &msg {
                     Ok(p) => p.job.as_ref().is_some_and(is_final),
@@ -295,6 +353,7 @@ impl JobService for Jobs {
                 if tx.send(msg).await.is_err() {
                     return;
                 }
+                last_sent = tokio::time::Instant::now();
             }
         });
         Ok(Response::new(Box::pin(ReceiverStream::new(rx))))
@@ -306,8 +365,32 @@ impl JobService for Jobs {
     ) -> Result<Response<v1::Job>, Status> {
         let id = req.into_inner().job_id;
         let view = self.0.sched().cancel(id)?;
+        if let Some(store) = &self.0.store
+            && view.state == JobState::Cancelled
+        {
+            let store = store.clone();
+            tokio::task::spawn_blocking(move || store.append_end(id, JobState::Cancelled, None))
+                .await
+                .map_err(|e| Status::internal(e.to_string()))??;
+        }
         self.0.publish(id, None);
         Ok(Response::new((&view).into()))
+    }
+
+    async fn delete_job(
+        &self,
+        req: Request<v1::DeleteJobRequest>,
+    ) -> Result<Response<v1::DeleteJobResponse>, Status> {
+        let id = req.into_inner().job_id;
+        self.0.sched().remove(id)?;
+        if let Some(store) = &self.0.store {
+            let store = store.clone();
+            tokio::task::spawn_blocking(move || store.remove(id))
+                .await
+                .map_err(|e| Status::internal(e.to_string()))??;
+        }
+        self.0.publish(id, None);
+        Ok(Response::new(v1::DeleteJobResponse {}))
     }
 
     type FetchImageStream = BoxStream<v1::ImageChunk>;
@@ -349,17 +432,26 @@ fn snapshot(farm: &Farm, job: JobId, pixels: bool) -> Result<v1::JobProgress, St
     })
 }
 
-/// The job now, with rows `y0..y1` if given.
-fn progress(farm: &Farm, job: JobId, rows: Option<(u32, u32)>) -> Result<v1::JobProgress, Status> {
+/// The job now, with the given row runs' pixels (merged where contiguous).
+fn progress(farm: &Farm, job: JobId, rows: &[(u32, u32)]) -> Result<v1::JobProgress, Status> {
+    let mut runs = rows.to_vec();
+    runs.sort_unstable();
+    let mut merged: Vec<(u32, u32)> = Vec::new();
+    for (y0, y1) in runs {
+        match merged.last_mut() {
+            Some(last) if last.1 >= y0 => last.1 = last.1.max(y1),
+            _ => merged.push((y0, y1)),
+        }
+    }
     let s = farm.sched();
     let view = s.job(job)?;
-    let rows = rows
+    let rows = merged
+        .into_iter()
         .map(|(y0, y1)| v1::RowBlock {
             y0,
             y1,
             pixels: pixels_to_wire(&s.rows(job, y0, y1)),
         })
-        .into_iter()
         .collect();
     Ok(v1::JobProgress {
         job: Some((&view).into()),
@@ -464,13 +556,37 @@ impl WorkerService for Workers {
         let req = req.into_inner();
         let pixels = pixels_from_wire(&req.pixels).map_err(FarmError::from)?;
         let counters = counters_from_wire(&req.counters);
-        let completion = self.0.sched().complete(
-            req.worker_id,
-            req.lease_id,
-            &pixels,
-            &counters,
-            Duration::from_millis(req.render_ms),
-        )?;
+        let report = TaskReport {
+            render: if req.render_us > 0 {
+                Duration::from_micros(req.render_us)
+            } else {
+                Duration::from_millis(req.render_ms)
+            },
+            worker_wait: Duration::from_micros(req.worker_wait_us),
+        };
+        let (completion, piece) = {
+            let mut s = self.0.sched();
+            let piece = s.lease_piece(req.lease_id);
+            let c = s.complete_timed(req.worker_id, req.lease_id, &pixels, &counters, report)?;
+            (c, piece)
+        };
+        // Durable before acknowledged: an accepted piece is on disk before the worker hears.
+        if let (Some(store), Completion::Accepted { .. }, Some((job, y0, y1, x0, x1))) =
+            (&self.0.store, &completion, piece)
+        {
+            let store = store.clone();
+            let piece = Piece {
+                y0,
+                y1,
+                x0,
+                x1,
+                pixels,
+            };
+            tokio::task::spawn_blocking(move || store.append_piece(job, &piece))
+                .await
+                .map_err(|e| Status::internal(e.to_string()))?
+                .map_err(|e| Status::internal(format!("storing the result failed: {e}")))?;
+        }
         let reply = match completion {
             Completion::Accepted {
                 job_id,
@@ -478,20 +594,38 @@ impl WorkerService for Workers {
                 y1,
                 job_complete,
             } => {
-                self.0.publish(job_id, Some((y0, y1)));
+                // A row segment that does not finish its row adds no row (y0 == y1).
+                self.0.publish(job_id, (y1 > y0).then_some((y0, y1)));
                 if job_complete {
                     self.0.assemble(job_id).await;
                 }
                 v1::CompleteTaskResponse {
                     accepted: true,
                     reason: String::new(),
+                    next: None,
                 }
             }
             Completion::Dropped(why) => v1::CompleteTaskResponse {
                 accepted: false,
                 reason: why.to_string(),
+                next: None,
             },
         };
+        let mut reply = reply;
+        if req.lease_next && !self.0.shutting_down() {
+            let next = {
+                let mut s = self.0.sched();
+                let timeout = s.config().lease_timeout;
+                match s.lease(req.worker_id)? {
+                    LeaseOutcome::Task(a) => Some(task_to_wire(&a, timeout)),
+                    LeaseOutcome::NoTask => None,
+                }
+            };
+            if let Some(t) = &next {
+                self.0.publish(t.job_id, None);
+            }
+            reply.next = next;
+        }
         Ok(Response::new(reply))
     }
 
@@ -508,6 +642,18 @@ impl WorkerService for Workers {
             .0
             .sched()
             .release(req.worker_id, req.lease_id, reason, limits::clip(&req.message))?;
+        if let Some(store) = &self.0.store {
+            let view = self.0.sched().job(job)?;
+            if view.state == JobState::Failed {
+                let store = store.clone();
+                let error = view.error.clone();
+                tokio::task::spawn_blocking(move || {
+                    store.append_end(job, JobState::Failed, error.as_deref())
+                })
+                .await
+                .map_err(|e| Status::internal(e.to_string()))??;
+            }
+        }
         self.0.work.notify_waiters();
         self.0.publish(job, None);
         Ok(Response::new(v1::ReleaseTaskResponse {}))
@@ -531,6 +677,39 @@ impl WorkerService for Workers {
     }
 }
 
+/// Open the store in `dir` and put every stored job back into `sched`; returns the store
+/// and the jobs whose image must be (re)written. Problems are printed, never hidden.
+fn restore(dir: &std::path::Path, sched: &mut Scheduler) -> Result<(Store, Vec<JobId>), FarmError> {
+    let store = Store::open(dir)?;
+    let (jobs, unreadable) = store.load()?;
+    for bad in unreadable {
+        eprintln!("octofarm master: store: {bad}: left on disk, not loaded");
+    }
+    let mut to_assemble = Vec::new();
+    for job in jobs {
+        let id = job.id;
+        if let Some(p) = &job.problem {
+            eprintln!("octofarm master: store: job {id}: {p}");
+        }
+        let finished = matches!(job.end, Some((JobState::Finished, _)));
+        if sched.restore(job)? {
+            let path = store.image_path(id);
+            match std::fs::read(&path) {
+                Ok(png) if finished => {
+                    sched.image_written(id, Ok((Some(path), Arc::new(png))))?;
+                }
+                _ => to_assemble.push(id),
+            }
+        }
+    }
+    // Ids from this boot never meet a lease or worker id from an earlier one.
+    let boot = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(1, |d| d.as_millis() as u64);
+    sched.start_ids_at(boot << 12);
+    Ok((store, to_assemble))
+}
+
 /// Serve the farm on `listener` until `shutdown` resolves, then drain: long polls answer
 /// Stop, watch streams end, in-flight calls finish.
 pub async fn run(
@@ -550,14 +729,27 @@ pub async fn run_with_clock(
 ) -> Result<(), FarmError> {
     let (stop_tx, stop_rx) = watch::channel(false);
     let lease_timeout = config.scheduler.lease_timeout;
+    let mut sched = Scheduler::new(config.scheduler.clone(), clock);
+    let (store, to_assemble) = match &config.data_dir {
+        Some(dir) => {
+            let (store, to_assemble) = restore(dir, &mut sched)?;
+            (Some(Arc::new(store)), to_assemble)
+        }
+        None => (None, Vec::new()),
+    };
     let farm = Arc::new(Farm {
-        sched: Mutex::new(Scheduler::new(config.scheduler.clone(), clock)),
+        sched: Mutex::new(sched),
         config,
         events: broadcast::channel(1024).0,
         work: Notify::new(),
         shutdown: stop_rx,
         rpc: Arc::default(),
+        store,
     });
+    for job in to_assemble {
+        let farm = farm.clone();
+        tokio::spawn(async move { farm.assemble(job).await });
+    }
     let http = crate::http::start(farm.clone()).await?;
 
     // Lease expiry: tick a few times per timeout, requeue, wake waiting workers.

@@ -16,7 +16,9 @@
 //! | [`farm_local`] | a private master + N in-process workers for `octofarm render --workers N` |
 //! | [`auth`] | the token every RPC but health must carry (`serve --token`) |
 //! | [`limits`] | what the master accepts from a peer: sizes, names, finite pixels |
+//! | [`store`] | the durable store of `--data-dir`: per-job append-only logs with CRC32 records |
 //! | [`farm_error`] | the crate's one error enum and its gRPC `Status` mapping |
+//! | [`simulate`] | discrete-event simulation of the farm over the real scheduler (`octofarm simulate`) |
 //! | [`http`] | the web dashboard (live job pages, farm, job list), `/metrics`, on `serve --http` |
 //!
 //! Must not touch: the renderer's internals (`octofarm-shared`), the worker's loop
@@ -31,6 +33,8 @@ pub mod farm_scheduler;
 pub mod farm_service;
 pub mod http;
 pub mod limits;
+pub mod store;
+pub mod simulate;
 
 pub use farm_error::FarmError;
 pub use farm_service::{MasterConfig, TlsIdentity, run};

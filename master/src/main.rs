@@ -7,6 +7,7 @@ mod cmd_farm;
 mod cmd_health;
 mod cmd_local;
 mod cmd_report;
+mod cmd_simulate;
 mod render_opts;
 mod stats;
 
@@ -33,6 +34,8 @@ enum Command {
     Report(cmd_report::ReportArgs),
     #[command(flatten)]
     Farm(cmd_farm::FarmCommand),
+    /// Simulate the farm over the master's own scheduler: costs, run, sweep, validate.
+    Simulate(cmd_simulate::SimulateArgs),
     /// Ask a master whether it serves (gRPC health): exit 0 if so, 1 if not (for health checks).
     Health(cmd_health::HealthArgs),
 }
@@ -65,6 +68,7 @@ fn main() -> ExitCode {
         Command::Report(a) => cmd_report::run(a).map_err(Into::into),
         Command::Farm(c) => cmd_farm::run(c).map_err(Into::into),
         Command::Health(a) => cmd_health::run(a).map_err(Into::into),
+        Command::Simulate(a) => cmd_simulate::run(a).map_err(Into::into),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -27,7 +27,7 @@ use std::collections::{HashSet, VecDeque};
 use std::future::Future;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-use tokio::sync::{mpsc, watch};
+use tokio::sync::{Notify, mpsc, watch};
 use tonic::transport::Channel;
 
 /// Leased tasks queued ahead of the one being rendered (hides the lease round trip).
@@ -123,6 +123,9 @@ pub async fn run(
         rayon::ThreadPoolBuilder::new()
             .num_threads(threads)
             .thread_name(|i| format!("octofarm-render-{i}"))
+            // A panicking render drops its result channel (reported as a failed task)
+            // instead of aborting the process.
+            .panic_handler(|_| {})
             .build()?,
     );
     let bearer = config.access.bearer().map_err(WorkerError::Config)?;
@@ -131,7 +134,12 @@ pub async fn run(
         .endpoint(&config.master)
         .map_err(WorkerError::Config)?
         .connect_timeout(Duration::from_secs(2))
-        .tcp_nodelay(true);
+        .tcp_nodelay(true)
+        // A master cut off the network is noticed within seconds (HTTP/2 pings),
+        // not after the kernel's TCP retransmissions give up.
+        .http2_keep_alive_interval(Duration::from_secs(2))
+        .keep_alive_timeout(Duration::from_secs(3))
+        .keep_alive_while_idle(true);
     let (stop_tx, stop) = watch::channel(false);
     tokio::spawn(async move {
         shutdown.await;
@@ -219,6 +227,10 @@ type Client = WorkerServiceClient<
     tonic::service::interceptor::InterceptedService<Channel, octofarm_proto::auth::Bearer>,
 >;
 
+/// A leased task in the worker's queue, with when it arrived (its wait before rendering,
+/// fetching and building included, is reported so the master can tell transfer from it).
+type Queued = (v1::Task, Instant);
+
 impl Worker {
     fn stopping(&self) -> bool {
         *self.stop.borrow()
@@ -248,11 +260,32 @@ impl Worker {
             held.clone(),
             revoked.clone(),
         )));
-        let (task_tx, task_rx) = mpsc::channel::<v1::Task>(PREFETCH);
+        let (task_tx, task_rx) = mpsc::channel::<Queued>(PREFETCH);
         let (done_tx, done_rx) = mpsc::unbounded_channel::<Done>();
-        let leaser = leaser(client.clone(), id, self.stop.clone(), task_tx, held.clone());
-        let completer = completer(client.clone(), done_rx, held.clone(), self.report.clone());
-        let renderer = self.render_stage(client, id, task_rx, done_tx, held, revoked);
+        let starving = Arc::new(Notify::new());
+        let leaser = leaser(
+            client.clone(),
+            id,
+            self.stop.clone(),
+            task_tx.clone(),
+            held.clone(),
+            starving.clone(),
+        );
+        let links = Links {
+            held,
+            revoked,
+            starving,
+        };
+        let completer = completer(
+            client.clone(),
+            id,
+            done_rx,
+            task_tx,
+            self.stop.clone(),
+            self.report.clone(),
+            links.clone(),
+        );
+        let renderer = self.render_stage(client, id, task_rx, done_tx, links);
         tokio::try_join!(leaser, renderer, completer).map(|_| ())
     }
 
@@ -261,12 +294,33 @@ impl Worker {
         &mut self,
         mut client: Client,
         id: u64,
-        mut tasks: mpsc::Receiver<v1::Task>,
+        mut tasks: mpsc::Receiver<Queued>,
         done: mpsc::UnboundedSender<Done>,
-        held: Held,
-        revoked: Held,
+        links: Links,
     ) -> Result<(), WorkerError> {
-        while let Some(task) = tasks.recv().await {
+        use tokio::sync::mpsc::error::TryRecvError;
+        let Links {
+            held,
+            revoked,
+            starving,
+        } = links;
+        loop {
+            let task = match tasks.try_recv() {
+                Ok(t) => Some(t),
+                Err(TryRecvError::Disconnected) => None,
+                Err(TryRecvError::Empty) => {
+                    // Nothing queued: ask the leaser to long-poll for work.
+                    starving.notify_one();
+                    let mut stop = self.stop.clone();
+                    tokio::select! {
+                        t = tasks.recv() => t,
+                        _ = stop.wait_for(|s| *s) => None,
+                    }
+                }
+            };
+            let Some((task, queued_at)) = task else {
+                break;
+            };
             if self.stopping() {
                 forget(&held, task.lease_id);
                 release(
@@ -301,13 +355,22 @@ impl Worker {
             };
             let pool = self.pool.clone();
             let (y0, y1) = (task.y0, task.y1);
-            let (block, took) = tokio::task::spawn_blocking(move || {
+            // A row segment (x1 > 0 and not the whole row) renders only its pixels.
+            let segment =
+                (task.x1 > 0 && (task.x0, task.x1) != (0, task.width)).then_some(task.x0..task.x1);
+            // Straight onto the render pool (one thread hop each way, no blocking thread).
+            let (tx, rx) = tokio::sync::oneshot::channel();
+            pool.spawn(move || {
                 let started = Instant::now();
-                let block = pool.install(|| renderer.render_rows(y0..y1));
-                (block, started.elapsed())
-            })
-            .await
-            .map_err(|e| WorkerError::Task(format!("render panicked: {e}")))?;
+                let block = match segment {
+                    Some(xs) => renderer.render_segment(y0, xs),
+                    None => renderer.render_rows(y0..y1),
+                };
+                let _ = tx.send((block, started.elapsed(), started - queued_at));
+            });
+            let (block, took, waited) = rx
+                .await
+                .map_err(|_| WorkerError::Task("render panicked".into()))?;
             if lock(&revoked).remove(&task.lease_id) {
                 forget(&held, task.lease_id);
                 continue;
@@ -321,8 +384,23 @@ impl Worker {
                     pixels: pixels_to_wire(&block.pixels),
                     counters: counters_to_wire(&block.counters),
                     render_ms: took.as_millis() as u64,
+                    render_us: took.as_micros() as u64,
+                    worker_wait_us: waited.as_micros() as u64,
+                    lease_next: false,
                 },
             });
+        }
+        // Stopping: give back whatever is still queued.
+        while let Ok((t, _)) = tasks.try_recv() {
+            forget(&held, t.lease_id);
+            release(
+                &mut client,
+                id,
+                t.lease_id,
+                v1::ReleaseReason::Returned,
+                "worker stopping",
+            )
+            .await?;
         }
         Ok(())
     }
@@ -385,6 +463,17 @@ impl Worker {
     }
 }
 
+/// What a session's stages share.
+#[derive(Clone)]
+struct Links {
+    /// Leases held, for heartbeats.
+    held: Held,
+    /// Leases the master revoked: not to be rendered or handed in.
+    revoked: Held,
+    /// Signalled when the renderer may run dry: the leaser should long-poll.
+    starving: Arc<Notify>,
+}
+
 /// Leases held (queued, rendering or being handed in), shared with the heartbeat task.
 type Held = Arc<Mutex<HashSet<u64>>>;
 
@@ -396,16 +485,25 @@ fn forget(held: &Held, lease_id: u64) {
     lock(held).remove(&lease_id);
 }
 
-/// Keep the task queue full: long-poll for work whenever there is room. Ends (closing the
-/// queue) on shutdown; fails when the master is lost or stops.
+/// Lease when the renderer would otherwise starve (nothing queued, nothing coming with a
+/// hand-in): long-poll the master. Ends (closing its side of the queue) on shutdown; fails
+/// when the master is lost or stops.
 async fn leaser(
     mut client: Client,
     id: u64,
     mut stop: watch::Receiver<bool>,
-    tasks: mpsc::Sender<v1::Task>,
+    tasks: mpsc::Sender<Queued>,
     held: Held,
+    starving: Arc<Notify>,
 ) -> Result<(), WorkerError> {
     loop {
+        // Queue not empty (or a hand-in holds a slot for its next task): wait to be needed.
+        while tasks.capacity() < tasks.max_capacity() {
+            tokio::select! {
+                _ = starving.notified() => {}
+                _ = stop.wait_for(|s| *s) => return Ok(()),
+            }
+        }
         let room = tokio::select! {
             r = tasks.reserve() => r,
             _ = stop.wait_for(|s| *s) => return Ok(()),
@@ -418,7 +516,7 @@ async fn leaser(
         match outcome {
             Some(Outcome::Task(t)) => {
                 lock(&held).insert(t.lease_id);
-                room.send(t);
+                room.send((t, Instant::now()));
             }
             Some(Outcome::NoTask(n)) => {
                 drop(room);
@@ -435,25 +533,62 @@ async fn leaser(
     }
 }
 
-/// Hand results in, in order. A result the master refuses (lease revoked or unknown,
-/// wrong size) is dropped; only a lost master ends the session.
+/// Hand results in, in order, each also leasing the next task when the queue has room
+/// (one round trip per task in steady state). A result the master refuses (lease revoked
+/// or unknown, wrong size) is dropped; only a lost master ends the session.
 async fn completer(
     mut client: Client,
+    id: u64,
     mut done: mpsc::UnboundedReceiver<Done>,
-    held: Held,
+    tasks: mpsc::Sender<Queued>,
+    stop: watch::Receiver<bool>,
     report: Arc<Mutex<WorkerReport>>,
+    links: Links,
 ) -> Result<(), WorkerError> {
     use tonic::Code;
-    while let Some(d) = done.recv().await {
+    let Links { held, starving, .. } = links;
+    while let Some(mut d) = done.recv().await {
+        let room = if *stop.borrow() {
+            None
+        } else {
+            tasks.try_reserve().ok()
+        };
+        let asked = room.is_some();
+        d.request.lease_next = asked;
         let result = client.complete_task(d.request).await;
         forget(&held, d.lease_id);
+        let got = matches!(&result, Ok(r) if r.get_ref().next.is_some());
+        if asked && !got {
+            // The slot kept for the next task is free again: the renderer may starve.
+            starving.notify_one();
+        }
         match result {
-            Ok(r) if r.get_ref().accepted => {
-                let mut rep = report.lock().unwrap_or_else(|p| p.into_inner());
-                rep.tasks_accepted += 1;
-                rep.rows += d.rows;
+            Ok(r) => {
+                let r = r.into_inner();
+                if r.accepted {
+                    let mut rep = report.lock().unwrap_or_else(|p| p.into_inner());
+                    rep.tasks_accepted += 1;
+                    rep.rows += d.rows;
+                }
+                if let Some(next) = r.next {
+                    match room {
+                        Some(room) if !*stop.borrow() => {
+                            lock(&held).insert(next.lease_id);
+                            room.send((next, Instant::now()));
+                        }
+                        _ => {
+                            release(
+                                &mut client,
+                                id,
+                                next.lease_id,
+                                v1::ReleaseReason::Returned,
+                                "worker stopping",
+                            )
+                            .await?
+                        }
+                    }
+                }
             }
-            Ok(_) => {}
             Err(s)
                 if matches!(
                     s.code(),

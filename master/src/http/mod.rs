@@ -103,7 +103,11 @@ pub(crate) async fn start(farm: Arc<Farm>) -> Result<Option<JoinHandle<()>>, Far
     };
     let app = App {
         farm: farm.clone(),
-        token: cfg.token.map(Into::into),
+        // A dashboard token of its own, else the gRPC API's (`serve --token`).
+        token: cfg
+            .token
+            .or_else(|| farm.config.token.clone())
+            .map(Into::into),
     };
     let router = router(app);
     let mut stop = farm.shutdown.clone();

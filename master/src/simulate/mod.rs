@@ -1,0 +1,436 @@
+//! `octofarm simulate`: a discrete-event simulation of the farm, driving **the master's own
+//! scheduler** ([`Scheduler`] with a [`ManualClock`]) with simulated workers and a simulated
+//! network, so a policy can be judged on farms far wider than this machine.
+//!
+//! Owns: the event loop, the worker and network models, per-row cost files ([`costs`]),
+//! the real-farm validation runs ([`validate`]) and the EU-vs-workers plot ([`plot`]).
+//! Must not touch: scheduling decisions (every lease and completion is a call into
+//! `farm_scheduler`, exactly as the gRPC service makes them), sockets, rendering.
+//!
+//! The model, per worker (mirrors `octofarm-worker`):
+//! 1. at t = 0 every worker sends a LeaseTask; it reaches the master one `latency` later;
+//! 2. a task reaches the worker one `latency` after the master leased it;
+//! 3. the worker renders its tasks one after another; a task costs the sum of its rows'
+//!    recorded costs (a row segment: its share of the row's pixels) divided by the
+//!    worker's speed;
+//! 4. it keeps `prefetch` tasks queued (the real worker: 1): when a render starts and the
+//!    queue is short it sends a LeaseTask; when a render ends the result asks for the next
+//!    task itself (`lease_next`) if the queue is short;
+//! 5. a result (`pixels * 12` bytes) travels `latency`, then crosses the master's link,
+//!    shared by every worker, at `bandwidth` (one result at a time);
+//! 6. the master handles each message at once (no service time: the scheduler costs
+//!    microseconds per call, see `docs/scaling.md`).
+//!
+//! EU is the thesis' `T(1) / (T(N) * N)`, with `T(1)` = the sum of the row costs (one
+//! speed-1 worker, no network) and `T(N)` = the scheduler's own wall time (first lease to
+//! last row).
+
+pub mod costs;
+pub mod plot;
+pub mod validate;
+
+use crate::farm_scheduler::{
+    Assignment, Completion, JobState, LeaseOutcome, ManualClock, Scheduler, SchedulerConfig,
+    Submission, TaskPolicy, TaskReport, WorkerId,
+};
+pub use costs::RowCosts;
+use octofarm_shared::{Counters, RenderSettings};
+use std::cmp::Reverse;
+use std::collections::{BinaryHeap, HashMap, VecDeque};
+use std::sync::Arc;
+use std::time::Duration;
+
+/// Bytes per pixel in a result: three 32-bit floats (the wire's `repeated float`).
+pub const BYTES_PER_PIXEL: u64 = 12;
+
+/// A network between the workers and the master.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Network {
+    /// One-way latency of every message.
+    pub latency: Duration,
+    /// The master's link, in bits per second (results queue for it); infinite = no cost.
+    pub bandwidth_bps: f64,
+}
+
+impl Network {
+    /// No latency, infinite bandwidth.
+    pub const IDEAL: Network = Network {
+        latency: Duration::ZERO,
+        bandwidth_bps: f64::INFINITY,
+    };
+    /// A LAN: 0.2 ms, 1 Gbit/s.
+    pub const LAN: Network = Network {
+        latency: Duration::from_micros(200),
+        bandwidth_bps: 1e9,
+    };
+    /// A WAN: 30 ms, 50 Mbit/s.
+    pub const WAN: Network = Network {
+        latency: Duration::from_millis(30),
+        bandwidth_bps: 50e6,
+    };
+}
+
+/// One simulated farm.
+#[derive(Debug, Clone)]
+pub struct SimConfig {
+    /// Workers (1..=1024 in the docs; any number works).
+    pub workers: u32,
+    /// Worker speeds are spread uniformly over `1 ± spread` (0 = all equal).
+    pub speed_spread: f64,
+    /// Seed of the speed draw.
+    pub seed: u64,
+    /// The network.
+    pub network: Network,
+    /// The master's policy.
+    pub policy: TaskPolicy,
+    /// Tasks each worker keeps queued ahead of the one it renders (the real worker: 1).
+    pub prefetch: usize,
+    /// Worker time per task outside the render (encoding, the RPC stack), not overlapped
+    /// with rendering and not reported as render time. 0 in the sweeps; `validate`
+    /// calibrates it from a real 1-worker run.
+    pub task_overhead: Duration,
+}
+
+impl SimConfig {
+    /// `workers` equal workers on `network` under `policy`, prefetching like the real worker.
+    pub fn new(workers: u32, policy: TaskPolicy, network: Network) -> Self {
+        SimConfig {
+            workers,
+            speed_spread: 0.0,
+            seed: 1,
+            network,
+            policy,
+            prefetch: 1,
+            task_overhead: Duration::ZERO,
+        }
+    }
+}
+
+/// What one simulated job took.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimResult {
+    /// T(N): the scheduler's wall time (first lease to last row).
+    pub wall: Duration,
+    /// T(1): the sum of the row costs.
+    pub t1: Duration,
+    /// EU = T(1) / (T(N) * N).
+    pub eu: f64,
+    /// The master's own estimate (sum of reported busy / (wall * workers that rendered)).
+    pub master_eu: f64,
+    /// Tasks completed.
+    pub tasks: usize,
+    /// Workers that rendered at least one task.
+    pub active_workers: usize,
+}
+
+#[derive(Debug)]
+enum Event {
+    /// A LeaseTask (or a result's lease_next) reaches the master.
+    LeaseAtMaster(usize),
+    /// A leased task reaches its worker.
+    TaskAtWorker(usize, Assignment),
+    /// A worker finishes rendering its current task.
+    RenderDone(usize),
+    /// A result reaches the master (after the shared link).
+    ResultAtMaster {
+        worker: usize,
+        task: Assignment,
+        report: TaskReport,
+        lease_next: bool,
+    },
+}
+
+#[derive(Default)]
+struct SimWorker {
+    id: WorkerId,
+    speed: f64,
+    queue: VecDeque<(Assignment, Duration)>,
+    rendering: Option<(Assignment, TaskReport)>,
+    /// Lease requests in flight (sent, no answer yet).
+    asking: usize,
+}
+
+/// Deterministic speeds in `1 ± spread` (splitmix64).
+fn speeds(n: u32, spread: f64, seed: u64) -> Vec<f64> {
+    let mut x = seed;
+    (0..n)
+        .map(|_| {
+            x = x.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = x;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            z ^= z >> 31;
+            let u = (z >> 11) as f64 / (1u64 << 53) as f64; // [0, 1)
+            (1.0 + spread * (2.0 * u - 1.0)).max(0.05)
+        })
+        .collect()
+}
+
+/// The event queue: earliest first; equal times in the order they were scheduled.
+#[derive(Default)]
+struct Agenda {
+    heap: BinaryHeap<Reverse<(Duration, u64)>>,
+    events: HashMap<u64, Event>,
+    seq: u64,
+}
+
+impl Agenda {
+    fn push(&mut self, at: Duration, ev: Event) {
+        self.heap.push(Reverse((at, self.seq)));
+        self.events.insert(self.seq, ev);
+        self.seq += 1;
+    }
+
+    fn pop(&mut self) -> Option<(Duration, Event)> {
+        let Reverse((at, seq)) = self.heap.pop()?;
+        self.events.remove(&seq).map(|ev| (at, ev))
+    }
+}
+
+/// Render time of a task at speed 1: its rows' costs, a segment its share of its row.
+fn task_cost(costs: &RowCosts, a: &Assignment) -> f64 {
+    let frac = f64::from(a.x1 - a.x0) / f64::from(costs.width);
+    (a.y0..a.y1).map(|y| costs.rows[y as usize]).sum::<f64>() * frac
+}
+
+/// Start the worker's next queued task; prefetch if its queue runs short.
+fn start_render(
+    w: &mut SimWorker,
+    i: usize,
+    now: Duration,
+    costs: &RowCosts,
+    cfg: &SimConfig,
+    agenda: &mut Agenda,
+) {
+    let Some((task, arrived)) = w.queue.pop_front() else {
+        return;
+    };
+    let render = Duration::from_secs_f64(task_cost(costs, &task) / w.speed);
+    let report = TaskReport {
+        render,
+        worker_wait: now.saturating_sub(arrived),
+    };
+    w.rendering = Some((task, report));
+    agenda.push(now + render + cfg.task_overhead, Event::RenderDone(i));
+    if w.queue.len() + w.asking < cfg.prefetch {
+        w.asking += 1;
+        agenda.push(now + cfg.network.latency, Event::LeaseAtMaster(i));
+    }
+}
+
+/// Simulate one job with row costs `costs` on the farm `cfg`.
+pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
+    let clock = ManualClock::default();
+    let config = SchedulerConfig {
+        policy: cfg.policy,
+        // Nothing expires: simulated workers never go silent.
+        lease_timeout: Duration::from_secs(1 << 30),
+        ..SchedulerConfig::default()
+    };
+    let mut sched = Scheduler::new(config, Arc::new(clock.clone()));
+    let mut workers: Vec<SimWorker> = speeds(cfg.workers.max(1), cfg.speed_spread, cfg.seed)
+        .into_iter()
+        .enumerate()
+        .map(|(i, speed)| SimWorker {
+            id: sched.register(&format!("sim-{}", i + 1)),
+            speed,
+            ..SimWorker::default()
+        })
+        .collect();
+    let job = sched
+        .submit(Submission {
+            scene_name: costs.scene.clone(),
+            scene: Arc::new(Vec::new()),
+            scene_hash: String::new(),
+            settings: RenderSettings::default(),
+            width: costs.width,
+            height: costs.height,
+            rows_per_task: None,
+        })
+        .expect("a simulated job is valid");
+    let latency = cfg.network.latency;
+    let link = |bytes: u64| -> Duration {
+        if cfg.network.bandwidth_bps.is_finite() {
+            Duration::from_secs_f64(bytes as f64 * 8.0 / cfg.network.bandwidth_bps)
+        } else {
+            Duration::ZERO
+        }
+    };
+    let zeros = vec![[0f32; 3]; costs.width as usize * costs.height as usize];
+    let counters = Counters::default();
+
+    let mut agenda = Agenda::default();
+    for (i, w) in workers.iter_mut().enumerate() {
+        w.asking = 1;
+        agenda.push(latency, Event::LeaseAtMaster(i));
+    }
+    let mut link_free = Duration::ZERO;
+    let mut tasks = 0usize;
+    while let Some((now, ev)) = agenda.pop() {
+        clock.advance_to(now);
+        match ev {
+            Event::LeaseAtMaster(i) => match sched.lease(workers[i].id).expect("registered") {
+                LeaseOutcome::Task(a) => agenda.push(now + latency, Event::TaskAtWorker(i, a)),
+                // One job and no expiry: nothing more will come for this worker.
+                LeaseOutcome::NoTask => workers[i].asking -= 1,
+            },
+            Event::TaskAtWorker(i, a) => {
+                let w = &mut workers[i];
+                w.asking -= 1;
+                w.queue.push_back((a, now));
+                if w.rendering.is_none() {
+                    start_render(w, i, now, costs, cfg, &mut agenda);
+                }
+            }
+            Event::RenderDone(i) => {
+                let w = &mut workers[i];
+                let (task, report) = w.rendering.take().expect("a render in progress");
+                // Nothing renders now: hold one task to render plus `prefetch` queued.
+                let lease_next = w.queue.len() + w.asking < cfg.prefetch + 1;
+                if lease_next {
+                    w.asking += 1;
+                }
+                let bytes = task.pixels() as u64 * BYTES_PER_PIXEL;
+                link_free = link_free.max(now + latency) + link(bytes);
+                agenda.push(
+                    link_free,
+                    Event::ResultAtMaster {
+                        worker: i,
+                        task,
+                        report,
+                        lease_next,
+                    },
+                );
+                start_render(w, i, now, costs, cfg, &mut agenda);
+            }
+            Event::ResultAtMaster {
+                worker,
+                task,
+                report,
+                lease_next,
+            } => {
+                let id = workers[worker].id;
+                let c = sched
+                    .complete_timed(
+                        id,
+                        task.lease_id,
+                        &zeros[..task.pixels()],
+                        &counters,
+                        report,
+                    )
+                    .expect("a valid result");
+                tasks += 1;
+                if matches!(
+                    c,
+                    Completion::Accepted {
+                        job_complete: true,
+                        ..
+                    }
+                ) {
+                    break;
+                }
+                if lease_next {
+                    match sched.lease(id).expect("registered") {
+                        LeaseOutcome::Task(a) => {
+                            agenda.push(now + latency, Event::TaskAtWorker(worker, a))
+                        }
+                        LeaseOutcome::NoTask => workers[worker].asking -= 1,
+                    }
+                }
+            }
+        }
+    }
+    let view = sched.job(job).expect("the job exists");
+    assert_eq!(view.state, JobState::Assembling, "every row came in");
+    let t1 = Duration::from_secs_f64(costs.total());
+    let wall = view.wall;
+    let n = f64::from(cfg.workers.max(1));
+    SimResult {
+        wall,
+        t1,
+        eu: t1.as_secs_f64() / (wall.as_secs_f64() * n).max(1e-12),
+        master_eu: view.effective_utilisation().unwrap_or(0.0),
+        tasks,
+        active_workers: view.shares.len(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn flat(rows: u32, cost: f64) -> RowCosts {
+        RowCosts {
+            scene: "flat".into(),
+            width: 8,
+            height: rows,
+            rows: vec![cost; rows as usize],
+        }
+    }
+
+    #[test]
+    fn equal_rows_zero_latency_match_the_hand_computation() {
+        // Proves: equal row costs c, N workers, no network -> wall = ceil(rows / N) * c, for
+        // one row per task, with and without prefetching.
+        for (rows, n) in [(10, 4), (12, 3), (7, 7), (5, 8), (1, 1), (100, 1)] {
+            for prefetch in [0, 1] {
+                let cfg = SimConfig {
+                    prefetch,
+                    ..SimConfig::new(n, TaskPolicy::Rows(1), Network::IDEAL)
+                };
+                let r = simulate(&flat(rows, 0.010), &cfg);
+                let want = f64::from(rows.div_ceil(n)) * 0.010;
+                assert!(
+                    (r.wall.as_secs_f64() - want).abs() < 1e-6,
+                    "rows {rows}, N {n}, prefetch {prefetch}: {:?} vs {want}",
+                    r.wall
+                );
+                assert_eq!(r.tasks, rows as usize);
+            }
+        }
+    }
+
+    #[test]
+    fn latency_and_bandwidth_add_what_the_model_says() {
+        // Proves: one worker, no prefetch: each row costs render + 2 latencies + its bytes
+        // over the link (lease at L, task back at 2L, result in at render + L + bytes/bw).
+        let costs = flat(3, 0.010);
+        let net = Network {
+            latency: Duration::from_millis(1),
+            bandwidth_bps: 8.0 * 96_000.0, // 96 bytes (8 px * 12) take 1 ms
+        };
+        let cfg = SimConfig {
+            prefetch: 0,
+            ..SimConfig::new(1, TaskPolicy::Rows(1), net)
+        };
+        let r = simulate(&costs, &cfg);
+        // From the first lease (t = 1 ms): per row 1 (task) + 10 + 1 + 1 (result) ms, the
+        // next lease rides on the result; the wall ends at the last result.
+        let want = 3.0 * 0.013;
+        assert!((r.wall.as_secs_f64() - want).abs() < 1e-6, "{:?}", r.wall);
+    }
+
+    #[test]
+    fn every_policy_completes_wide_and_narrow_farms() {
+        // Proves: the simulator finishes a job under every policy, for farms narrower and
+        // wider than the image, and EU never exceeds 1.
+        let costs = RowCosts {
+            scene: "ramp".into(),
+            width: 16,
+            height: 20,
+            rows: (0..20).map(|y| 0.001 * f64::from(y + 1)).collect(),
+        };
+        for policy in [
+            TaskPolicy::Rows(1),
+            TaskPolicy::Rows(4),
+            TaskPolicy::Guided { k: 2 },
+            TaskPolicy::Segments,
+            TaskPolicy::GuidedSegments { k: 2 },
+        ] {
+            for n in [1, 2, 7, 64] {
+                let r = simulate(&costs, &SimConfig::new(n, policy, Network::LAN));
+                assert!(r.eu > 0.0 && r.eu <= 1.0 + 1e-9, "{policy} N={n}: {}", r.eu);
+            }
+        }
+    }
+}

@@ -1,0 +1,533 @@
+//! The master's durable store (`serve --data-dir DIR`): every job, its scene and every
+//! accepted piece of its image are on disk, fsynced, before the RPC that brought them is
+//! acknowledged, so a master killed at any moment restarts on the same directory with
+//! every job and every acknowledged row.
+//!
+//! Layout: `DIR/jobs/job-<id>.log`, one append-only file per job, and `DIR/job-<id>.png`
+//! for finished images (written atomically by the service). A log is a sequence of
+//! records, each framed as
+//!
+//! ```text
+//! len: u32 LE (of kind + payload) | crc32: u32 LE (of kind + payload) | kind: u8 | payload
+//! ```
+//!
+//! | kind | payload | when |
+//! |---|---|---|
+//! | 1 SUBMIT | header JSON length u32, header JSON (name, settings, size, policy), scene bytes | first record, written to a temp file, fsynced, renamed |
+//! | 2 PIECE | y0, y1, x0, x1: u32 LE; then (y1-y0)*(x1-x0)*3 f32 LE | each accepted task, before CompleteTask answers |
+//! | 3 END | state u8 (4 finished, 5 cancelled, 6 failed), error text | on a final state |
+//!
+//! Why append-only files with a CRC32 per record rather than an embedded database: the
+//! data is write-once (a job's pieces never change), the only reads are a full replay at
+//! start, deleting a job is deleting one file (its space back at once), and a torn write can
+//! only be the last record of one file — which is easy to tell from corruption: an
+//! incomplete final record is an unacknowledged write cut by the crash (reported, then
+//! dropped), while a complete record whose CRC does not match is corruption (reported; the
+//! job comes back FAILED with the offset, its pieces are never used).
+//!
+//! Owns: the file format, replay and deletion. Must not touch: scheduling (it hands the
+//! scheduler [`StoredJob`]s to restore) or the image encoding.
+
+use crate::farm_error::FarmError;
+use crate::farm_scheduler::{JobId, JobState, Submission, TaskPolicy};
+use octofarm_shared::RenderSettings;
+use std::fs::{self, File, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+const KIND_SUBMIT: u8 = 1;
+const KIND_PIECE: u8 = 2;
+const KIND_END: u8 = 3;
+
+/// Largest record accepted on replay (a 4096-pixel-wide image's whole height is far less):
+/// a length over this is corruption, not a reason to allocate.
+const MAX_RECORD_BYTES: u32 = 512 << 20;
+
+/// One accepted piece of an image: pixels `[x0, x1)` of rows `[y0, y1)`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Piece {
+    /// First row.
+    pub y0: u32,
+    /// One past the last row.
+    pub y1: u32,
+    /// First column.
+    pub x0: u32,
+    /// One past the last column.
+    pub x1: u32,
+    /// Row-major linear RGB.
+    pub pixels: Vec<[f32; 3]>,
+}
+
+/// A job as replayed from its log.
+#[derive(Debug, Clone)]
+pub struct StoredJob {
+    /// Its id (kept across restarts).
+    pub id: JobId,
+    /// What was submitted.
+    pub sub: Submission,
+    /// How it was cut.
+    pub policy: TaskPolicy,
+    /// Every accepted piece, in the order accepted.
+    pub pieces: Vec<Piece>,
+    /// Its final state, if it reached one (with the error of a failed job).
+    pub end: Option<(JobState, Option<String>)>,
+    /// What replay found wrong (a torn tail dropped, or corruption): shown to the operator;
+    /// with `corrupt` set, `pieces` stop before the bad record and the job must not resume.
+    pub problem: Option<String>,
+    /// A complete record failed its CRC or did not decode.
+    pub corrupt: bool,
+}
+
+#[derive(serde::Serialize, serde::Deserialize)]
+struct Header {
+    scene_name: String,
+    scene_hash: String,
+    settings: RenderSettings,
+    width: u32,
+    height: u32,
+    rows_per_task: Option<u32>,
+    policy: String,
+}
+
+/// The store in a data directory.
+#[derive(Debug)]
+pub struct Store {
+    dir: PathBuf,
+}
+
+fn io(path: &Path) -> impl FnOnce(std::io::Error) -> FarmError + '_ {
+    move |source| FarmError::Io {
+        path: path.to_path_buf(),
+        source,
+    }
+}
+
+/// Frame one record.
+fn record(kind: u8, payload: &[u8]) -> Vec<u8> {
+    let mut body = Vec::with_capacity(payload.len() + 1);
+    body.push(kind);
+    body.extend_from_slice(payload);
+    let mut out = Vec::with_capacity(body.len() + 8);
+    out.extend_from_slice(&(body.len() as u32).to_le_bytes());
+    out.extend_from_slice(&crc32fast::hash(&body).to_le_bytes());
+    out.extend_from_slice(&body);
+    out
+}
+
+fn u32_at(b: &[u8], at: usize) -> Option<u32> {
+    b.get(at..at + 4)
+        .map(|s| u32::from_le_bytes([s[0], s[1], s[2], s[3]]))
+}
+
+impl Store {
+    /// Open (creating) the store under `dir`.
+    pub fn open(dir: &Path) -> Result<Store, FarmError> {
+        let jobs = dir.join("jobs");
+        fs::create_dir_all(&jobs).map_err(io(&jobs))?;
+        Ok(Store {
+            dir: dir.to_path_buf(),
+        })
+    }
+
+    /// The log of a job.
+    pub fn log_path(&self, id: JobId) -> PathBuf {
+        self.dir.join("jobs").join(format!("job-{id}.log"))
+    }
+
+    /// Where a finished job's PNG goes.
+    pub fn image_path(&self, id: JobId) -> PathBuf {
+        self.dir.join(format!("job-{id}.png"))
+    }
+
+    fn sync_dir(&self) -> Result<(), FarmError> {
+        let d = self.dir.join("jobs");
+        File::open(&d).and_then(|f| f.sync_all()).map_err(io(&d))
+    }
+
+    /// Store a new job: written to a temp file, fsynced, renamed into place, directory
+    /// fsynced. Returns once it is durable.
+    pub fn create(
+        &self,
+        id: JobId,
+        sub: &Submission,
+        policy: TaskPolicy,
+    ) -> Result<(), FarmError> {
+        let header = Header {
+            scene_name: sub.scene_name.clone(),
+            scene_hash: sub.scene_hash.clone(),
+            settings: sub.settings.clone(),
+            width: sub.width,
+            height: sub.height,
+            rows_per_task: sub.rows_per_task,
+            policy: policy.to_string(),
+        };
+        let json = serde_json::to_vec(&header).map_err(|e| FarmError::Other(e.to_string()))?;
+        let mut payload = Vec::with_capacity(json.len() + 4 + sub.scene.len());
+        payload.extend_from_slice(&(json.len() as u32).to_le_bytes());
+        payload.extend_from_slice(&json);
+        payload.extend_from_slice(&sub.scene);
+        let path = self.log_path(id);
+        let tmp = path.with_extension("log.tmp");
+        {
+            let mut f = File::create(&tmp).map_err(io(&tmp))?;
+            f.write_all(&record(KIND_SUBMIT, &payload))
+                .and_then(|()| f.sync_all())
+                .map_err(io(&tmp))?;
+        }
+        fs::rename(&tmp, &path).map_err(io(&path))?;
+        self.sync_dir()
+    }
+
+    fn append(&self, id: JobId, kind: u8, payload: &[u8]) -> Result<(), FarmError> {
+        let path = self.log_path(id);
+        let mut f = OpenOptions::new()
+            .append(true)
+            .open(&path)
+            .map_err(io(&path))?;
+        f.write_all(&record(kind, payload))
+            .and_then(|()| f.sync_data())
+            .map_err(io(&path))
+    }
+
+    /// Append an accepted piece; returns once it is durable.
+    pub fn append_piece(&self, id: JobId, piece: &Piece) -> Result<(), FarmError> {
+        let mut payload = Vec::with_capacity(16 + piece.pixels.len() * 12);
+        for v in [piece.y0, piece.y1, piece.x0, piece.x1] {
+            payload.extend_from_slice(&v.to_le_bytes());
+        }
+        for c in piece.pixels.iter().flatten() {
+            payload.extend_from_slice(&c.to_le_bytes());
+        }
+        self.append(id, KIND_PIECE, &payload)
+    }
+
+    /// Record a final state.
+    pub fn append_end(
+        &self,
+        id: JobId,
+        state: JobState,
+        error: Option<&str>,
+    ) -> Result<(), FarmError> {
+        let code = match state {
+            JobState::Finished => 4,
+            JobState::Cancelled => 5,
+            _ => 6,
+        };
+        let mut payload = vec![code];
+        payload.extend_from_slice(error.unwrap_or("").as_bytes());
+        self.append(id, KIND_END, &payload)
+    }
+
+    /// Delete a job's log and image; its space is reclaimed at once.
+    pub fn remove(&self, id: JobId) -> Result<(), FarmError> {
+        for path in [self.log_path(id), self.image_path(id)] {
+            match fs::remove_file(&path) {
+                Ok(()) => {}
+                Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+                Err(e) => return Err(io(&path)(e)),
+            }
+        }
+        self.sync_dir()
+    }
+
+    /// Replay every job log, oldest id first. A log that cannot even give its submit is
+    /// reported in the second list and left on disk untouched.
+    pub fn load(&self) -> Result<(Vec<StoredJob>, Vec<String>), FarmError> {
+        let dir = self.dir.join("jobs");
+        let mut ids = Vec::new();
+        for entry in fs::read_dir(&dir).map_err(io(&dir))? {
+            let entry = entry.map_err(io(&dir))?;
+            let name = entry.file_name().to_string_lossy().to_string();
+            if let Some(id) = name
+                .strip_prefix("job-")
+                .and_then(|s| s.strip_suffix(".log"))
+                .and_then(|s| s.parse::<JobId>().ok())
+            {
+                ids.push(id);
+            } else if name.ends_with(".log.tmp") {
+                // A submit that never completed (never acknowledged).
+                let _ = fs::remove_file(entry.path());
+            }
+        }
+        ids.sort_unstable();
+        let (mut jobs, mut unreadable) = (Vec::new(), Vec::new());
+        for id in ids {
+            let path = self.log_path(id);
+            let bytes = fs::read(&path).map_err(io(&path))?;
+            match replay(id, &bytes) {
+                Ok((job, torn_at)) => {
+                    if let Some(at) = torn_at {
+                        // Drop the unacknowledged tail so later appends follow a whole record.
+                        let f = OpenOptions::new().write(true).open(&path).map_err(io(&path))?;
+                        f.set_len(at as u64)
+                            .and_then(|()| f.sync_all())
+                            .map_err(io(&path))?;
+                    }
+                    jobs.push(job);
+                }
+                Err(e) => unreadable.push(format!("{}: {e}", path.display())),
+            }
+        }
+        Ok((jobs, unreadable))
+    }
+}
+
+/// Decode one job's log; `Err` when not even the submit record is whole and sound.
+/// The second value is the offset of a torn tail that was dropped.
+pub fn replay(id: JobId, bytes: &[u8]) -> Result<(StoredJob, Option<usize>), String> {
+    let mut at = 0usize;
+    let next = |at: &mut usize| -> Result<Option<(u8, &[u8])>, (String, bool)> {
+        if *at == bytes.len() {
+            return Ok(None);
+        }
+        let (Some(len), Some(crc)) = (u32_at(bytes, *at), u32_at(bytes, *at + 4)) else {
+            return Err((format!("torn record header at byte {at}"), false));
+        };
+        if len == 0 || len > MAX_RECORD_BYTES {
+            return Err((format!("record at byte {at} has impossible length {len}"), true));
+        }
+        let start = *at + 8;
+        let Some(body) = bytes.get(start..start + len as usize) else {
+            return Err((format!("torn record at byte {at} ({len} bytes announced)"), false));
+        };
+        if crc32fast::hash(body) != crc {
+            return Err((format!("CRC mismatch in the record at byte {at}"), true));
+        }
+        *at = start + len as usize;
+        Ok(Some((body[0], &body[1..])))
+    };
+    let sub_payload = match next(&mut at) {
+        Ok(Some((KIND_SUBMIT, p))) => p,
+        Ok(Some((k, _))) => return Err(format!("first record is of kind {k}, not a submit")),
+        Ok(None) => return Err("empty log".into()),
+        Err((e, _)) => return Err(e),
+    };
+    let (sub, policy) = decode_submit(sub_payload)?;
+    let mut job = StoredJob {
+        id,
+        sub,
+        policy,
+        pieces: Vec::new(),
+        end: None,
+        problem: None,
+        corrupt: false,
+    };
+    let mut torn = None;
+    loop {
+        let here = at;
+        match next(&mut at) {
+            Ok(None) => break,
+            Ok(Some((KIND_PIECE, p))) => match decode_piece(p, &job.sub) {
+                Ok(piece) => job.pieces.push(piece),
+                Err(e) => {
+                    job.problem = Some(format!("piece at byte {here}: {e}"));
+                    job.corrupt = true;
+                    break;
+                }
+            },
+            Ok(Some((KIND_END, p))) => {
+                let state = match p.first() {
+                    Some(4) => JobState::Finished,
+                    Some(5) => JobState::Cancelled,
+                    _ => JobState::Failed,
+                };
+                let err = String::from_utf8_lossy(p.get(1..).unwrap_or(&[])).to_string();
+                job.end = Some((state, (!err.is_empty()).then_some(err)));
+            }
+            Ok(Some((k, _))) => {
+                job.problem = Some(format!("unknown record kind {k} at byte {here}"));
+                job.corrupt = true;
+                break;
+            }
+            Err((e, corrupt)) => {
+                if corrupt {
+                    job.corrupt = true;
+                } else {
+                    torn = Some(here);
+                }
+                job.problem = Some(e);
+                break;
+            }
+        }
+    }
+    Ok((job, torn))
+}
+
+fn decode_submit(p: &[u8]) -> Result<(Submission, TaskPolicy), String> {
+    let n = u32_at(p, 0).ok_or("short submit record")? as usize;
+    let json = p.get(4..4 + n).ok_or("short submit header")?;
+    let h: Header = serde_json::from_slice(json).map_err(|e| format!("submit header: {e}"))?;
+    let scene = p[4 + n..].to_vec();
+    if octofarm_proto::scene_hash(&scene) != h.scene_hash {
+        return Err("the scene does not match its hash".into());
+    }
+    let policy = TaskPolicy::parse(&h.policy)?;
+    crate::limits::check_image_size(h.width, h.height).map_err(|e| e.to_string())?;
+    if h.width == 0 || h.height == 0 {
+        return Err("empty image size".into());
+    }
+    Ok((
+        Submission {
+            scene_name: h.scene_name,
+            scene: Arc::new(scene),
+            scene_hash: h.scene_hash,
+            settings: h.settings,
+            width: h.width,
+            height: h.height,
+            rows_per_task: h.rows_per_task,
+        },
+        policy,
+    ))
+}
+
+fn decode_piece(p: &[u8], sub: &Submission) -> Result<Piece, String> {
+    let v: Vec<u32> = (0..4).filter_map(|i| u32_at(p, i * 4)).collect();
+    let [y0, y1, x0, x1] = v[..] else {
+        return Err("short piece".into());
+    };
+    if !(y0 < y1 && y1 <= sub.height && x0 < x1 && x1 <= sub.width) {
+        return Err(format!("piece {y0}..{y1} x {x0}..{x1} is outside the image"));
+    }
+    let n = (y1 - y0) as usize * (x1 - x0) as usize;
+    let data = &p[16..];
+    if data.len() != n * 12 {
+        return Err(format!("{} pixel bytes for {n} pixels", data.len()));
+    }
+    let pixels = data
+        .chunks_exact(12)
+        .map(|c| {
+            let f = |i: usize| f32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
+            [f(0), f(4), f(8)]
+        })
+        .collect();
+    Ok(Piece {
+        y0,
+        y1,
+        x0,
+        x1,
+        pixels,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sub() -> Submission {
+        let scene = b"v\nfrom 0 0 1\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution 4 2\n".to_vec();
+        Submission {
+            scene_name: "t.nff".into(),
+            scene_hash: octofarm_proto::scene_hash(&scene),
+            scene: Arc::new(scene),
+            settings: RenderSettings::default(),
+            width: 4,
+            height: 2,
+            rows_per_task: None,
+        }
+    }
+
+    fn piece(y: u32, v: f32) -> Piece {
+        Piece {
+            y0: y,
+            y1: y + 1,
+            x0: 0,
+            x1: 4,
+            pixels: vec![[v, v + 0.25, v + 0.5]; 4],
+        }
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("octofarm-store-{name}-{}", std::process::id()));
+        let _ = fs::remove_dir_all(&d);
+        d
+    }
+
+    #[test]
+    fn a_job_round_trips_with_its_pieces_and_end() {
+        let dir = tmp("roundtrip");
+        let s = Store::open(&dir).unwrap();
+        s.create(7, &sub(), TaskPolicy::Rows(1)).unwrap();
+        s.append_piece(7, &piece(1, 0.5)).unwrap();
+        s.append_piece(7, &piece(0, 0.125)).unwrap();
+        s.append_end(7, JobState::Finished, None).unwrap();
+        let (jobs, bad) = s.load().unwrap();
+        assert!(bad.is_empty());
+        assert_eq!(jobs.len(), 1);
+        let j = &jobs[0];
+        assert_eq!((j.id, j.sub.width, j.sub.height), (7, 4, 2));
+        assert_eq!(j.pieces, vec![piece(1, 0.5), piece(0, 0.125)]);
+        assert_eq!(j.end, Some((JobState::Finished, None)));
+        assert!(j.problem.is_none() && !j.corrupt);
+        s.remove(7).unwrap();
+        assert!(s.load().unwrap().0.is_empty());
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_torn_tail_is_reported_dropped_and_appending_goes_on() {
+        let dir = tmp("torn");
+        let s = Store::open(&dir).unwrap();
+        s.create(1, &sub(), TaskPolicy::Rows(1)).unwrap();
+        s.append_piece(1, &piece(0, 0.5)).unwrap();
+        let path = s.log_path(1);
+        let whole = fs::read(&path).unwrap().len();
+        s.append_piece(1, &piece(1, 0.75)).unwrap();
+        // Cut the last record in half, as a crash during the write would.
+        let f = OpenOptions::new().write(true).open(&path).unwrap();
+        f.set_len(whole as u64 + 20).unwrap();
+        let (jobs, _) = s.load().unwrap();
+        assert_eq!(jobs[0].pieces, vec![piece(0, 0.5)]);
+        assert!(!jobs[0].corrupt);
+        assert!(jobs[0].problem.as_deref().unwrap().contains("torn"));
+        assert_eq!(fs::read(&path).unwrap().len(), whole, "tail truncated");
+        s.append_piece(1, &piece(1, 0.75)).unwrap();
+        let (jobs, _) = s.load().unwrap();
+        assert_eq!(jobs[0].pieces.len(), 2);
+        assert!(jobs[0].problem.is_none());
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn a_flipped_bit_is_corruption_not_data() {
+        let dir = tmp("flip");
+        let s = Store::open(&dir).unwrap();
+        s.create(3, &sub(), TaskPolicy::Rows(1)).unwrap();
+        let path = s.log_path(3);
+        let before = fs::read(&path).unwrap().len();
+        s.append_piece(3, &piece(0, 0.5)).unwrap();
+        let mut bytes = fs::read(&path).unwrap();
+        bytes[before + 30] ^= 0x10;
+        fs::write(&path, &bytes).unwrap();
+        let (jobs, _) = s.load().unwrap();
+        assert!(jobs[0].corrupt);
+        assert!(jobs[0].pieces.is_empty(), "the bad piece is never used");
+        assert!(jobs[0].problem.as_deref().unwrap().contains("CRC"));
+        // A damaged submit record makes the whole log unreadable, reported by name.
+        bytes[10] ^= 0x01;
+        fs::write(&path, &bytes).unwrap();
+        let (jobs, bad) = s.load().unwrap();
+        assert!(jobs.is_empty());
+        assert!(bad[0].contains("job-3.log"), "{bad:?}");
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn replay_of_random_garbage_never_panics() {
+        let mut x = 0x9e37_79b9_7f4a_7c15_u64;
+        let mut good = Vec::new();
+        good.extend(record(KIND_SUBMIT, b"\x02\0\0\0{}"));
+        for n in 0..2000 {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            let mut b = good.clone();
+            b.extend((0..(x % 64)).map(|i| (x >> (i % 56)) as u8));
+            if n % 2 == 0 && !b.is_empty() {
+                let i = (x as usize) % b.len();
+                b[i] ^= (x >> 8) as u8;
+            }
+            let _ = replay(1, &b);
+        }
+    }
+}
