@@ -44,7 +44,12 @@ fn every_rpc() -> Vec<(String, bool)> {
 
 /// Call `path` with an empty message (valid for every request type) and `auth` as the
 /// authorization header; returns the status code (Ok for a success).
-async fn call_raw(channel: &Channel, path: &str, streaming: bool, auth: Option<&str>) -> tonic::Code {
+async fn call_raw(
+    channel: &Channel,
+    path: &str,
+    streaming: bool,
+    auth: Option<&str>,
+) -> tonic::Code {
     let mut grpc = tonic::client::Grpc::new(channel.clone());
     grpc.ready().await.expect("channel ready");
     let mut req = tonic::Request::new(());
@@ -79,7 +84,13 @@ async fn every_rpc_refuses_a_missing_or_wrong_token_and_changes_nothing() {
     let good = format!("Bearer {TOKEN}");
     let rpcs = every_rpc();
     for (path, streaming) in &rpcs {
-        for bad in [None, Some("Bearer wrong"), Some(TOKEN), Some("Bearer "), Some(&good[..good.len() - 1])] {
+        for bad in [
+            None,
+            Some("Bearer wrong"),
+            Some(TOKEN),
+            Some("Bearer "),
+            Some(&good[..good.len() - 1]),
+        ] {
             let code = call_raw(&channel, path, *streaming, bad).await;
             assert_eq!(code, tonic::Code::Unauthenticated, "{path} with {bad:?}");
         }
@@ -102,8 +113,15 @@ async fn every_rpc_refuses_a_missing_or_wrong_token_and_changes_nothing() {
     let mut client = octofarm_master::farm_client::connect_with(&master.url, &access)
         .await
         .unwrap();
-    let jobs = client.list_jobs(v1::ListJobsRequest {}).await.unwrap().into_inner();
-    assert!(jobs.jobs.is_empty(), "refused calls queued nothing: {jobs:?}");
+    let jobs = client
+        .list_jobs(v1::ListJobsRequest {})
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(
+        jobs.jobs.is_empty(),
+        "refused calls queued nothing: {jobs:?}"
+    );
 
     // With the token, no RPC is refused for authentication (empty messages may be invalid).
     for (path, streaming) in &rpcs {

@@ -145,8 +145,14 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
     let mut w = WorkerServiceClient::new(channel);
     let nope = 424_242;
     let codes = [
-        client.get_job(v1::GetJobRequest { job_id: nope }).await.map(|_| ()),
-        client.cancel_job(v1::CancelJobRequest { job_id: nope }).await.map(|_| ()),
+        client
+            .get_job(v1::GetJobRequest { job_id: nope })
+            .await
+            .map(|_| ()),
+        client
+            .cancel_job(v1::CancelJobRequest { job_id: nope })
+            .await
+            .map(|_| ()),
         client
             .watch_job(v1::WatchJobRequest {
                 job_id: nope,
@@ -154,7 +160,10 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
             })
             .await
             .map(|_| ()),
-        match client.fetch_image(v1::FetchImageRequest { job_id: nope }).await {
+        match client
+            .fetch_image(v1::FetchImageRequest { job_id: nope })
+            .await
+        {
             Ok(s) => s.into_inner().next().await.unwrap().map(|_| ()),
             Err(e) => Err(e),
         },
@@ -175,7 +184,9 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
         })
         .await
         .map(|_| ()),
-        w.complete_task(complete(nope, nope, vec![])).await.map(|_| ()),
+        w.complete_task(complete(nope, nope, vec![]))
+            .await
+            .map(|_| ()),
         w.release_task(v1::ReleaseTaskRequest {
             worker_id: nope,
             lease_id: nope,
@@ -248,7 +259,11 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
         .await
         .unwrap_err();
     assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
-    let list = client.list_jobs(v1::ListJobsRequest {}).await.unwrap().into_inner();
+    let list = client
+        .list_jobs(v1::ListJobsRequest {})
+        .await
+        .unwrap()
+        .into_inner();
     assert!(list.jobs.is_empty(), "nothing queued");
     master.stop().await;
 }

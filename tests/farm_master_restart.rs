@@ -40,6 +40,9 @@ async fn workers_reconnect_to_a_restarted_master() {
     for w in ws {
         sessions.push(w.stop().await.sessions);
     }
-    assert!(sessions.iter().any(|&s| s >= 2), "a worker registered again: {sessions:?}");
+    assert!(
+        sessions.iter().any(|&s| s >= 2),
+        "a worker registered again: {sessions:?}"
+    );
     master.stop().await;
 }

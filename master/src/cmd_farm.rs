@@ -44,7 +44,12 @@ pub struct MasterArg {
     #[arg(long, env = "OCTOFARM_MASTER", default_value = DEFAULT_MASTER, value_name = "URL")]
     pub master: String,
     /// The master's shared token (sent as `authorization: Bearer` on every call).
-    #[arg(long, env = "OCTOFARM_TOKEN", value_name = "TOKEN", hide_env_values = true)]
+    #[arg(
+        long,
+        env = "OCTOFARM_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
     pub token: Option<String>,
     /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
     #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]
@@ -84,7 +89,12 @@ pub struct ServeArgs {
     pub http: Option<SocketAddr>,
     /// Shared token every worker and client must send (`authorization: Bearer`) on every
     /// RPC but health; without it anyone who reaches --listen may submit, cancel or work.
-    #[arg(long, env = "OCTOFARM_TOKEN", value_name = "TOKEN", hide_env_values = true)]
+    #[arg(
+        long,
+        env = "OCTOFARM_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
     pub token: Option<String>,
     /// TLS certificate chain (PEM) to serve with; needs --tls-key.
     #[arg(long, value_name = "FILE", requires = "tls_key")]

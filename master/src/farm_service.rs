@@ -7,12 +7,15 @@
 //! touch: scheduling decisions (all in `farm_scheduler`) or rendering (the master never
 //! renders; it only parses a submitted scene to check it and learn its size).
 
+use crate::auth::RequireToken;
 use crate::farm_convert::task_to_wire;
 use crate::farm_error::FarmError;
 use crate::farm_scheduler::{
     Clock, Completion, JobId, JobState, LeaseOutcome, ReleaseReason, Scheduler, SchedulerConfig,
     Submission, TaskReport, TokioClock,
 };
+use crate::limits;
+use crate::store::{Piece, Store};
 use octofarm_proto::convert::{counters_from_wire, pixels_from_wire, pixels_to_wire};
 use octofarm_proto::v1::job_service_server::{JobService, JobServiceServer};
 use octofarm_proto::v1::worker_service_server::{WorkerService, WorkerServiceServer};
@@ -27,9 +30,6 @@ use tokio::net::TcpListener;
 use tokio::sync::{Notify, broadcast, mpsc, watch};
 use tokio_stream::Stream;
 use tokio_stream::wrappers::ReceiverStream;
-use crate::auth::RequireToken;
-use crate::limits;
-use crate::store::{Piece, Store};
 use tonic::service::interceptor::InterceptedService;
 use tonic::transport::server::TcpIncoming;
 use tonic::{Request, Response, Status};
@@ -71,7 +71,11 @@ pub struct TlsIdentity {
 impl std::fmt::Debug for TlsIdentity {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         // The key stays out of logs.
-        write!(f, "TlsIdentity({} bytes of certificate)", self.cert_pem.len())
+        write!(
+            f,
+            "TlsIdentity({} bytes of certificate)",
+            self.cert_pem.len()
+        )
     }
 }
 
@@ -638,10 +642,12 @@ impl WorkerService for Workers {
             v1::ReleaseReason::Returned => ReleaseReason::Returned,
             _ => ReleaseReason::Failed,
         };
-        let job = self
-            .0
-            .sched()
-            .release(req.worker_id, req.lease_id, reason, limits::clip(&req.message))?;
+        let job = self.0.sched().release(
+            req.worker_id,
+            req.lease_id,
+            reason,
+            limits::clip(&req.message),
+        )?;
         if let Some(store) = &self.0.store {
             let view = self.0.sched().job(job)?;
             if view.state == JobState::Failed {
@@ -798,7 +804,8 @@ pub async fn run_with_clock(
     let mut builder = tonic::transport::Server::builder();
     if let Some(tls) = &farm.config.tls {
         let identity = tonic::transport::Identity::from_pem(&tls.cert_pem, &tls.key_pem);
-        builder = builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))?;
+        builder =
+            builder.tls_config(tonic::transport::ServerTlsConfig::new().identity(identity))?;
     }
     let rpc_layer = crate::http::metrics::RpcLayer(farm.rpc.clone());
     let signal = async move {
@@ -817,7 +824,10 @@ pub async fn run_with_clock(
     ticker.abort();
     if let Some(http) = http {
         // Its event streams end on the same shutdown signal; do not wait on a stuck client.
-        if tokio::time::timeout(Duration::from_secs(5), http).await.is_err() {
+        if tokio::time::timeout(Duration::from_secs(5), http)
+            .await
+            .is_err()
+        {
             // The server task is dropped with the runtime; nothing more to do here.
         }
     }

@@ -33,8 +33,8 @@ pub mod farm_scheduler;
 pub mod farm_service;
 pub mod http;
 pub mod limits;
-pub mod store;
 pub mod simulate;
+pub mod store;
 
 pub use farm_error::FarmError;
 pub use farm_service::{MasterConfig, TlsIdentity, run};

@@ -11,7 +11,9 @@ fn octofarm() -> Command {
 }
 
 fn scene(rel: &str) -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../scenes").join(rel)
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../scenes")
+        .join(rel)
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -22,7 +24,14 @@ fn tmp(name: &str) -> PathBuf {
 
 #[test]
 fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
-    let accels = String::from_utf8(octofarm().args(["render", "--help"]).output().unwrap().stdout).unwrap();
+    let accels = String::from_utf8(
+        octofarm()
+            .args(["render", "--help"])
+            .output()
+            .unwrap()
+            .stdout,
+    )
+    .unwrap();
     for accel in ["brute", "auto", "glassner", "threaded"] {
         if !accels.contains(accel) {
             continue; // an accelerator this build does not offer
@@ -32,15 +41,40 @@ fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
             .arg(scene("test/test-2spheres-quad.nff"))
             .output()
             .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-        for key in ["scene", "accel", "width", "height", "rays", "hits", "checksum", "best_s", "median_s", "mrays_per_s"] {
+        for key in [
+            "scene",
+            "accel",
+            "width",
+            "height",
+            "rays",
+            "hits",
+            "checksum",
+            "best_s",
+            "median_s",
+            "mrays_per_s",
+        ] {
             assert!(v.get(key).is_some(), "{accel}: missing `{key}` in {v}");
         }
-        assert_eq!((v["width"].as_u64(), v["height"].as_u64(), v["rays"].as_u64()), (Some(64), Some(48), Some(3072)));
+        assert_eq!(
+            (
+                v["width"].as_u64(),
+                v["height"].as_u64(),
+                v["rays"].as_u64()
+            ),
+            (Some(64), Some(48), Some(3072))
+        );
         assert_eq!(v["hits"].as_u64(), Some(1456), "{accel}");
         let checksum = v["checksum"].as_f64().unwrap();
-        assert!((checksum - 7481.4466).abs() < 1e-3, "{accel}: checksum {checksum}");
+        assert!(
+            (checksum - 7481.4466).abs() < 1e-3,
+            "{accel}: checksum {checksum}"
+        );
         assert!(v["best_s"].as_f64().unwrap() <= v["median_s"].as_f64().unwrap());
     }
 }
@@ -58,11 +92,18 @@ fn depth_pfm_holds_primary_hit_distances_bottom_row_first() {
         .arg(scene("test/test-2spheres-quad.nff"))
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let bytes = std::fs::read(&depth).unwrap();
     let header = b"Pf\n64 48\n-1.0\n";
     assert_eq!(&bytes[..header.len()], header);
-    let vals: Vec<f32> = bytes[header.len()..].chunks(4).map(|c| f32::from_le_bytes(c.try_into().unwrap())).collect();
+    let vals: Vec<f32> = bytes[header.len()..]
+        .chunks(4)
+        .map(|c| f32::from_le_bytes(c.try_into().unwrap()))
+        .collect();
     assert_eq!(vals.len(), 64 * 48);
     let hits = vals.iter().filter(|&&v| v > 0.0).count();
     assert_eq!(hits, 1456);
@@ -90,10 +131,24 @@ fn depth_pfm_holds_primary_hit_distances_bottom_row_first() {
 #[test]
 fn size_flag_overrides_the_scene_resolution() {
     let png = tmp("s.png");
-    let out = octofarm().args(["render", "--local", "-q", "--size", "20x10", "-o"]).arg(&png).arg(scene("thesis/image1.nff")).output().unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = octofarm()
+        .args(["render", "--local", "-q", "--size", "20x10", "-o"])
+        .arg(&png)
+        .arg(scene("thesis/image1.nff"))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     assert_eq!(image::open(&png).unwrap().to_rgb8().dimensions(), (20, 10));
-    let bad = octofarm().args(["render", "--local", "--size", "0x10", "-o"]).arg(&png).arg(scene("thesis/image1.nff")).output().unwrap();
+    let bad = octofarm()
+        .args(["render", "--local", "--size", "0x10", "-o"])
+        .arg(&png)
+        .arg(scene("thesis/image1.nff"))
+        .output()
+        .unwrap();
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("outside 1..=32768"));
 }

@@ -55,10 +55,16 @@ fn f(x: &Q) -> f64 {
 
 /// sqrt of a non-negative rational, to within 2^-200 relative.
 fn sqrt_q(x: &Q) -> Q {
-    let (n, d) = (x.numer().to_biguint().unwrap(), x.denom().to_biguint().unwrap());
+    let (n, d) = (
+        x.numer().to_biguint().unwrap(),
+        x.denom().to_biguint().unwrap(),
+    );
     let scale = BigUint::from(1u8) << 400usize;
     let root = (n * &d * scale).sqrt();
-    Q::new(BigInt::from(root), BigInt::from(d) * (BigInt::from(1u8) << 200usize))
+    Q::new(
+        BigInt::from(root),
+        BigInt::from(d) * (BigInt::from(1u8) << 200usize),
+    )
 }
 
 /// Exact roots of a t^2 + 2 h t + c = 0 (a > 0), ascending, if real.
@@ -79,7 +85,11 @@ struct Tally {
 
 impl Tally {
     fn new() -> Self {
-        Tally { checked: 0, near_boundary: 0, worst: 0.0 }
+        Tally {
+            checked: 0,
+            near_boundary: 0,
+            worst: 0.0,
+        }
     }
     /// Compare the f64 answer with the exact one; `margin` says how far the
     /// exact case is from the hit/miss boundary (relative), `size` the scale.
@@ -94,7 +104,10 @@ impl Tally {
             (Some(t), Some(e)) => {
                 let err = (t - e).abs() / (e.abs() + size);
                 self.worst = self.worst.max(err);
-                assert!(err <= 1e-12, "{what}: t = {t}, exact {e}, relative error {err:e}");
+                assert!(
+                    err <= 1e-12,
+                    "{what}: t = {t}, exact {e}, relative error {err:e}"
+                );
             }
             _ => panic!("{what}: f64 says {got:?}, exact says {exact:?} (margin {margin:e})"),
         }
@@ -122,15 +135,27 @@ fn spheres_of_every_size_agree_with_exact_roots() {
         let fq = sub(&oq, &cq);
         let (a, h, cc) = (dot(&dq, &dq), dot(&fq, &dq), dot(&fq, &fq) - q(r) * q(r));
         let exact = roots(&a, &h, &cc).and_then(|(t0, t1)| {
-            [t0, t1].into_iter().find(|t| t.is_positive()).map(|t| f(&t))
+            [t0, t1]
+                .into_iter()
+                .find(|t| t.is_positive())
+                .map(|t| f(&t))
         });
         // Margin: how far from tangent (discriminant against b^2 + |c|) and from t = 0.
         let disc = f(&(&h * &h - &a * &cc));
         let scale = f(&(&h * &h)).abs() + f(&cc).abs() + 1e-300;
         let margin = (disc.abs() / scale).min(exact.map_or(1.0, |t| t / (r + (o - c).length())));
-        tally.check(&format!("sphere #{k} r={r:e}"), got, exact, margin, (o - c).length() + r);
+        tally.check(
+            &format!("sphere #{k} r={r:e}"),
+            got,
+            exact,
+            margin,
+            (o - c).length() + r,
+        );
     }
-    println!("spheres: {} checked, {} within 1e-9 of tangency, worst relative error {:e}", tally.checked, tally.near_boundary, tally.worst);
+    println!(
+        "spheres: {} checked, {} within 1e-9 of tangency, worst relative error {:e}",
+        tally.checked, tally.near_boundary, tally.worst
+    );
     assert!(tally.checked > 3500);
 }
 
@@ -142,7 +167,9 @@ fn triangles_agree_with_exact_barycentrics() {
         let s = rng.log_uniform(1e-3, 1e4);
         let base = rng.vec(s * 5.0);
         let v = [base + rng.vec(s), base + rng.vec(s), base + rng.vec(s)];
-        let Some(tri) = Triangle::new(v, None) else { continue };
+        let Some(tri) = Triangle::new(v, None) else {
+            continue;
+        };
         let o = base + rng.vec(s * 20.0);
         let aim = base + rng.vec(s * 1.2);
         let ray = Ray::new(o, aim - o);
@@ -151,7 +178,11 @@ fn triangles_agree_with_exact_barycentrics() {
         let [v0, v1, v2] = v.map(qv);
         let (e1, e2, dq, sq) = (sub(&v1, &v0), sub(&v2, &v0), qv(ray.dir), sub(&qv(o), &v0));
         let cross = |a: &[Q; 3], b: &[Q; 3]| -> [Q; 3] {
-            [&a[1] * &b[2] - &a[2] * &b[1], &a[2] * &b[0] - &a[0] * &b[2], &a[0] * &b[1] - &a[1] * &b[0]]
+            [
+                &a[1] * &b[2] - &a[2] * &b[1],
+                &a[2] * &b[0] - &a[0] * &b[2],
+                &a[0] * &b[1] - &a[1] * &b[0],
+            ]
         };
         let p = cross(&dq, &e2);
         let det = dot(&e1, &p);
@@ -165,10 +196,23 @@ fn triangles_agree_with_exact_barycentrics() {
         let (uf, wf, tf) = (f(&u), f(&w), f(&t));
         let inside = uf >= 0.0 && wf >= 0.0 && uf + wf <= 1.0 && tf > 0.0;
         let exact = inside.then_some(tf);
-        let margin = uf.abs().min(wf.abs()).min((1.0 - uf - wf).abs()).min(tf.abs() / s);
-        tally.check(&format!("triangle #{k}"), got, exact, margin, s + (o - base).length());
+        let margin = uf
+            .abs()
+            .min(wf.abs())
+            .min((1.0 - uf - wf).abs())
+            .min(tf.abs() / s);
+        tally.check(
+            &format!("triangle #{k}"),
+            got,
+            exact,
+            margin,
+            s + (o - base).length(),
+        );
     }
-    println!("triangles: {} checked, {} near an edge, worst relative error {:e}", tally.checked, tally.near_boundary, tally.worst);
+    println!(
+        "triangles: {} checked, {} near an edge, worst relative error {:e}",
+        tally.checked, tally.near_boundary, tally.worst
+    );
     assert!(tally.checked > 3500);
 }
 
@@ -194,7 +238,11 @@ fn concave_polygons_agree_with_exact_crossing_counts() {
     for k in 0..2000 {
         // A star-shaped (so generally concave) polygon in the plane z = z0.
         let n = 4 + (rng.next() % 12) as usize;
-        let (cx, cy, z0) = (rng.range(-5.0, 5.0), rng.range(-5.0, 5.0), rng.range(-5.0, 5.0));
+        let (cx, cy, z0) = (
+            rng.range(-5.0, 5.0),
+            rng.range(-5.0, 5.0),
+            rng.range(-5.0, 5.0),
+        );
         let pts: Vec<(f64, f64)> = (0..n)
             .map(|i| {
                 let a = std::f64::consts::TAU * (i as f64 + 0.3 * rng.unit()) / n as f64;
@@ -203,7 +251,9 @@ fn concave_polygons_agree_with_exact_crossing_counts() {
             })
             .collect();
         let verts: Vec<DVec3> = pts.iter().map(|&(x, y)| DVec3::new(x, y, z0)).collect();
-        let Some(Shape::Polygon(poly)) = Polygon::shape(verts, None) else { continue };
+        let Some(Shape::Polygon(poly)) = Polygon::shape(verts, None) else {
+            continue;
+        };
         let o = DVec3::new(cx, cy, z0) + rng.vec(8.0);
         let aim = DVec3::new(cx + rng.range(-2.2, 2.2), cy + rng.range(-2.2, 2.2), z0);
         let ray = Ray::new(o, aim - o);
@@ -226,9 +276,18 @@ fn concave_polygons_agree_with_exact_crossing_counts() {
             let s = (((xf - a.0) * ex + (yf - a.1) * ey) / (ex * ex + ey * ey)).clamp(0.0, 1.0);
             margin = margin.min(((xf - a.0 - s * ex).powi(2) + (yf - a.1 - s * ey).powi(2)).sqrt());
         }
-        tally.check(&format!("polygon #{k} ({n} vertices)"), got, exact, margin / 10.0, 10.0);
+        tally.check(
+            &format!("polygon #{k} ({n} vertices)"),
+            got,
+            exact,
+            margin / 10.0,
+            10.0,
+        );
     }
-    println!("polygons: {} checked, {} near an edge, worst relative error {:e}", tally.checked, tally.near_boundary, tally.worst);
+    println!(
+        "polygons: {} checked, {} near an edge, worst relative error {:e}",
+        tally.checked, tally.near_boundary, tally.worst
+    );
     assert!(tally.checked > 1500);
 }
 
@@ -240,11 +299,25 @@ fn axis_aligned_cones_agree_with_exact_roots() {
         let s = rng.log_uniform(1e-3, 1e3);
         let base = rng.vec(s * 3.0);
         let h = rng.range(0.2, 3.0) * s;
-        let (rb, ra) = (rng.range(0.1, 1.0) * s, if k % 2 == 0 { rng.range(0.0, 1.0) * s } else { 0.0 });
+        let (rb, ra) = (
+            rng.range(0.1, 1.0) * s,
+            if k % 2 == 0 {
+                rng.range(0.0, 1.0) * s
+            } else {
+                0.0
+            },
+        );
         let ra = if k % 5 == 0 { rb } else { ra };
-        let Some(cone) = Cone::new(base, rb, base + DVec3::Z * h, ra) else { continue };
+        let Some(cone) = Cone::new(base, rb, base + DVec3::Z * h, ra) else {
+            continue;
+        };
         let o = base + rng.vec(s * 6.0);
-        let aim = base + DVec3::new(rng.range(-1.2, 1.2) * s, rng.range(-1.2, 1.2) * s, rng.range(-0.2, 1.2) * h);
+        let aim = base
+            + DVec3::new(
+                rng.range(-1.2, 1.2) * s,
+                rng.range(-1.2, 1.2) * s,
+                rng.range(-0.2, 1.2) * h,
+            );
         let ray = Ray::new(o, aim - o);
         let got = cone.intersect(&ray, 0.0, f64::INFINITY);
         // Exact: (x - bx)^2 + (y - by)^2 = (rb + k (z - bz))^2, 0 <= z - bz <= h.
@@ -263,15 +336,27 @@ fn axis_aligned_cones_agree_with_exact_roots() {
             [t0, t1].into_iter().find_map(|t| {
                 let z = f(&(&pz + &t * &dq[2]));
                 let rad = f(&(&r0 + &kq * &t * &dq[2]));
-                margin = margin.min((z / h).abs()).min(((h - z) / h).abs()).min((f(&t) / s).abs());
+                margin = margin
+                    .min((z / h).abs())
+                    .min(((h - z) / h).abs())
+                    .min((f(&t) / s).abs());
                 (t.is_positive() && (0.0..=h).contains(&z) && rad >= 0.0).then(|| f(&t))
             })
         });
         let disc = f(&(&hh * &hh - &a * &c));
         let scale = f(&(&hh * &hh)).abs() + f(&(&a * &c)).abs() + 1e-300;
         margin = margin.min(disc.abs() / scale);
-        tally.check(&format!("cone #{k}"), got, exact, margin, s + (o - base).length());
+        tally.check(
+            &format!("cone #{k}"),
+            got,
+            exact,
+            margin,
+            s + (o - base).length(),
+        );
     }
-    println!("cones: {} checked, {} near a boundary, worst relative error {:e}", tally.checked, tally.near_boundary, tally.worst);
+    println!(
+        "cones: {} checked, {} near a boundary, worst relative error {:e}",
+        tally.checked, tally.near_boundary, tally.worst
+    );
     assert!(tally.checked > 1500);
 }

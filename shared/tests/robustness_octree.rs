@@ -11,10 +11,15 @@ use octofarm_shared::geometry::Ray;
 use octofarm_shared::{RenderSettings, Renderer, Scene, nff};
 use std::time::Instant;
 
-const VIEW: &str = "v\nfrom 0.3 0.4 5\nat 0 0 0\nup 0 1 0\nangle 40\nhither 0\nresolution 32 32\nl 3 4 5\n";
+const VIEW: &str =
+    "v\nfrom 0.3 0.4 5\nat 0 0 0\nup 0 1 0\nangle 40\nhither 0\nresolution 32 32\nl 3 4 5\n";
 
 fn stat(accel: &Accel, key: &str) -> f64 {
-    let (_, v) = accel.build_stats().into_iter().find(|(k, _)| *k == key).unwrap_or_else(|| panic!("no stat `{key}`"));
+    let (_, v) = accel
+        .build_stats()
+        .into_iter()
+        .find(|(k, _)| *k == key)
+        .unwrap_or_else(|| panic!("no stat `{key}`"));
     v.parse().unwrap()
 }
 
@@ -47,7 +52,11 @@ fn agree_with_brute(name: &str, scene: &Scene, focus: DVec3, spread: f64) {
                 accel.intersect(&scene.objects, &ray, 0.0, f64::INFINITY, &mut c),
                 brute.intersect(&scene.objects, &ray, 0.0, f64::INFINITY, &mut c),
             );
-            assert_eq!(a.map(|h| (h.object, h.t.to_bits())), b.map(|h| (h.object, h.t.to_bits())), "{name}, {kind}: ray {k}");
+            assert_eq!(
+                a.map(|h| (h.object, h.t.to_bits())),
+                b.map(|h| (h.object, h.t.to_bits())),
+                "{name}, {kind}: ray {k}"
+            );
             let far = (target - o).length();
             assert_eq!(
                 accel.occluded(&scene.objects, &ray, 0.0, far, &mut c),
@@ -60,9 +69,19 @@ fn agree_with_brute(name: &str, scene: &Scene, focus: DVec3, spread: f64) {
 
 fn render_finite(name: &str, scene: Scene) {
     for accel in [AccelKind::Glassner, AccelKind::Threaded] {
-        let r = Renderer::new(scene.clone(), &RenderSettings { accel, ..RenderSettings::default() }).unwrap();
+        let r = Renderer::new(
+            scene.clone(),
+            &RenderSettings {
+                accel,
+                ..RenderSettings::default()
+            },
+        )
+        .unwrap();
         let px = r.render_rows(0..r.height()).pixels;
-        assert!(px.iter().flatten().all(|v| v.is_finite()), "{name}, {accel}: NaN pixel");
+        assert!(
+            px.iter().flatten().all(|v| v.is_finite()),
+            "{name}, {accel}: NaN pixel"
+        );
     }
 }
 
@@ -72,7 +91,11 @@ fn thousands_of_objects_in_one_point_stop_at_the_depth_limit() {
     text.push_str("f 0.8 0.3 0.3 0.8 0.2 10 0 0\ns -2 -2 -2 0.1\ns 2 2 2 0.1\n");
     for k in 0..5000 {
         // 5,000 spheres sharing (almost) one centre and radius.
-        text.push_str(&format!("s {:e} 0 0 {:e}\n", k as f64 * 1e-12, 0.01 + k as f64 * 1e-9));
+        text.push_str(&format!(
+            "s {:e} 0 0 {:e}\n",
+            k as f64 * 1e-12,
+            0.01 + k as f64 * 1e-9
+        ));
     }
     let scene = nff::parse_str(&text, "crowd.nff").unwrap();
     let started = Instant::now();
@@ -83,8 +106,14 @@ fn thousands_of_objects_in_one_point_stop_at_the_depth_limit() {
     let memory = stat(&accel, "octree memory (bytes)");
     // Only the voxels the crowd's shells pass through split, and the split
     // stops at the depth limit however many objects a voxel still holds.
-    assert!(depth <= stat(&accel, "octree max tree depth"), "depth {depth}");
-    assert!(stat(&accel, "octree max objects in a leaf") > 1000.0, "the crowd cannot be split apart");
+    assert!(
+        depth <= stat(&accel, "octree max tree depth"),
+        "depth {depth}"
+    );
+    assert!(
+        stat(&accel, "octree max objects in a leaf") > 1000.0,
+        "the crowd cannot be split apart"
+    );
     assert!(nodes <= 20_000.0, "{nodes} nodes for depth {depth}");
     assert!(memory < 64e6, "{memory} bytes");
     assert!(build.as_secs_f64() < 30.0, "build took {build:?}");

@@ -18,7 +18,12 @@ struct Args {
     #[arg(long, env = "OCTOFARM_NAME", value_name = "NAME")]
     name: Option<String>,
     /// The master's shared token (sent as `authorization: Bearer` on every call).
-    #[arg(long, env = "OCTOFARM_TOKEN", value_name = "TOKEN", hide_env_values = true)]
+    #[arg(
+        long,
+        env = "OCTOFARM_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
     token: Option<String>,
     /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
     #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]

@@ -147,12 +147,7 @@ impl Store {
 
     /// Store a new job: written to a temp file, fsynced, renamed into place, directory
     /// fsynced. Returns once it is durable.
-    pub fn create(
-        &self,
-        id: JobId,
-        sub: &Submission,
-        policy: TaskPolicy,
-    ) -> Result<(), FarmError> {
+    pub fn create(&self, id: JobId, sub: &Submission, policy: TaskPolicy) -> Result<(), FarmError> {
         let header = Header {
             scene_name: sub.scene_name.clone(),
             scene_hash: sub.scene_hash.clone(),
@@ -259,7 +254,10 @@ impl Store {
                 Ok((job, torn_at)) => {
                     if let Some(at) = torn_at {
                         // Drop the unacknowledged tail so later appends follow a whole record.
-                        let f = OpenOptions::new().write(true).open(&path).map_err(io(&path))?;
+                        let f = OpenOptions::new()
+                            .write(true)
+                            .open(&path)
+                            .map_err(io(&path))?;
                         f.set_len(at as u64)
                             .and_then(|()| f.sync_all())
                             .map_err(io(&path))?;
@@ -285,11 +283,17 @@ pub fn replay(id: JobId, bytes: &[u8]) -> Result<(StoredJob, Option<usize>), Str
             return Err((format!("torn record header at byte {at}"), false));
         };
         if len == 0 || len > MAX_RECORD_BYTES {
-            return Err((format!("record at byte {at} has impossible length {len}"), true));
+            return Err((
+                format!("record at byte {at} has impossible length {len}"),
+                true,
+            ));
         }
         let start = *at + 8;
         let Some(body) = bytes.get(start..start + len as usize) else {
-            return Err((format!("torn record at byte {at} ({len} bytes announced)"), false));
+            return Err((
+                format!("torn record at byte {at} ({len} bytes announced)"),
+                false,
+            ));
         };
         if crc32fast::hash(body) != crc {
             return Err((format!("CRC mismatch in the record at byte {at}"), true));
@@ -387,7 +391,9 @@ fn decode_piece(p: &[u8], sub: &Submission) -> Result<Piece, String> {
         return Err("short piece".into());
     };
     if !(y0 < y1 && y1 <= sub.height && x0 < x1 && x1 <= sub.width) {
-        return Err(format!("piece {y0}..{y1} x {x0}..{x1} is outside the image"));
+        return Err(format!(
+            "piece {y0}..{y1} x {x0}..{x1} is outside the image"
+        ));
     }
     let n = (y1 - y0) as usize * (x1 - x0) as usize;
     let data = &p[16..];
@@ -415,7 +421,8 @@ mod tests {
     use super::*;
 
     fn sub() -> Submission {
-        let scene = b"v\nfrom 0 0 1\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution 4 2\n".to_vec();
+        let scene =
+            b"v\nfrom 0 0 1\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution 4 2\n".to_vec();
         Submission {
             scene_name: "t.nff".into(),
             scene_hash: octofarm_proto::scene_hash(&scene),

@@ -43,7 +43,11 @@ impl Cone {
 
     /// The same cone moved by `by`.
     pub fn translated(&self, by: DVec3) -> Cone {
-        Cone { base: self.base + by, apex: self.apex + by, ..*self }
+        Cone {
+            base: self.base + by,
+            apex: self.apex + by,
+            ..*self
+        }
     }
 
     /// Bounding box of the two end circles.

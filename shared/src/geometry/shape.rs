@@ -68,7 +68,11 @@ impl Shape {
     pub fn magnitude(&self) -> f64 {
         match self {
             Shape::Sphere(s) => s.center.abs().max_element() + s.radius,
-            Shape::Triangle(t) => t.v[0].abs().max(t.v[1].abs()).max(t.v[2].abs()).max_element(),
+            Shape::Triangle(t) => t.v[0]
+                .abs()
+                .max(t.v[1].abs())
+                .max(t.v[2].abs())
+                .max_element(),
             Shape::Polygon(p) => p.magnitude,
             Shape::Cone(c) => {
                 c.base.abs().max(c.apex.abs()).max_element() + c.base_radius.max(c.apex_radius)
@@ -80,7 +84,10 @@ impl Shape {
     pub fn translated(&self, by: DVec3) -> Shape {
         match self {
             Shape::Sphere(s) => Shape::Sphere(s.translated(by)),
-            Shape::Triangle(t) => Shape::Triangle(Triangle { v: t.v.map(|p| p + by), ..t.clone() }),
+            Shape::Triangle(t) => Shape::Triangle(Triangle {
+                v: t.v.map(|p| p + by),
+                ..t.clone()
+            }),
             Shape::Polygon(p) => p.translated(by),
             Shape::Cone(c) => Shape::Cone(c.translated(by)),
         }
