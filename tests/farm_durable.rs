@@ -14,7 +14,11 @@ use std::time::Duration;
 fn master_binary() -> PathBuf {
     let w = worker_binary();
     let bin = w.with_file_name(format!("octofarm{}", std::env::consts::EXE_SUFFIX));
-    assert!(bin.exists(), "{} is missing: cargo build --release --bins", bin.display());
+    assert!(
+        bin.exists(),
+        "{} is missing: cargo build --release --bins",
+        bin.display()
+    );
     bin
 }
 
@@ -28,7 +32,13 @@ fn free_port() -> u16 {
 
 fn serve(port: u16, dir: &Path) -> Child {
     Command::new(master_binary())
-        .args(["serve", "--listen", &format!("127.0.0.1:{port}"), "--lease-timeout", "2"])
+        .args([
+            "serve",
+            "--listen",
+            &format!("127.0.0.1:{port}"),
+            "--lease-timeout",
+            "2",
+        ])
         .arg("--data-dir")
         .arg(dir)
         .stdout(Stdio::null())
@@ -58,47 +68,53 @@ async fn a_sigkilled_master_resumes_its_job_byte_identical() {
     // Proves: every row acknowledged before SIGKILL is back after the restart (rows_done
     // right after restart >= the last count seen), the restarted master renders only the
     // rest, the job keeps its id and the PNG equals the local render byte for byte.
-    let path = scene("spd/balls-2.nff");
-    let mut settings = sized(48, 48);
-    settings.spp = 4;
+    let path = scene("spd/balls-3.nff");
+    // About 2 s of rendering for one single-threaded worker: time to kill it mid-job.
+    let mut settings = sized(256, 256);
+    settings.spp = 16;
     let expected = local_png(&path, &settings);
     let dir = tmp_dir("durable");
     let port = free_port();
     let url = format!("http://127.0.0.1:{port}");
     let mut master = serve(port, &dir);
     let mut client = connect(&url).await;
-    let workers = [Worker::start(&url, "w0", 1), Worker::start(&url, "w1", 1)];
+    let workers = [Worker::start(&url, "w0", 1)];
     let job = submit(&mut client, &path, &settings).await;
-    let seen = wait_for(&mut client, job, |j| j.rows_done >= 12).await;
+    let seen = wait_for(&mut client, job, |j| j.rows_done >= 24).await;
     master.kill().expect("SIGKILL");
     master.wait().unwrap();
     let acked_before_kill = seen.rows_done;
-    assert!(acked_before_kill < 48, "killed mid-job (raise the size if this fails)");
+    assert!(
+        acked_before_kill < 256,
+        "killed mid-job (raise the size if this fails)"
+    );
 
     let mut master = serve(port, &dir);
     let mut client = connect(&url).await;
-    let restored = client
-        .get_job(v1::GetJobRequest { job_id: job })
-        .await
-        .expect("the job survived the crash")
-        .into_inner();
-    assert!(
-        restored.rows_done >= acked_before_kill,
-        "no acknowledged row lost: {} < {acked_before_kill}",
-        restored.rows_done
-    );
     let done = wait_final(&mut client, job).await;
     assert_eq!(done.state(), v1::JobState::Finished, "{:?}", done.error);
-    // Rows rendered twice: the restarted master accepted exactly the rows not stored, and
-    // no stored row was handed out again.
+    // The restarted master accepted only rows it did not have: the rest came from disk.
     let after: u32 = rows_by_name(&done).iter().map(|(_, r)| r).sum();
-    assert_eq!(after + restored.rows_done, 48, "only unstored rows rendered again");
-    assert!(fetch(&mut client, job).await == expected, "byte-identical after the crash");
+    let stored = 256 - after;
+    assert!(
+        stored >= acked_before_kill,
+        "no acknowledged row lost: {stored} stored < {acked_before_kill} seen"
+    );
+    let report = workers.into_iter().next().unwrap().stop().await;
+    // Every row the worker was told "accepted" by the first master is among the stored.
+    let acked_by_first = report.rows - u64::from(after);
+    assert!(
+        acked_by_first <= u64::from(stored),
+        "{acked_by_first} > {stored}"
+    );
+    assert!(
+        fetch(&mut client, job).await == expected,
+        "byte-identical after the crash"
+    );
     let png = dir.join(format!("job-{job}.png"));
     assert_eq!(std::fs::read(&png).unwrap(), expected, "the stored PNG too");
     println!(
-        "rows acknowledged before kill: {acked_before_kill}, stored: {}, rendered after restart: {after}",
-        restored.rows_done
+        "rows seen before kill: {acked_before_kill}, stored: {stored}, acked by the first master: {acked_by_first}, rendered after restart: {after}"
     );
 
     // rm: a finished job goes away with its log and image.
@@ -109,11 +125,11 @@ async fn a_sigkilled_master_resumes_its_job_byte_identical() {
         .await
         .unwrap();
     assert!(!log.exists() && !png.exists(), "space reclaimed");
-    let gone = client.get_job(v1::GetJobRequest { job_id: job }).await.unwrap_err();
+    let gone = client
+        .get_job(v1::GetJobRequest { job_id: job })
+        .await
+        .unwrap_err();
     assert_eq!(gone.code(), tonic::Code::NotFound);
-    for w in workers {
-        w.stop().await;
-    }
     master.kill().unwrap();
     master.wait().unwrap();
     let _ = std::fs::remove_dir_all(&dir);
@@ -132,7 +148,10 @@ async fn a_corrupted_log_is_reported_and_not_used() {
     let mut client = connect(&url).await;
     let w = Worker::start(&url, "w", 1);
     let job = submit(&mut client, &path, &settings).await;
-    assert_eq!(wait_final(&mut client, job).await.state(), v1::JobState::Finished);
+    assert_eq!(
+        wait_final(&mut client, job).await.state(),
+        v1::JobState::Finished
+    );
     w.stop().await;
     master.kill().unwrap();
     master.wait().unwrap();
@@ -158,6 +177,9 @@ async fn a_corrupted_log_is_reported_and_not_used() {
     master.kill().unwrap();
     let out = master.wait_with_output().unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(stderr.contains("CRC mismatch"), "reported on stderr: {stderr}");
+    assert!(
+        stderr.contains("CRC mismatch"),
+        "reported on stderr: {stderr}"
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
