@@ -182,3 +182,45 @@ async fn a_worker_with_the_token_renders_and_one_without_gets_nothing() {
     assert_eq!(intruder.stop().await.tasks_accepted, 0);
     master.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn over_tls_with_a_token_a_job_renders_and_plain_text_is_refused() {
+    // Proves: serve with a certificate (tests/certs) and a token: a worker and a client
+    // that trust the CA render a job byte-identical; a plain-text client cannot talk to it.
+    let certs = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/certs");
+    let path = scene("spd/balls-2.nff");
+    let settings = sized(16, 8);
+    let master = Master::start(MasterConfig {
+        tls: Some(octofarm_master::TlsIdentity {
+            cert_pem: std::fs::read(certs.join("master.pem")).unwrap(),
+            key_pem: std::fs::read(certs.join("master-key.pem")).unwrap(),
+        }),
+        ..config_with_token()
+    })
+    .await;
+    let url = format!("https://localhost:{}", master.addr.port());
+    let access = Access {
+        token: Some(TOKEN.into()),
+        ca: Some(certs.join("ca.pem")),
+    };
+    let no_tls = Access {
+        token: Some(TOKEN.into()),
+        ca: None,
+    };
+    let plain = octofarm_master::farm_client::connect_with(&master.url, &no_tls)
+        .await
+        .map(|mut c| async move { c.list_jobs(v1::ListJobsRequest {}).await });
+    match plain {
+        Err(_) => {}
+        Ok(call) => assert!(call.await.is_err(), "plain text refused by a TLS master"),
+    }
+    let mut client = octofarm_master::farm_client::connect_with(&url, &access)
+        .await
+        .expect("TLS client connects");
+    let w = Worker::start_with(&url, "tls", 1, access.clone());
+    let job = submit(&mut client, &path, &settings).await;
+    assert_eq!(wait_final(&mut client, job).await.state(), v1::JobState::Finished);
+    assert!(fetch(&mut client, job).await == local_png(&path, &settings));
+    assert_eq!(w.stop().await.rows, 8);
+    master.stop().await;
+}

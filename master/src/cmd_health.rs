@@ -24,6 +24,10 @@ pub struct HealthArgs {
     /// Give up (exit 1) after this many seconds, connecting included.
     #[arg(long, default_value_t = 3.0, value_name = "SECS")]
     pub timeout: f64,
+    /// PEM of the CA that signed the master's TLS certificate (for an https:// master).
+    /// Health needs no token.
+    #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]
+    pub ca: Option<std::path::PathBuf>,
 }
 
 /// Check once; Ok if the master answers SERVING within the timeout.
@@ -39,7 +43,7 @@ pub fn run(a: &HealthArgs) -> Result<(), FarmError> {
         .build()
         .map_err(|e| FarmError::Other(format!("tokio runtime: {e}")))?;
     let status = rt.block_on(async {
-        tokio::time::timeout(limit, check(&a.master, &a.service))
+        tokio::time::timeout(limit, check(&a.master, &a.service, a.ca.clone()))
             .await
             .map_err(|_| {
                 FarmError::Other(format!("no health answer from {} in {limit:?}", a.master))
@@ -56,9 +60,15 @@ pub fn run(a: &HealthArgs) -> Result<(), FarmError> {
     Ok(())
 }
 
-async fn check(url: &str, service: &str) -> Result<ServingStatus, FarmError> {
-    let channel = tonic::transport::Channel::from_shared(url.to_string())
-        .map_err(|e| FarmError::Other(format!("bad master URL {url:?}: {e}")))?
+async fn check(
+    url: &str,
+    service: &str,
+    ca: Option<std::path::PathBuf>,
+) -> Result<ServingStatus, FarmError> {
+    let access = octofarm_proto::auth::Access { token: None, ca };
+    let channel = access
+        .endpoint(url)
+        .map_err(FarmError::Other)?
         .connect()
         .await
         .map_err(|e| FarmError::Other(format!("cannot reach the master at {url}: {e}")))?;

@@ -34,7 +34,16 @@ pub async fn connect_with(url: &str, access: &Access) -> Result<JobClient, FarmE
         .tcp_nodelay(true)
         .connect()
         .await
-        .map_err(|e| FarmError::Other(format!("cannot reach the master at {url}: {e}")))?;
+        .map_err(|e| {
+            // The transport's own message is only "transport error": add its causes.
+            let mut msg = format!("cannot reach the master at {url}: {e}");
+            let mut cause = std::error::Error::source(&e);
+            while let Some(c) = cause {
+                msg.push_str(&format!(": {c}"));
+                cause = c.source();
+            }
+            FarmError::Other(msg)
+        })?;
     Ok(JobServiceClient::with_interceptor(channel, bearer)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)
         .max_encoding_message_size(MAX_MESSAGE_BYTES))
