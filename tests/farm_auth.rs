@@ -57,7 +57,7 @@ async fn call_raw(
         req.metadata_mut()
             .insert("authorization", MetadataValue::try_from(a).unwrap());
     }
-    let path = PathAndQuery::from_maybe_shared(path.to_string()).unwrap();
+    let path = PathAndQuery::try_from(path).unwrap();
     let codec = tonic_prost::ProstCodec::<(), ()>::default();
     let result = if streaming {
         grpc.server_streaming(req, path, codec).await.map(|_| ())
@@ -219,7 +219,10 @@ async fn over_tls_with_a_token_a_job_renders_and_plain_text_is_refused() {
         .expect("TLS client connects");
     let w = Worker::start_with(&url, "tls", 1, access.clone());
     let job = submit(&mut client, &path, &settings).await;
-    assert_eq!(wait_final(&mut client, job).await.state(), v1::JobState::Finished);
+    assert_eq!(
+        wait_final(&mut client, job).await.state(),
+        v1::JobState::Finished
+    );
     assert!(fetch(&mut client, job).await == local_png(&path, &settings));
     assert_eq!(w.stop().await.rows, 8);
     master.stop().await;

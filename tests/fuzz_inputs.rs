@@ -114,7 +114,7 @@ fn corpus() -> Vec<Vec<u8>> {
 fn the_nff_parser_never_panics_on_random_or_mutated_scenes() {
     // Proves: N inputs (random bytes, mutated shipped scenes) give Ok or an Err, never a panic.
     let corpus = corpus();
-    let mut rng = Rng(0x5eed_0f_0c7a);
+    let mut rng = Rng(0x005e_ed0f_0c7a);
     let (n, mut panics) = (count(), Vec::new());
     for i in 0..n {
         let input = if i % 10 == 0 {
@@ -218,7 +218,7 @@ fn request_decoding_never_panics_on_random_or_mutated_messages() {
         }
         .encode_to_vec(),
     ];
-    let mut rng = Rng(0xdec0_de);
+    let mut rng = Rng(0x00de_c0de);
     let (n, mut panics) = (count(), Vec::new());
     for i in 0..n {
         let input = if i % 10 == 0 {

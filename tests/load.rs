@@ -46,7 +46,11 @@ async fn fifty_jobs_from_ten_clients_on_eight_workers_durable() {
 }
 
 async fn load(data_dir: Option<std::path::PathBuf>) {
-    let label = if data_dir.is_some() { "durable" } else { "memory" };
+    let label = if data_dir.is_some() {
+        "durable"
+    } else {
+        "memory"
+    };
     let scenes = ["spd/balls-1.nff", "spd/tetra-3.nff", "thesis/image1.nff"];
     let settings = sized(24, 16);
     let expected: Vec<Vec<u8>> = scenes
@@ -103,11 +107,18 @@ async fn load(data_dir: Option<std::path::PathBuf>) {
     let (mut submits, mut gets) = (Vec::new(), Vec::new());
     let mut finished = 0;
     for c in clients {
-        let (s, g, pngs) = tokio::time::timeout(TIMEOUT, c).await.expect("in time").unwrap();
+        let (s, g, pngs) = tokio::time::timeout(TIMEOUT, c)
+            .await
+            .expect("in time")
+            .unwrap();
         submits.extend(s);
         gets.extend(g);
         for (k, png) in pngs {
-            assert!(png == expected[k], "job of scene {} byte-identical", scenes[k]);
+            assert!(
+                png == expected[k],
+                "job of scene {} byte-identical",
+                scenes[k]
+            );
             finished += 1;
         }
     }

@@ -271,11 +271,15 @@ impl Store {
     }
 }
 
+/// One step of replay: the next record `(kind, payload)`, the end, or what is wrong with
+/// the bytes there (`true` = corruption, `false` = a torn tail).
+type Next<'a> = Result<Option<(u8, &'a [u8])>, (String, bool)>;
+
 /// Decode one job's log; `Err` when not even the submit record is whole and sound.
 /// The second value is the offset of a torn tail that was dropped.
 pub fn replay(id: JobId, bytes: &[u8]) -> Result<(StoredJob, Option<usize>), String> {
     let mut at = 0usize;
-    let next = |at: &mut usize| -> Result<Option<(u8, &[u8])>, (String, bool)> {
+    let next = |at: &mut usize| -> Next<'_> {
         if *at == bytes.len() {
             return Ok(None);
         }
