@@ -4,7 +4,7 @@
 
 mod common;
 use common::*;
-use octofarm_proto::convert::pixels_to_wire;
+use octofarm_proto::convert::{encode_pixels, pixels_to_wire};
 use octofarm_proto::v1;
 use octofarm_proto::v1::lease_task_response::Outcome;
 use octofarm_proto::v1::worker_service_client::WorkerServiceClient;
@@ -27,8 +27,9 @@ fn complete(worker: u64, lease_id: u64, pixels: Vec<f32>) -> v1::CompleteTaskReq
 async fn forged_results_are_refused_and_the_image_is_unaffected() {
     // Proves: NaN, +inf, -inf and negative values, one pixel too many, another worker's
     // lease with plausible pixels and an unknown worker are each refused (INVALID_ARGUMENT,
-    // PERMISSION_DENIED, NOT_FOUND) without counting a row; honest results then finish a
-    // byte-identical image.
+    // PERMISSION_DENIED, NOT_FOUND) without counting a row, and so are packed 8-bit results
+    // of the wrong size, bad LZ4, both forms at once and an unknown encoding; honest
+    // results, half of them packed, then finish a byte-identical image.
     let path = scene("spd/balls-2.nff");
     let settings = sized(24, 6);
     let master = Master::start(test_config(Duration::from_secs(10))).await;
@@ -106,6 +107,32 @@ async fn forged_results_are_refused_and_the_image_is_unaffected() {
             .unwrap_err();
         assert_eq!(e.code(), Code::PermissionDenied, "{e:?}");
         forged_tried += 4;
+        // Packed (8-bit) forgeries: short, LZ4 garbage, LZ4 of the wrong size, both
+        // forms at once, an unknown encoding.
+        let block = renderer.render_rows(task.y0..task.y1).pixels;
+        let (_, rgb8) = encode_pixels(&block, v1::PixelEncoding::Rgb8);
+        let (_, lz) = encode_pixels(&block[1..], v1::PixelEncoding::Rgb8Lz4);
+        let packed = |encoding: v1::PixelEncoding, packed: Vec<u8>, floats: Vec<f32>| {
+            v1::CompleteTaskRequest {
+                encoding: encoding as i32,
+                packed,
+                ..complete(a, task.lease_id, floats)
+            }
+        };
+        for req in [
+            packed(v1::PixelEncoding::Rgb8, rgb8[1..].to_vec(), vec![]),
+            packed(v1::PixelEncoding::Rgb8Lz4, vec![0xf0; 64], vec![]),
+            packed(v1::PixelEncoding::Rgb8Lz4, lz, vec![]),
+            packed(v1::PixelEncoding::Rgb8, rgb8.clone(), good.clone()),
+            v1::CompleteTaskRequest {
+                encoding: 99,
+                ..packed(v1::PixelEncoding::Rgb8, rgb8.clone(), vec![])
+            },
+        ] {
+            let e = w.complete_task(req).await.unwrap_err();
+            assert_eq!(e.code(), Code::InvalidArgument, "{e:?}");
+            forged_tried += 1;
+        }
         let rows_before = client
             .get_job(v1::GetJobRequest { job_id: job })
             .await
@@ -113,14 +140,17 @@ async fn forged_results_are_refused_and_the_image_is_unaffected() {
             .into_inner()
             .rows_done;
         assert_eq!(rows_before, task.y0, "refused results counted no rows");
-        let ok = w
-            .complete_task(complete(a, task.lease_id, good))
-            .await
-            .unwrap()
-            .into_inner();
+        // Honest results, alternately as floats and as 8-bit LZ4: the same image.
+        let honest = if task.y0 % 2 == 0 {
+            complete(a, task.lease_id, good)
+        } else {
+            let (_, lz) = encode_pixels(&block, v1::PixelEncoding::Rgb8Lz4);
+            packed(v1::PixelEncoding::Rgb8Lz4, lz, vec![])
+        };
+        let ok = w.complete_task(honest).await.unwrap().into_inner();
         assert!(ok.accepted, "{ok:?}");
     }
-    assert_eq!(forged_tried, 6 * 8);
+    assert_eq!(forged_tried, 6 * 13);
     let done = wait_final(&mut client, job).await;
     assert_eq!(done.state(), v1::JobState::Finished);
     assert!(

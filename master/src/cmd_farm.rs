@@ -9,7 +9,7 @@ use crate::render_opts::RenderOpts;
 use indicatif::{ProgressBar, ProgressStyle};
 use octofarm_master::farm_client::{self, DEFAULT_MASTER};
 use octofarm_master::farm_local::{self, LocalFarm};
-use octofarm_master::farm_scheduler::SchedulerConfig;
+use octofarm_master::farm_scheduler::{DEFAULT_POLICY, SchedulerConfig, TaskPolicy};
 use octofarm_master::{FarmError, MasterConfig};
 use octofarm_proto::v1;
 use octofarm_shared::RenderSettings;
@@ -71,21 +71,48 @@ impl MasterArg {
 #[derive(clap::Args, Debug)]
 pub struct ServeArgs {
     /// Address to listen on (use 0.0.0.0:50051 to accept workers from other hosts).
-    #[arg(long, default_value = "127.0.0.1:50051", value_name = "ADDR")]
+    #[arg(
+        long,
+        env = "OCTOFARM_LISTEN",
+        default_value = "127.0.0.1:50051",
+        value_name = "ADDR"
+    )]
     pub listen: SocketAddr,
     /// Where finished images are written, as job-<id>.png.
-    #[arg(long, default_value = "./octofarm-data", value_name = "DIR")]
+    #[arg(
+        long,
+        env = "OCTOFARM_DATA_DIR",
+        default_value = "./octofarm-data",
+        value_name = "DIR"
+    )]
     pub data_dir: PathBuf,
-    /// Scanlines per task (the thesis used one).
-    #[arg(long, default_value_t = 1, value_name = "N", value_parser = clap::value_parser!(u32).range(1..))]
-    pub rows_per_task: u32,
+    /// Scanlines per task, for every job that does not say (shorthand for --policy rows:N;
+    /// the thesis used one).
+    #[arg(long, value_name = "N", conflicts_with = "policy", value_parser = clap::value_parser!(u32).range(1..))]
+    pub rows_per_task: Option<u32>,
+    /// How jobs are cut into tasks when a submit does not say: rows:N (N scanlines a task),
+    /// guided:K (guided self-scheduling: remaining rows / (K x workers), shrinking to one
+    /// row as the job ends), segments (row pieces when workers outnumber rows),
+    /// guided-segments:K. docs/scaling.md measures them.
+    #[arg(long, env = "OCTOFARM_POLICY", value_name = "POLICY", default_value_t = DEFAULT_POLICY,
+          value_parser = TaskPolicy::parse)]
+    pub policy: TaskPolicy,
+    /// How workers send pixels back: lz4 (8-bit, LZ4-compressed: 11-17x smaller than
+    /// float), rgb8 (8-bit), float (12 bytes a pixel). The PNG is byte-identical for all.
+    #[arg(long, env = "OCTOFARM_RESULTS", value_enum, default_value_t = Results::Lz4)]
+    pub results: Results,
     /// Seconds without a heartbeat after which a lease expires and its task is requeued.
-    #[arg(long, default_value_t = 10.0, value_name = "SECS")]
+    #[arg(
+        long,
+        env = "OCTOFARM_LEASE_TIMEOUT",
+        default_value_t = 10.0,
+        value_name = "SECS"
+    )]
     pub lease_timeout: f64,
     /// Also serve the web dashboard and Prometheus /metrics over HTTP here
     /// (e.g. 127.0.0.1:8080; 0.0.0.0:8080 for other hosts). With --token the pages want
     /// it too: open http://ADDR/?token=TOKEN once, or send Authorization: Bearer.
-    #[arg(long, value_name = "ADDR")]
+    #[arg(long, env = "OCTOFARM_HTTP", value_name = "ADDR")]
     pub http: Option<SocketAddr>,
     /// Shared token every worker and client must send (`authorization: Bearer`) on every
     /// RPC but health; without it anyone who reaches --listen may submit, cancel or work.
@@ -102,6 +129,28 @@ pub struct ServeArgs {
     /// TLS private key (PEM) of --tls-cert.
     #[arg(long, value_name = "FILE", requires = "tls_cert")]
     pub tls_key: Option<PathBuf>,
+}
+
+/// `serve --results`: the pixel encoding workers are asked for.
+#[derive(clap::ValueEnum, Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Results {
+    /// 8-bit RGB, LZ4-compressed.
+    Lz4,
+    /// 8-bit RGB.
+    Rgb8,
+    /// 32-bit float RGB.
+    Float,
+}
+
+impl From<Results> for v1::PixelEncoding {
+    fn from(r: Results) -> Self {
+        use v1::PixelEncoding as E;
+        match r {
+            Results::Lz4 => E::Rgb8Lz4,
+            Results::Rgb8 => E::Rgb8,
+            Results::Float => E::Unspecified,
+        }
+    }
 }
 
 /// Arguments of `octofarm submit`.
@@ -257,9 +306,11 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
         data_dir: Some(a.data_dir.clone()),
         scheduler: SchedulerConfig {
             lease_timeout: Duration::from_secs_f64(a.lease_timeout),
-            rows_per_task: a.rows_per_task,
+            rows_per_task: a.rows_per_task.unwrap_or(0),
+            policy: a.policy,
             ..SchedulerConfig::default()
         },
+        results: a.results.into(),
         token: a.token.clone().filter(|t| !t.is_empty()),
         tls: match (&a.tls_cert, &a.tls_key) {
             (Some(cert), Some(key)) => Some(octofarm_master::TlsIdentity {

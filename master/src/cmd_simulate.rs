@@ -7,7 +7,7 @@
 
 use octofarm_master::farm_client;
 use octofarm_master::farm_scheduler::TaskPolicy;
-use octofarm_master::simulate::{self, Network, RowCosts, SimConfig, plot, validate};
+use octofarm_master::simulate::{self, Network, Results, RowCosts, SimConfig, plot, validate};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -58,6 +58,53 @@ pub struct CostsArgs {
     pub out: PathBuf,
 }
 
+/// The master's side of the model, shared by `run` and `sweep`.
+#[derive(clap::Args, Debug, Clone, Copy)]
+pub struct MasterModel {
+    /// How results travel, as `serve --results`: lz4 (the measured LZ4 size of each row,
+    /// from the cost file), rgb8 (3 bytes a pixel), float (12 bytes a pixel).
+    #[arg(long, value_enum, default_value_t = ResultsArg::Lz4)]
+    pub results: ResultsArg,
+    /// Master CPU time per message in microseconds (messages served one at a time);
+    /// the default is what `docs/scaling.md` measured for `octofarm serve`.
+    #[arg(long, default_value_t = MASTER_US_MEASURED)]
+    pub master_us: f64,
+    /// Master cores serving messages in parallel (the scheduler lock, ~5.5 % of the
+    /// per-message time, is one at a time).
+    #[arg(long, default_value_t = 1)]
+    pub master_cores: usize,
+}
+
+/// Master CPU per result message measured on this machine (`docs/scaling.md`, "Master
+/// cost per message").
+pub const MASTER_US_MEASURED: f64 = 60.0;
+
+/// `--results` of the model.
+#[derive(clap::ValueEnum, Debug, Clone, Copy)]
+pub enum ResultsArg {
+    /// 8-bit RGB in LZ4.
+    Lz4,
+    /// 8-bit RGB.
+    Rgb8,
+    /// 32-bit float RGB.
+    Float,
+}
+
+impl MasterModel {
+    fn apply(self, cfg: SimConfig) -> SimConfig {
+        SimConfig {
+            results: match self.results {
+                ResultsArg::Lz4 => Results::Lz4,
+                ResultsArg::Rgb8 => Results::Rgb8,
+                ResultsArg::Float => Results::Float,
+            },
+            master_service: Duration::from_secs_f64(self.master_us.max(0.0) * 1e-6),
+            master_cores: self.master_cores.max(1),
+            ..cfg
+        }
+    }
+}
+
 /// `simulate run`.
 #[derive(clap::Args, Debug)]
 pub struct RunArgs {
@@ -85,6 +132,8 @@ pub struct RunArgs {
     /// Tasks each worker keeps queued ahead (the real worker: 1).
     #[arg(long, default_value_t = 1)]
     pub prefetch: usize,
+    #[command(flatten)]
+    pub model: MasterModel,
 }
 
 /// `simulate sweep`.
@@ -108,6 +157,8 @@ pub struct SweepArgs {
     /// Worker speed spread.
     #[arg(long, default_value_t = 0.0)]
     pub speed_spread: f64,
+    #[command(flatten)]
+    pub model: MasterModel,
     /// Where the Markdown tables (`sweep.md`) and plots (`<scene>-<size>.png`) go.
     #[arg(long)]
     pub out_dir: PathBuf,
@@ -178,11 +229,11 @@ pub fn run(a: &SimulateArgs) -> Result<(), String> {
             println!("policy, workers, wall_s, eu_pct, master_eu_pct, tasks");
             for policy in parse_list(&r.policy, TaskPolicy::parse)? {
                 for n in parse_list(&r.workers, |s| s.parse::<u32>().map_err(|e| e.to_string()))? {
-                    let cfg = SimConfig {
+                    let cfg = r.model.apply(SimConfig {
                         speed_spread: r.speed_spread,
                         prefetch: r.prefetch,
                         ..SimConfig::new(n, policy, net)
-                    };
+                    });
                     let s = simulate::simulate(&costs, &cfg);
                     println!(
                         "{policy}, {n}, {:.4}, {:.1}, {:.1}, {}",
@@ -221,8 +272,11 @@ fn sweep(s: &SweepArgs) -> Result<(), String> {
             ] {
                 let _ = writeln!(
                     md,
-                    "\n#### {stem} {w}x{h}, {net_name} (T(1) = {:.2} s)\n",
-                    costs.total()
+                    "\n#### {stem} {w}x{h}, {net_name} (T(1) = {:.2} s; results {:?}, master {} us a message on {} core(s))\n",
+                    costs.total(),
+                    s.model.results,
+                    s.model.master_us,
+                    s.model.master_cores
                 );
                 let _ = write!(md, "| policy |");
                 for n in &counts {
@@ -238,10 +292,10 @@ fn sweep(s: &SweepArgs) -> Result<(), String> {
                     let _ = write!(md, "| {policy} |");
                     let mut pts = Vec::new();
                     for &n in &counts {
-                        let cfg = SimConfig {
+                        let cfg = s.model.apply(SimConfig {
                             speed_spread: s.speed_spread,
                             ..SimConfig::new(n, policy, net)
-                        };
+                        });
                         let r = simulate::simulate(&costs, &cfg);
                         let _ = write!(md, " {:.1} |", r.eu * 100.0);
                         pts.push((n, r.eu));

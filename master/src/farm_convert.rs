@@ -98,7 +98,11 @@ impl From<&JobView> for v1::Job {
 }
 
 /// A leased task on the wire.
-pub fn task_to_wire(a: &Assignment, lease_timeout: Duration) -> v1::Task {
+pub fn task_to_wire(
+    a: &Assignment,
+    lease_timeout: Duration,
+    results: v1::PixelEncoding,
+) -> v1::Task {
     v1::Task {
         lease_id: a.lease_id,
         job_id: a.job_id,
@@ -112,5 +116,6 @@ pub fn task_to_wire(a: &Assignment, lease_timeout: Duration) -> v1::Task {
         lease_timeout_ms: ms(lease_timeout),
         x0: a.x0,
         x1: a.x1,
+        result_encoding: results as i32,
     }
 }

@@ -16,7 +16,7 @@ use crate::farm_scheduler::{
 };
 use crate::limits;
 use crate::store::{Piece, Store};
-use octofarm_proto::convert::{counters_from_wire, pixels_from_wire, pixels_to_wire};
+use octofarm_proto::convert::{counters_from_wire, decode_pixels, pixels_to_wire};
 use octofarm_proto::v1::job_service_server::{JobService, JobServiceServer};
 use octofarm_proto::v1::worker_service_server::{WorkerService, WorkerServiceServer};
 use octofarm_proto::{CHUNK_BYTES, MAX_MESSAGE_BYTES, scene_hash, v1};
@@ -57,6 +57,9 @@ pub struct MasterConfig {
     pub token: Option<String>,
     /// Certificate and key for TLS (`serve --tls-cert/--tls-key`); `None` = plain TCP.
     pub tls: Option<TlsIdentity>,
+    /// How workers are asked to send pixels (`serve --results`): 8-bit LZ4 by default (the
+    /// image is an 8-bit PNG either way, byte-identical).
+    pub results: v1::PixelEncoding,
 }
 
 /// The master's TLS certificate chain and private key, PEM.
@@ -88,6 +91,7 @@ impl Default for MasterConfig {
             http: None,
             token: None,
             tls: None,
+            results: v1::PixelEncoding::Rgb8Lz4,
         }
     }
 }
@@ -522,7 +526,7 @@ impl WorkerService for Workers {
                 let mut s = self.0.sched();
                 let timeout = s.config().lease_timeout;
                 match s.lease(req.worker_id)? {
-                    LeaseOutcome::Task(a) => Some(task_to_wire(&a, timeout)),
+                    LeaseOutcome::Task(a) => Some(task_to_wire(&a, timeout, self.0.config.results)),
                     LeaseOutcome::NoTask => None,
                 }
             };
@@ -558,7 +562,14 @@ impl WorkerService for Workers {
         req: Request<v1::CompleteTaskRequest>,
     ) -> Result<Response<v1::CompleteTaskResponse>, Status> {
         let req = req.into_inner();
-        let pixels = pixels_from_wire(&req.pixels).map_err(FarmError::from)?;
+        // The lease's size bounds the packed decode; an unknown (or another worker's)
+        // lease decodes to nothing and `complete_timed` names the real problem.
+        let expected = self.0.sched().lease_pixels(req.worker_id, req.lease_id);
+        let pixels = match expected {
+            Some(n) => decode_pixels(req.encoding, &req.pixels, &req.packed, n),
+            None => Ok(Vec::new()),
+        }
+        .map_err(FarmError::from)?;
         let counters = counters_from_wire(&req.counters);
         let report = TaskReport {
             render: if req.render_us > 0 {
@@ -621,7 +632,7 @@ impl WorkerService for Workers {
                 let mut s = self.0.sched();
                 let timeout = s.config().lease_timeout;
                 match s.lease(req.worker_id)? {
-                    LeaseOutcome::Task(a) => Some(task_to_wire(&a, timeout)),
+                    LeaseOutcome::Task(a) => Some(task_to_wire(&a, timeout, self.0.config.results)),
                     LeaseOutcome::NoTask => None,
                 }
             };

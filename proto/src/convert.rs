@@ -24,6 +24,25 @@ pub enum ConvertError {
     /// A pixel buffer is not a multiple of 3 floats.
     #[error("pixel buffer of {0} floats is not RGB triples")]
     RaggedPixels(usize),
+    /// A packed result does not hold the lease's pixels.
+    #[error("packed pixels: expected {expected} bytes ({pixels} pixels), got {got}")]
+    PackedSize {
+        /// Bytes the lease's pixels take in RGB8.
+        expected: usize,
+        /// Bytes sent (decompressed, for LZ4).
+        got: usize,
+        /// Pixels of the lease.
+        pixels: usize,
+    },
+    /// The LZ4 block does not decompress.
+    #[error("packed pixels: bad LZ4 block: {0}")]
+    BadLz4(String),
+    /// An encoding this master does not know.
+    #[error("unknown pixel encoding {0}")]
+    UnknownEncoding(i32),
+    /// Both `pixels` and `packed` were sent.
+    #[error("pixels sent both as floats and packed")]
+    BothPixelForms,
 }
 
 /// Parse a non-empty name, keeping `current` for an empty one.
@@ -148,6 +167,65 @@ pub fn pixels_from_wire(flat: &[f32]) -> Result<Vec<[f32; 3]>, ConvertError> {
     Ok(flat.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect())
 }
 
+/// A result's pixels in `enc`, as the `(pixels, packed)` fields of a
+/// `CompleteTaskRequest`: floats for UNSPECIFIED, else 8-bit bytes quantised as the PNG
+/// writer quantises ([`octofarm_shared::image_out::to_u8`]), LZ4-compressed for RGB8_LZ4.
+pub fn encode_pixels(px: &[[f32; 3]], enc: v1::PixelEncoding) -> (Vec<f32>, Vec<u8>) {
+    use octofarm_shared::image_out::to_rgb8;
+    match enc {
+        v1::PixelEncoding::Unspecified => (pixels_to_wire(px), Vec::new()),
+        v1::PixelEncoding::Rgb8 => (Vec::new(), to_rgb8(px)),
+        v1::PixelEncoding::Rgb8Lz4 => (Vec::new(), lz4_flex::block::compress(&to_rgb8(px))),
+    }
+}
+
+/// The pixels of a `CompleteTaskRequest` (`encoding`, `pixels`, `packed`) for a lease of
+/// `expected` pixels. 8-bit values come back as `v / 255`, which the PNG writer turns
+/// into `v` again, so the image is the one float pixels would give. A packed buffer of
+/// the wrong size is refused; LZ4 never allocates more than the lease's size.
+pub fn decode_pixels(
+    encoding: i32,
+    floats: &[f32],
+    packed: &[u8],
+    expected: usize,
+) -> Result<Vec<[f32; 3]>, ConvertError> {
+    let enc = v1::PixelEncoding::try_from(encoding)
+        .map_err(|_| ConvertError::UnknownEncoding(encoding))?;
+    if enc == v1::PixelEncoding::Unspecified {
+        return pixels_from_wire(floats);
+    }
+    if !floats.is_empty() {
+        return Err(ConvertError::BothPixelForms);
+    }
+    let want = expected * 3;
+    let size_error = |got| ConvertError::PackedSize {
+        expected: want,
+        got,
+        pixels: expected,
+    };
+    let bytes = match enc {
+        v1::PixelEncoding::Rgb8Lz4 => {
+            let mut out = vec![0u8; want];
+            let n = lz4_flex::block::decompress_into(packed, &mut out)
+                .map_err(|e| ConvertError::BadLz4(e.to_string()))?;
+            if n != want {
+                return Err(size_error(n));
+            }
+            out
+        }
+        _ => {
+            if packed.len() != want {
+                return Err(size_error(packed.len()));
+            }
+            packed.to_vec()
+        }
+    };
+    Ok(bytes
+        .chunks_exact(3)
+        .map(|c| [c[0], c[1], c[2]].map(|v| f32::from(v) / 255.0))
+        .collect())
+}
+
 /// Content hash of a scene: 64-bit FNV-1a of the bytes, then the length, as hex
 /// (`"<16 hex>-<len>"`). Stable across platforms and Rust versions; used only as a cache
 /// key between a master and its workers, not against adversaries.
@@ -173,6 +251,75 @@ impl v1::JobState {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use octofarm_shared::image_out::to_u8;
+
+    #[test]
+    fn every_8bit_value_comes_back_to_itself() {
+        // Proves: v / 255 quantises to v again, so an RGB8 result gives the PNG that the
+        // float result gives.
+        for v in 0..=255u8 {
+            assert_eq!(to_u8(f32::from(v) / 255.0), v);
+        }
+    }
+
+    #[test]
+    fn packed_encodings_give_the_float_encodings_png_bytes() {
+        // Proves: for every encoding, decode(encode(px)) quantises like px, including
+        // out-of-range and half-step values; RGB8_LZ4 is smaller on a flat row.
+        let px: Vec<[f32; 3]> = (0..700)
+            .map(|i| {
+                let x = i as f32 / 350.0 - 0.5;
+                [
+                    x,
+                    (i % 7) as f32 / 255.0 + 0.5 / 255.0,
+                    if i < 600 { 0.25 } else { 9.0 },
+                ]
+            })
+            .collect();
+        let want: Vec<[u8; 3]> = px.iter().map(|p| p.map(to_u8)).collect();
+        for enc in [
+            v1::PixelEncoding::Unspecified,
+            v1::PixelEncoding::Rgb8,
+            v1::PixelEncoding::Rgb8Lz4,
+        ] {
+            let (floats, packed) = encode_pixels(&px, enc);
+            let back = decode_pixels(enc as i32, &floats, &packed, px.len()).unwrap();
+            let got: Vec<[u8; 3]> = back.iter().map(|p| p.map(to_u8)).collect();
+            assert_eq!(got, want, "{enc:?}");
+        }
+        let flat = vec![[0.5f32; 3]; 1000];
+        let (_, lz) = encode_pixels(&flat, v1::PixelEncoding::Rgb8Lz4);
+        assert!(lz.len() < 100, "{} bytes", lz.len());
+    }
+
+    #[test]
+    fn bad_packed_results_are_refused() {
+        // Proves: wrong sizes (short, long, decompressing to the wrong size), garbage
+        // LZ4, an unknown encoding and both forms at once are errors, not images.
+        let px = vec![[0.5f32; 3]; 10];
+        let (_, rgb) = encode_pixels(&px, v1::PixelEncoding::Rgb8);
+        let (_, lz) = encode_pixels(&px, v1::PixelEncoding::Rgb8Lz4);
+        let rgb8 = v1::PixelEncoding::Rgb8 as i32;
+        let lz4 = v1::PixelEncoding::Rgb8Lz4 as i32;
+        assert!(matches!(
+            decode_pixels(rgb8, &[], &rgb[..29], 10),
+            Err(ConvertError::PackedSize { .. })
+        ));
+        assert!(decode_pixels(rgb8, &[], &rgb, 11).is_err());
+        assert!(decode_pixels(lz4, &[], &lz, 11).is_err());
+        assert!(decode_pixels(lz4, &[], &lz, 9).is_err());
+        assert!(decode_pixels(lz4, &[], &[0xff; 40], 10).is_err());
+        assert!(decode_pixels(lz4, &[], &[], 10).is_err());
+        assert!(matches!(
+            decode_pixels(77, &[], &rgb, 10),
+            Err(ConvertError::UnknownEncoding(77))
+        ));
+        assert!(matches!(
+            decode_pixels(rgb8, &[0.5; 30], &rgb, 10),
+            Err(ConvertError::BothPixelForms)
+        ));
+        assert_eq!(decode_pixels(lz4, &[], &lz, 10).unwrap().len(), 10);
+    }
 
     #[test]
     fn settings_round_trip_keeps_every_field() {

@@ -18,7 +18,7 @@
 //! Owns: that loop, the scene/renderer caches. Must not touch: scheduling (the master
 //! decides) or rendering internals.
 
-use octofarm_proto::convert::{counters_to_wire, pixels_to_wire};
+use octofarm_proto::convert::{counters_to_wire, encode_pixels};
 use octofarm_proto::v1::worker_service_client::WorkerServiceClient;
 use octofarm_proto::v1::{self, lease_task_response::Outcome};
 use octofarm_proto::{MAX_MESSAGE_BYTES, scene_hash};
@@ -375,13 +375,20 @@ impl Worker {
                 forget(&held, task.lease_id);
                 continue;
             }
+            // The encoding the master asked for (an unknown one: floats, which every
+            // master takes).
+            let encoding = v1::PixelEncoding::try_from(task.result_encoding)
+                .unwrap_or(v1::PixelEncoding::Unspecified);
+            let (pixels, packed) = encode_pixels(&block.pixels, encoding);
             let _ = done.send(Done {
                 lease_id: task.lease_id,
                 rows: u64::from(y1.saturating_sub(y0)),
                 request: v1::CompleteTaskRequest {
                     worker_id: id,
                     lease_id: task.lease_id,
-                    pixels: pixels_to_wire(&block.pixels),
+                    pixels,
+                    encoding: encoding as i32,
+                    packed,
                     counters: counters_to_wire(&block.counters),
                     render_ms: took.as_millis() as u64,
                     render_us: took.as_micros() as u64,

@@ -4,8 +4,11 @@
 //! Owns: the cost file format. Must not touch: the scheduler or the network model.
 //!
 //! The file: `{"scene": "...", "width": 512, "height": 512, "row_step": 1,
-//! "threads": 1, "rows_s": [0.0123, ...]}` — one render time in seconds per row.
+//! "threads": 1, "rows_s": [0.0123, ...], "lz4_bytes": [1843, ...]}` — one render time in
+//! seconds per row, and (optional; older files lack it) the size in bytes of that row's
+//! pixels as the workers send them by default (8-bit RGB in one LZ4 block).
 
+use octofarm_proto::convert::encode_pixels;
 use octofarm_shared::{RenderSettings, Renderer, nff};
 use std::path::Path;
 use std::time::Instant;
@@ -21,6 +24,8 @@ pub struct RowCosts {
     pub height: u32,
     /// Seconds per row.
     pub rows: Vec<f64>,
+    /// Bytes of each row's result as 8-bit RGB in one LZ4 block (`None`: not measured).
+    pub lz4_bytes: Option<Vec<f64>>,
 }
 
 impl RowCosts {
@@ -34,17 +39,21 @@ impl RowCosts {
     /// it falls in cost). A 4x larger image therefore costs 16x; ray coherence is ignored.
     pub fn resample(&self, width: u32, height: u32) -> RowCosts {
         let scale = f64::from(width) / f64::from(self.width);
-        let rows = (0..height)
-            .map(|y| {
-                let src = (u64::from(y) * u64::from(self.height) / u64::from(height)) as usize;
-                self.rows[src.min(self.rows.len() - 1)] * scale
-            })
-            .collect();
+        let pick = |v: &[f64]| -> Vec<f64> {
+            (0..height)
+                .map(|y| {
+                    let src = (u64::from(y) * u64::from(self.height) / u64::from(height)) as usize;
+                    v[src.min(v.len() - 1)] * scale
+                })
+                .collect()
+        };
         RowCosts {
             scene: self.scene.clone(),
             width,
             height,
-            rows,
+            rows: pick(&self.rows),
+            // A wider row of the same content compresses about as well per pixel.
+            lz4_bytes: self.lz4_bytes.as_deref().map(pick),
         }
     }
 
@@ -70,15 +79,19 @@ impl RowCosts {
             .map_err(|e| e.to_string())?;
         let step = row_step.max(1);
         let mut rows = vec![0.0; height as usize];
+        let mut lz4 = vec![0.0; height as usize];
         pool.install(|| {
             // Warm up caches and the allocator on the first row.
             let _ = renderer.render_rows(0..1);
             for y in (0..height).step_by(step as usize) {
                 let t = Instant::now();
-                let _ = renderer.render_rows(y..y + 1);
+                let block = renderer.render_rows(y..y + 1);
                 let s = t.elapsed().as_secs_f64();
+                let (_, packed) =
+                    encode_pixels(&block.pixels, octofarm_proto::v1::PixelEncoding::Rgb8Lz4);
                 for r in y..(y + step).min(height) {
                     rows[r as usize] = s;
+                    lz4[r as usize] = packed.len() as f64;
                 }
             }
         });
@@ -87,6 +100,7 @@ impl RowCosts {
             width,
             height,
             rows,
+            lz4_bytes: Some(lz4),
         })
     }
 
@@ -98,6 +112,7 @@ impl RowCosts {
             "height": self.height,
             "threads": 1,
             "rows_s": self.rows,
+            "lz4_bytes": self.lz4_bytes,
         })
         .to_string()
     }
@@ -125,11 +140,31 @@ impl RowCosts {
                 rows.len()
             ));
         }
+        let lz4_bytes = match &v["lz4_bytes"] {
+            serde_json::Value::Null => None,
+            b => {
+                let b: Vec<f64> = b
+                    .as_array()
+                    .ok_or("cost file: `lz4_bytes` must be a list")?
+                    .iter()
+                    .map(|x| x.as_f64().filter(|s| s.is_finite() && *s >= 0.0))
+                    .collect::<Option<_>>()
+                    .ok_or("cost file: `lz4_bytes` must hold non-negative numbers")?;
+                if b.len() != height as usize {
+                    return Err(format!(
+                        "cost file: {} row sizes for height {height}",
+                        b.len()
+                    ));
+                }
+                Some(b)
+            }
+        };
         Ok(RowCosts {
             scene: v["scene"].as_str().unwrap_or("scene").to_string(),
             width,
             height,
             rows,
+            lz4_bytes,
         })
     }
 
@@ -152,10 +187,18 @@ mod tests {
             width: 4,
             height: 2,
             rows: vec![1.0, 3.0],
+            lz4_bytes: Some(vec![10.0, 30.0]),
         };
         assert_eq!(RowCosts::from_json(&c.to_json()).unwrap(), c);
         let big = c.resample(8, 4);
         assert_eq!(big.rows, vec![2.0, 2.0, 6.0, 6.0]);
+        assert_eq!(big.lz4_bytes, Some(vec![20.0, 20.0, 60.0, 60.0]));
+        let old = RowCosts::from_json(r#"{"width":4,"height":2,"rows_s":[1,2]}"#).unwrap();
+        assert_eq!(old.lz4_bytes, None);
+        assert!(
+            RowCosts::from_json(r#"{"width":4,"height":2,"rows_s":[1,2],"lz4_bytes":[1]}"#)
+                .is_err()
+        );
         assert!((big.total() - 4.0 * c.total()).abs() < 1e-12);
         assert!(RowCosts::from_json(r#"{"width":4,"height":3,"rows_s":[1,2]}"#).is_err());
     }

@@ -16,10 +16,15 @@
 //! 4. it keeps `prefetch` tasks queued (the real worker: 1): when a render starts and the
 //!    queue is short it sends a LeaseTask; when a render ends the result asks for the next
 //!    task itself (`lease_next`) if the queue is short;
-//! 5. a result (`pixels * 12` bytes) travels `latency`, then crosses the master's link,
-//!    shared by every worker, at `bandwidth` (one result at a time);
-//! 6. the master handles each message at once (no service time: the scheduler costs
-//!    microseconds per call, see `docs/scaling.md`).
+//! 5. a result travels `latency`, then crosses the master's link, shared by every worker,
+//!    at `bandwidth` (one result at a time). Its size is what `octofarm-worker` sends for
+//!    the master's `--results` encoding ([`Results`]): 12 bytes a pixel as floats, 3 as
+//!    8-bit RGB, or the row's measured LZ4 size (from the cost file), plus
+//!    [`MESSAGE_BYTES`] of framing;
+//! 6. the master serves messages (each LeaseTask, each result with its `lease_next`) on
+//!    `master_cores` cores, `master_service` of CPU each (measured: see `docs/scaling.md`);
+//!    the part of it spent in the scheduler's lock, [`SERIAL_SHARE`], is one at a time
+//!    whatever the cores; 0 = at once.
 //!
 //! EU is the thesis' `T(1) / (T(N) * N)`, with `T(1)` = the sum of the row costs (one
 //! speed-1 worker, no network) and `T(N)` = the scheduler's own wall time (first lease to
@@ -40,8 +45,44 @@ use std::collections::{BinaryHeap, HashMap, VecDeque};
 use std::sync::Arc;
 use std::time::Duration;
 
-/// Bytes per pixel in a result: three 32-bit floats (the wire's `repeated float`).
+/// Bytes per pixel in a float result: three 32-bit floats (the wire's `repeated float`).
 pub const BYTES_PER_PIXEL: u64 = 12;
+
+/// Share of the master's per-message CPU spent holding the scheduler lock (one message at
+/// a time): `Scheduler::complete_timed` + `lease` are ~8.5 k of the ~160 k instructions a
+/// result message costs the master (callgrind of `octofarm serve`, docs/scaling.md).
+pub const SERIAL_SHARE: f64 = 0.055;
+
+/// Bytes of gRPC, HTTP/2 and TCP/IP framing and the other fields of one result message.
+pub const MESSAGE_BYTES: u64 = 200;
+
+/// How results travel (the master's `serve --results`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Results {
+    /// 32-bit float RGB: 12 bytes a pixel.
+    Float,
+    /// 8-bit RGB: 3 bytes a pixel.
+    Rgb8,
+    /// 8-bit RGB in LZ4: the cost file's measured row sizes (3 bytes a pixel without them).
+    Lz4,
+}
+
+impl Results {
+    /// Bytes on the wire for `a`'s pixels.
+    fn bytes(self, costs: &RowCosts, a: &Assignment) -> u64 {
+        let px = a.pixels() as u64;
+        MESSAGE_BYTES
+            + match (self, &costs.lz4_bytes) {
+                (Results::Float, _) => px * BYTES_PER_PIXEL,
+                (Results::Lz4, Some(rows)) => {
+                    let frac = f64::from(a.x1 - a.x0) / f64::from(costs.width);
+                    let b: f64 = (a.y0..a.y1).map(|y| rows[y as usize]).sum();
+                    (b * frac).ceil() as u64
+                }
+                (Results::Rgb8 | Results::Lz4, _) => px * 3,
+            }
+    }
+}
 
 /// A network between the workers and the master.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -89,6 +130,13 @@ pub struct SimConfig {
     /// with rendering and not reported as render time. 0 in the sweeps; `validate`
     /// calibrates it from a real 1-worker run.
     pub task_overhead: Duration,
+    /// How results travel (their size on the link).
+    pub results: Results,
+    /// Master CPU per message (decode, schedule, store, answer).
+    pub master_service: Duration,
+    /// Master cores serving messages in parallel (the scheduler lock is still one at a
+    /// time).
+    pub master_cores: usize,
 }
 
 impl SimConfig {
@@ -102,6 +150,9 @@ impl SimConfig {
             policy,
             prefetch: 1,
             task_overhead: Duration::ZERO,
+            results: Results::Lz4,
+            master_service: Duration::ZERO,
+            master_cores: 1,
         }
     }
 }
@@ -125,18 +176,20 @@ pub struct SimResult {
 
 #[derive(Debug)]
 enum Event {
-    /// A LeaseTask (or a result's lease_next) reaches the master.
-    LeaseAtMaster(usize),
+    /// A LeaseTask reaches the master (`served`: its service time is behind it).
+    LeaseAtMaster(usize, bool),
     /// A leased task reaches its worker.
     TaskAtWorker(usize, Assignment),
     /// A worker finishes rendering its current task.
     RenderDone(usize),
-    /// A result reaches the master (after the shared link).
+    /// A result reaches the master (after the shared link; `served`: and after the
+    /// master's service time).
     ResultAtMaster {
         worker: usize,
         task: Assignment,
         report: TaskReport,
         lease_next: bool,
+        served: bool,
     },
 }
 
@@ -214,7 +267,7 @@ fn start_render(
     agenda.push(now + render + cfg.task_overhead, Event::RenderDone(i));
     if w.queue.len() + w.asking < cfg.prefetch {
         w.asking += 1;
-        agenda.push(now + cfg.network.latency, Event::LeaseAtMaster(i));
+        agenda.push(now + cfg.network.latency, Event::LeaseAtMaster(i, false));
     }
 }
 
@@ -262,14 +315,31 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
     let mut agenda = Agenda::default();
     for (i, w) in workers.iter_mut().enumerate() {
         w.asking = 1;
-        agenda.push(latency, Event::LeaseAtMaster(i));
+        agenda.push(latency, Event::LeaseAtMaster(i, false));
     }
     let mut link_free = Duration::ZERO;
+    // The master: `master_cores` cores, each message on the first free one; its locked
+    // share then waits for the lock.
+    let service = cfg.master_service;
+    let locked = service.mul_f64(SERIAL_SHARE);
+    let mut cores = vec![Duration::ZERO; cfg.master_cores.max(1)];
+    let mut lock_free = Duration::ZERO;
+    let mut serve = |now: Duration| -> Duration {
+        let core = cores.iter_mut().min().expect("at least one master core");
+        let start = (*core).max(now);
+        let done = (start + service - locked).max(lock_free) + locked;
+        lock_free = done;
+        *core = done;
+        done
+    };
     let mut tasks = 0usize;
     while let Some((now, ev)) = agenda.pop() {
         clock.advance_to(now);
         match ev {
-            Event::LeaseAtMaster(i) => match sched.lease(workers[i].id).expect("registered") {
+            Event::LeaseAtMaster(i, false) if !service.is_zero() => {
+                agenda.push(serve(now), Event::LeaseAtMaster(i, true))
+            }
+            Event::LeaseAtMaster(i, _) => match sched.lease(workers[i].id).expect("registered") {
                 LeaseOutcome::Task(a) => agenda.push(now + latency, Event::TaskAtWorker(i, a)),
                 // One job and no expiry: nothing more will come for this worker.
                 LeaseOutcome::NoTask => workers[i].asking -= 1,
@@ -290,7 +360,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
                 if lease_next {
                     w.asking += 1;
                 }
-                let bytes = task.pixels() as u64 * BYTES_PER_PIXEL;
+                let bytes = cfg.results.bytes(costs, &task);
                 link_free = link_free.max(now + latency) + link(bytes);
                 agenda.push(
                     link_free,
@@ -299,6 +369,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
                         task,
                         report,
                         lease_next,
+                        served: false,
                     },
                 );
                 start_render(w, i, now, costs, cfg, &mut agenda);
@@ -308,6 +379,23 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
                 task,
                 report,
                 lease_next,
+                served: false,
+            } if !service.is_zero() => agenda.push(
+                serve(now),
+                Event::ResultAtMaster {
+                    worker,
+                    task,
+                    report,
+                    lease_next,
+                    served: true,
+                },
+            ),
+            Event::ResultAtMaster {
+                worker,
+                task,
+                report,
+                lease_next,
+                ..
             } => {
                 let id = workers[worker].id;
                 let c = sched
@@ -365,6 +453,7 @@ mod tests {
             width: 8,
             height: rows,
             rows: vec![cost; rows as usize],
+            lz4_bytes: None,
         }
     }
 
@@ -397,10 +486,12 @@ mod tests {
         let costs = flat(3, 0.010);
         let net = Network {
             latency: Duration::from_millis(1),
-            bandwidth_bps: 8.0 * 96_000.0, // 96 bytes (8 px * 12) take 1 ms
+            // 96 bytes (8 px * 12) + the framing take 1 ms.
+            bandwidth_bps: 8.0 * (96 + MESSAGE_BYTES) as f64 * 1000.0,
         };
         let cfg = SimConfig {
             prefetch: 0,
+            results: Results::Float,
             ..SimConfig::new(1, TaskPolicy::Rows(1), net)
         };
         let r = simulate(&costs, &cfg);
@@ -408,6 +499,70 @@ mod tests {
         // next lease rides on the result; the wall ends at the last result.
         let want = 3.0 * 0.013;
         assert!((r.wall.as_secs_f64() - want).abs() < 1e-6, "{:?}", r.wall);
+    }
+
+    #[test]
+    fn result_sizes_and_master_service_cost_what_the_model_says() {
+        // Proves: one worker, no prefetch, infinite bandwidth but a master serving each
+        // message in 2 ms: per row 1 (task) + 10 (render) + 1 (result) + 2 (service) ms,
+        // plus the first lease's own service; and the three encodings' sizes.
+        let costs = RowCosts {
+            lz4_bytes: Some(vec![5.0, 7.0, 9.0]),
+            ..flat(3, 0.010)
+        };
+        let cfg = SimConfig {
+            prefetch: 0,
+            master_service: Duration::from_millis(2),
+            ..SimConfig::new(
+                1,
+                TaskPolicy::Rows(1),
+                Network {
+                    latency: Duration::from_millis(1),
+                    bandwidth_bps: f64::INFINITY,
+                },
+            )
+        };
+        let r = simulate(&costs, &cfg);
+        // The wall starts at the first lease (served at 1 + 2 ms); then 3 rows of
+        // 1 + 10 + 1 + 2 ms, the last minus nothing (the result's service ends the job).
+        let want = 3.0 * 0.014;
+        assert!((r.wall.as_secs_f64() - want).abs() < 1e-6, "{:?}", r.wall);
+        // Two workers and a 30 ms service: one master core queues them (the second
+        // worker's first lease waits for the first's), two cores serve them together but
+        // for the locked share.
+        let slow = |cores| SimConfig {
+            master_service: Duration::from_millis(30),
+            master_cores: cores,
+            workers: 2,
+            ..cfg.clone()
+        };
+        let one = simulate(&costs, &slow(1)).wall;
+        let two = simulate(&costs, &slow(2)).wall;
+        assert!(two < one, "{two:?} vs {one:?}");
+        let mut sched =
+            Scheduler::new(SchedulerConfig::default(), Arc::new(ManualClock::default()));
+        let w = sched.register("w");
+        sched
+            .submit(Submission {
+                scene_name: "s".into(),
+                scene: Arc::new(Vec::new()),
+                scene_hash: String::new(),
+                settings: RenderSettings::default(),
+                width: 8,
+                height: 3,
+                rows_per_task: Some(2),
+            })
+            .unwrap();
+        let LeaseOutcome::Task(a) = sched.lease(w).unwrap() else {
+            panic!("a task")
+        };
+        assert_eq!(Results::Float.bytes(&costs, &a), MESSAGE_BYTES + 2 * 8 * 12);
+        assert_eq!(Results::Rgb8.bytes(&costs, &a), MESSAGE_BYTES + 2 * 8 * 3);
+        assert_eq!(Results::Lz4.bytes(&costs, &a), MESSAGE_BYTES + 12);
+        assert_eq!(
+            Results::Lz4.bytes(&flat(3, 0.01), &a),
+            MESSAGE_BYTES + 2 * 8 * 3
+        );
     }
 
     #[test]
@@ -419,6 +574,7 @@ mod tests {
             width: 16,
             height: 20,
             rows: (0..20).map(|y| 0.001 * f64::from(y + 1)).collect(),
+            lz4_bytes: Some(vec![10.0; 20]),
         };
         for policy in [
             TaskPolicy::Rows(1),

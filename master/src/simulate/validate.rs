@@ -101,6 +101,7 @@ pub fn costs_from_job(job: &v1::Job) -> Result<RowCosts, String> {
         width: w,
         height: h,
         rows,
+        lz4_bytes: None,
     })
 }
 

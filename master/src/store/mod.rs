@@ -31,10 +31,11 @@
 use crate::farm_error::FarmError;
 use crate::farm_scheduler::{JobId, JobState, Submission, TaskPolicy};
 use octofarm_shared::RenderSettings;
+use std::collections::HashMap;
 use std::fs::{self, File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
-use std::sync::Arc;
+use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
 const KIND_SUBMIT: u8 = 1;
 const KIND_PIECE: u8 = 2;
@@ -94,6 +95,71 @@ struct Header {
 #[derive(Debug)]
 pub struct Store {
     dir: PathBuf,
+    /// Open logs of jobs written to since the start (closed at their END or removal).
+    logs: Mutex<HashMap<JobId, Arc<Log>>>,
+}
+
+/// One job's open log, with group commit: appends are written under `written` in arrival
+/// order; whoever then finds no sync running syncs for everyone written so far, and the
+/// others wait for a sync that covers their record. Under load one fdatasync acknowledges
+/// many pieces (measured in docs/scaling.md); alone, each append is one write + one sync,
+/// as before. Nothing is acknowledged before it is on disk.
+#[derive(Debug)]
+struct Log {
+    file: File,
+    /// Records written (their count is the sequence number of the last).
+    written: Mutex<u64>,
+    sync: Mutex<SyncState>,
+    synced_cv: Condvar,
+}
+
+#[derive(Debug, Default)]
+struct SyncState {
+    /// Every record up to this sequence number is durable.
+    synced: u64,
+    /// A thread is in fdatasync now.
+    syncing: bool,
+    /// fdatasyncs done (for tests and `docs/scaling.md`).
+    syncs: u64,
+}
+
+fn lock<T>(m: &Mutex<T>) -> MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(|p| p.into_inner())
+}
+
+impl Log {
+    /// Write `rec` and return once a sync covering it has finished.
+    fn append_durable(&self, rec: &[u8], path: &Path) -> Result<(), FarmError> {
+        let seq = {
+            let mut n = lock(&self.written);
+            (&self.file).write_all(rec).map_err(io(path))?;
+            *n += 1;
+            *n
+        };
+        let mut st = lock(&self.sync);
+        loop {
+            if st.synced >= seq {
+                return Ok(());
+            }
+            if st.syncing {
+                st = self.synced_cv.wait(st).unwrap_or_else(|p| p.into_inner());
+                continue;
+            }
+            // Lead a sync for everything written so far (ours included).
+            st.syncing = true;
+            drop(st);
+            let target = *lock(&self.written);
+            let result = self.file.sync_data();
+            st = lock(&self.sync);
+            st.syncing = false;
+            st.syncs += 1;
+            if result.is_ok() {
+                st.synced = st.synced.max(target);
+            }
+            self.synced_cv.notify_all();
+            result.map_err(io(path))?;
+        }
+    }
 }
 
 fn io(path: &Path) -> impl FnOnce(std::io::Error) -> FarmError + '_ {
@@ -127,6 +193,7 @@ impl Store {
         fs::create_dir_all(&jobs).map_err(io(&jobs))?;
         Ok(Store {
             dir: dir.to_path_buf(),
+            logs: Mutex::default(),
         })
     }
 
@@ -174,15 +241,35 @@ impl Store {
         self.sync_dir()
     }
 
+    /// The job's open log (opened on first use).
+    fn log(&self, id: JobId, path: &Path) -> Result<Arc<Log>, FarmError> {
+        let mut logs = lock(&self.logs);
+        if let Some(l) = logs.get(&id) {
+            return Ok(l.clone());
+        }
+        let file = OpenOptions::new()
+            .append(true)
+            .open(path)
+            .map_err(io(path))?;
+        let log = Arc::new(Log {
+            file,
+            written: Mutex::new(0),
+            sync: Mutex::default(),
+            synced_cv: Condvar::new(),
+        });
+        logs.insert(id, log.clone());
+        Ok(log)
+    }
+
     fn append(&self, id: JobId, kind: u8, payload: &[u8]) -> Result<(), FarmError> {
         let path = self.log_path(id);
-        let mut f = OpenOptions::new()
-            .append(true)
-            .open(&path)
-            .map_err(io(&path))?;
-        f.write_all(&record(kind, payload))
-            .and_then(|()| f.sync_data())
-            .map_err(io(&path))
+        let log = self.log(id, &path)?;
+        log.append_durable(&record(kind, payload), &path)
+    }
+
+    /// fdatasyncs done on job `id`'s log since it was opened (0 if it is not open).
+    pub fn syncs(&self, id: JobId) -> u64 {
+        lock(&self.logs).get(&id).map_or(0, |l| lock(&l.sync).syncs)
     }
 
     /// Append an accepted piece; returns once it is durable.
@@ -211,11 +298,15 @@ impl Store {
         };
         let mut payload = vec![code];
         payload.extend_from_slice(error.unwrap_or("").as_bytes());
-        self.append(id, KIND_END, &payload)
+        let result = self.append(id, KIND_END, &payload);
+        // Nothing follows an END: close the file.
+        lock(&self.logs).remove(&id);
+        result
     }
 
     /// Delete a job's log and image; its space is reclaimed at once.
     pub fn remove(&self, id: JobId) -> Result<(), FarmError> {
+        lock(&self.logs).remove(&id);
         for path in [self.log_path(id), self.image_path(id)] {
             match fs::remove_file(&path) {
                 Ok(()) => {}
@@ -540,5 +631,44 @@ mod tests {
             }
             let _ = replay(1, &b);
         }
+    }
+    #[test]
+    fn concurrent_appends_share_syncs_and_all_replay() {
+        // Proves: group commit: 8 threads x 50 pieces each return only once durable, every
+        // piece replays intact, no more fdatasyncs than pieces were needed; a lone writer
+        // still syncs once per piece.
+        let dir = tmp("group-commit");
+        let store = Arc::new(Store::open(&dir).unwrap());
+        let tall = Submission {
+            height: 400,
+            ..sub()
+        };
+        store.create(1, &tall, TaskPolicy::Rows(1)).unwrap();
+        std::thread::scope(|sc| {
+            for t in 0..8u32 {
+                let store = store.clone();
+                sc.spawn(move || {
+                    for i in 0..50u32 {
+                        let y = t * 50 + i;
+                        store.append_piece(1, &piece(y, y as f32)).unwrap();
+                    }
+                });
+            }
+        });
+        let syncs = store.syncs(1);
+        assert!((1..=400).contains(&syncs), "{syncs}");
+        eprintln!("group commit: 400 pieces from 8 threads took {syncs} fdatasyncs");
+        store.create(2, &sub(), TaskPolicy::Rows(1)).unwrap();
+        store.append_piece(2, &piece(0, 0.5)).unwrap();
+        store.append_piece(2, &piece(1, 0.5)).unwrap();
+        assert_eq!(store.syncs(2), 2, "alone: one sync per piece");
+        let (jobs, problems) = store.load().unwrap();
+        assert!(problems.is_empty(), "{problems:?}");
+        let job = jobs.iter().find(|j| j.id == 1).unwrap();
+        let mut rows: Vec<u32> = job.pieces.iter().map(|p| p.y0).collect();
+        rows.sort_unstable();
+        assert_eq!(rows, (0..400).collect::<Vec<_>>());
+        assert!(job.pieces.iter().all(|p| *p == piece(p.y0, p.y0 as f32)));
+        let _ = fs::remove_dir_all(&dir);
     }
 }
