@@ -149,7 +149,12 @@ fn plot(path: &std::path::Path, stem: &str, r: &Report) -> std::result::Result<(
             .map_err(plot_err)?;
         let panels = root.split_evenly((1, 2));
         for (area, group) in panels.iter().zip([Group::Antialiasing, Group::RayTree]) {
-            let rows: Vec<&Row> = r.rows.iter().filter(|x| x.group == group).collect();
+            // The oracle rows (a bound, not a setting) join the tree panel.
+            let rows: Vec<&Row> = r
+                .rows
+                .iter()
+                .filter(|x| x.group == group || (group, x.group) == (Group::RayTree, Group::Oracle))
+                .collect();
             panel(area, group, &rows)?;
         }
         root.present().map_err(plot_err)?;
@@ -175,7 +180,9 @@ fn panel<DB: DrawingBackend>(
         .fold((f64::MAX, f64::MIN), |(a, b), r| (a.min(e(r)), b.max(e(r))));
     let caption = match group {
         Group::Antialiasing => "antialiasing, against the reference",
-        Group::RayTree => "ray tree (cutoff, max depth), against 1 spp full tree",
+        Group::RayTree | Group::Oracle => {
+            "ray tree (cutoff, max depth, oracle), against 1 spp full tree"
+        }
     };
     let mut chart = ChartBuilder::on(area)
         .caption(caption, ("sans-serif", 18))
@@ -208,7 +215,9 @@ fn panel<DB: DrawingBackend>(
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RED.stroke_width(2)));
     // 2. Every case: filled on the front, hollow off it, with its name.
     for r in rows {
-        let colour = if r.name.starts_with("adaptive") || r.name.starts_with("max-depth") {
+        let colour = if r.group == Group::Oracle {
+            GREEN
+        } else if r.name.starts_with("adaptive") || r.name.starts_with("max-depth") {
             BLUE
         } else {
             BLACK

@@ -47,8 +47,9 @@ pub struct RenderOpts {
     /// the pixel's corners, split squares whose corners differ).
     #[arg(long, default_value_t = AaMode::None, value_name = "MODE")]
     pub aa: AaMode,
-    /// Adaptive AA: split a square whose corner colours differ by more than X
-    /// in any channel (linear, 0..1).
+    /// Adaptive AA: split the pixel where its corner colours (clamped to
+    /// 0..1) differ by more than X in some channel; a quarter where they
+    /// differ by more than 4X, an eighth-side square by 16X, and so on.
     #[arg(long, default_value_t = DEFAULT_AA_THRESHOLD, value_name = "X")]
     pub aa_threshold: f64,
     /// Adaptive AA: most levels of splitting (3 = down to 8 x 8 squares a pixel; at most 6).

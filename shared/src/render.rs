@@ -41,8 +41,9 @@ pub struct RenderSettings {
     pub spp: u32,
     /// Antialiasing mode.
     pub aa: AaMode,
-    /// Adaptive AA: split a square whose corners differ by more than this
-    /// in any channel (linear colour).
+    /// Adaptive AA: split a square of level `k` (the pixel is level 0) whose
+    /// corners, clamped to `[0, 1]`, differ by more than `aa_threshold * 4^k`
+    /// in some channel (the spread times the square's share of the pixel).
     pub aa_threshold: f64,
     /// Adaptive AA: levels of splitting allowed (3 = down to 8 x 8 squares a pixel).
     pub aa_max_depth: u32,
@@ -67,9 +68,10 @@ impl Default for RenderSettings {
     }
 }
 
-/// Default `--aa-threshold`: 0.1 of full scale (about 25 steps of an 8-bit
-/// channel), the knee of the sweeps in `docs/error-vs-time.md`.
-pub const DEFAULT_AA_THRESHOLD: f64 = 0.1;
+/// Default `--aa-threshold`: 0.05 of full scale at the pixel (0.2 at its
+/// quarters), the largest that reaches the RMSE of 16 spp on both `balls-3`
+/// and `gears-2` in the sweeps of `docs/error-vs-time.md`.
+pub const DEFAULT_AA_THRESHOLD: f64 = 0.05;
 /// Default `--aa-max-depth`: 2 levels, down to 4 x 4 squares a pixel (the
 /// sweeps: depth 3 costs twice as much for little less error).
 pub const DEFAULT_AA_MAX_DEPTH: u32 = 2;
@@ -154,10 +156,17 @@ pub struct Renderer {
     build_time: Duration,
     sampler: Sampler,
     plan: Plan,
+    /// Measurement only: the contribution oracle's floor (0 = off).
+    oracle: f64,
 }
 
-/// Pixels rendered together as one unit of parallel work.
-const PIXELS_PER_CHUNK: usize = 32;
+/// Pixel columns of a tile, the unit of parallel work (a one-row farm task
+/// still splits into `width / 32` tiles).
+const TILE_COLS: u32 = 32;
+/// Pixel rows of a tile: adaptive AA shares corners down a tile's rows, so
+/// taller tiles trace fewer rays (on `balls-3` at 256 x 256, 16 -> 64 rows
+/// saves 1.4 % of all rays); 32 keeps a 256 x 256 image at 64 tiles.
+const TILE_ROWS: u32 = 32;
 
 impl Renderer {
     /// Check `settings` and build the accelerator over `scene`, leaving out
@@ -216,7 +225,16 @@ impl Renderer {
             build_time,
             sampler,
             plan,
+            oracle: 0.0,
         })
+    }
+
+    /// This renderer as the contribution oracle of `floor` (a measurement
+    /// for `report`, never a render setting: it traces every ray and then
+    /// throws away the secondary rays whose actual contribution to the pixel
+    /// is under `floor`; see [`Tracer::with_oracle`]).
+    pub fn set_oracle(&mut self, floor: f64) {
+        self.oracle = floor;
     }
 
     /// Image width.
@@ -259,52 +277,59 @@ impl Renderer {
     /// for any thread count and any split of the image into row runs.
     pub fn render_rows(&self, rows: Range<u32>) -> RowBlock {
         let rows = rows.start.min(self.height())..rows.end.min(self.height());
-        let w = self.width() as usize;
-        let first = rows.start as usize * w;
-        let mut pixels = vec![[0f32; 3]; rows.len() * w];
-        let tracer = Tracer::new(&self.scene, &self.accel, self.params).with_plan(&self.plan);
-        let counters = pixels
-            .par_chunks_mut(PIXELS_PER_CHUNK)
-            .enumerate()
-            .map(|(k, chunk)| {
-                let mut c = Counters::default();
-                let mut scratch = Scratch::default();
-                for (n, px) in chunk.iter_mut().enumerate() {
-                    let index = first + k * PIXELS_PER_CHUNK + n;
-                    let (i, j) = ((index % w) as u32, (index / w) as u32);
-                    *px = self.pixel(&tracer, i, j, &mut scratch, &mut c);
-                }
-                c
-            })
-            .reduce(Counters::default, |mut a, b| {
-                a.merge(&b);
-                a
-            });
-        RowBlock { pixels, counters }
+        self.render_tiles(rows, 0..self.width())
     }
 
     /// Render pixels `xs` of row `y` (a row segment; clipped to the image), like
     /// [`Renderer::render_rows`]: the same pixels whatever the split.
     pub fn render_segment(&self, y: u32, xs: Range<u32>) -> RowBlock {
         let xs = xs.start.min(self.width())..xs.end.min(self.width());
-        let tracer = Tracer::new(&self.scene, &self.accel, self.params).with_plan(&self.plan);
-        let mut pixels = vec![[0f32; 3]; xs.len()];
-        let counters = pixels
-            .par_chunks_mut(PIXELS_PER_CHUNK)
-            .enumerate()
-            .map(|(k, chunk)| {
+        self.render_tiles(y..y + 1, xs)
+    }
+
+    /// Render the rectangle `rows x xs` (already clipped) as tiles of
+    /// [`TILE_COLS`] x [`TILE_ROWS`] pixels, one tile per unit of parallel work.
+    /// Inside a tile pixels go row by row, left to right, so adaptive AA
+    /// reuses the corners a pixel shares with its left and upper neighbours;
+    /// that changes ray counts only, never a pixel (each lattice point's colour
+    /// is a function of its position alone).
+    fn render_tiles(&self, rows: Range<u32>, xs: Range<u32>) -> RowBlock {
+        let w = xs.len();
+        let mut pixels = vec![[0f32; 3]; rows.len() * w];
+        let tiles: Vec<(u32, u32)> = rows
+            .clone()
+            .step_by(TILE_ROWS as usize)
+            .flat_map(|y| xs.clone().step_by(TILE_COLS as usize).map(move |x| (x, y)))
+            .collect();
+        let tracer = Tracer::new(&self.scene, &self.accel, self.params)
+            .with_plan(&self.plan)
+            .with_oracle(self.oracle);
+        let done: Vec<(Vec<[f32; 3]>, Counters)> = tiles
+            .par_iter()
+            .map(|&(x0, y0)| {
+                let x1 = (x0 + TILE_COLS).min(xs.end);
+                let y1 = (y0 + TILE_ROWS).min(rows.end);
                 let mut c = Counters::default();
-                let mut scratch = Scratch::default();
-                for (n, px) in chunk.iter_mut().enumerate() {
-                    let i = xs.start + (k * PIXELS_PER_CHUNK + n) as u32;
-                    *px = self.pixel(&tracer, i, y, &mut scratch, &mut c);
+                let mut scratch = Scratch::for_tile(x0, x1 - x0);
+                let mut px = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
+                for j in y0..y1 {
+                    for i in x0..x1 {
+                        px.push(self.pixel(&tracer, i, j, &mut scratch, &mut c));
+                    }
                 }
-                c
+                (px, c)
             })
-            .reduce(Counters::default, |mut a, b| {
-                a.merge(&b);
-                a
-            });
+            .collect();
+        let mut counters = Counters::default();
+        for (&(x0, y0), (px, c)) in tiles.iter().zip(&done) {
+            counters.merge(c);
+            let tw = ((x0 + TILE_COLS).min(xs.end) - x0) as usize;
+            for (r, line) in px.chunks(tw).enumerate() {
+                let at = (y0 - rows.start) as usize + r;
+                let from = at * w + (x0 - xs.start) as usize;
+                pixels[from..from + tw].copy_from_slice(line);
+            }
+        }
         RowBlock { pixels, counters }
     }
 

@@ -7,15 +7,17 @@
 //! Determinism: every sample position is a pure function of the pixel
 //! `(i, j)`, the sample index and the settings, and every colour a pure
 //! function of its position, so farm and local renders are byte-identical.
-//! Adaptive AA reuses the corners a pixel shares with its left neighbour
-//! when that neighbour was rendered just before it (same chunk): the pixels
-//! do not change, only the ray counts depend on the split into chunks.
+//! Adaptive AA reuses the lattice points a pixel shares with its left and
+//! upper neighbours when they were rendered before it in the same tile
+//! ([`Scratch::for_tile`]): the pixels do not change, only the ray counts
+//! depend on the split into tiles (a one-row farm task shares only along
+//! its row).
 //!
 //! | mode | samples of pixel `(i, j)` |
 //! |---|---|
 //! | `none`, `spp 1` | the centre `(i + 0.5, j + 0.5)`: the render before antialiasing existed |
 //! | `none`, `spp N` | `N` jittered samples in a `cols x rows` grid of strata (`cols * rows = N`, see [`strata`]) |
-//! | `adaptive` | the 4 corners; a square whose corners differ by more than the threshold (max over channels) is split in 4, down to `--aa-max-depth` levels |
+//! | `adaptive` | the 4 corners; a square of level `k` (a `4^-k` share of the pixel) whose corners, clamped to the display range `[0, 1]`, spread by more than `threshold * 4^k` in some channel is split in 4, down to `--aa-max-depth` levels |
 
 use crate::counters::Counters;
 use glam::DVec3;
@@ -59,6 +61,14 @@ impl std::str::FromStr for AaMode {
         }
     }
 }
+
+/// How much more spread a square needs than its parent to be split: a
+/// quarter square is a quarter of its parent's share of the pixel, so the
+/// error it can leave in the pixel is a quarter as large for the same spread
+/// (the rule is `spread * 4^-level > threshold`). Of the growths measured on
+/// `balls-3` and `gears-2` (1, 2, 2.83, 4, 8; `docs/error-vs-time.md`), 4
+/// casts the fewest rays for the RMSE of 16 spp: 1.94 M against 2.26 M for 1.
+const LEVEL_GROWTH: f64 = 4.0;
 
 /// Largest `--spp`.
 pub const MAX_SPP: u32 = 1024;
@@ -110,14 +120,35 @@ pub struct Sampler {
     pub max_depth: u32,
 }
 
-/// Per-thread scratch of the adaptive sampler: corner colours of the current
-/// pixel on its finest lattice, stamped so that no clearing is needed.
+/// Per-tile scratch of the adaptive sampler: corner colours of the current
+/// pixel on its finest lattice, stamped so that no clearing is needed, and
+/// the bottom edges of the pixels of the row above (within one tile).
 #[derive(Debug, Default)]
 pub struct Scratch {
     stamp: u32,
     cells: Vec<(u32, DVec3)>,
     /// The pixel the cells were last filled for.
     last: Option<(u32, u32)>,
+    /// First pixel column of the tile (edge sharing only within `x0..x0 + cols`).
+    x0: u32,
+    /// Pixel columns of the tile (0 = no sharing with the row above).
+    cols: u32,
+    /// Lattice points on horizontal pixel edges, `cols * n + 1` of them, each
+    /// tagged with `line + 1` (the image line `y = line` it lies on; 0 = empty).
+    edge: Vec<(u32, DVec3)>,
+}
+
+impl Scratch {
+    /// Scratch for a tile of pixel columns `x0..x0 + cols` rendered row by
+    /// row, left to right: each pixel reuses the corners its left and upper
+    /// neighbours traced.
+    pub fn for_tile(x0: u32, cols: u32) -> Scratch {
+        Scratch {
+            x0,
+            cols,
+            ..Scratch::default()
+        }
+    }
 }
 
 impl Sampler {
@@ -194,6 +225,23 @@ impl Sampler {
             }
         }
         scratch.last = Some((i, j));
+        // The upper neighbour's bottom edge is this pixel's top edge: again
+        // the same lattice points ((j - 1) + n/n = j exactly). Tags keep a
+        // point of another line from ever being taken for one of this line.
+        let in_tile = scratch.cols > 0 && (scratch.x0..scratch.x0 + scratch.cols).contains(&i);
+        let base = (i.wrapping_sub(scratch.x0) * n) as usize;
+        if in_tile {
+            let len = scratch.cols as usize * n as usize + 1;
+            if scratch.edge.len() < len {
+                scratch.edge.resize(len, (0, DVec3::ZERO));
+            }
+            for a in 0..side {
+                let (tag, col) = scratch.edge[base + a];
+                if tag == j.wrapping_add(1) && tag != 0 {
+                    scratch.cells[a] = (scratch.stamp, col);
+                }
+            }
+        }
         let mut at = Lattice {
             i,
             j,
@@ -208,7 +256,18 @@ impl Sampler {
             at.get(0, n, c),
             at.get(n, n, c),
         ];
-        at.square(0, 0, n, corners, self.threshold, c)
+        let colour = at.square(0, 0, n, corners, self.threshold, c);
+        // Hand this pixel's traced bottom edge (line j + 1) to the row below.
+        if in_tile {
+            let stamp = scratch.stamp;
+            for a in 0..side {
+                let (s, col) = scratch.cells[n as usize * side + a];
+                if s == stamp {
+                    scratch.edge[base + a] = (j.wrapping_add(2), col);
+                }
+            }
+        }
+        colour
     }
 }
 
@@ -255,14 +314,16 @@ where
         c: &mut Counters,
     ) -> DVec3 {
         // 1. Flat enough (or as small as allowed): the corners' mean.
-        let lo = k[0].min(k[1]).min(k[2]).min(k[3]);
-        let hi = k[0].max(k[1]).max(k[2]).max(k[3]);
-        if s == 1 || (hi - lo).max_element() <= threshold {
+        let flat = contrast(&k) <= threshold;
+        if s == 1 || flat {
             return (k[0] + k[1] + k[2] + k[3]) * 0.25;
         }
-        // 2. Otherwise split in four, sharing the five new points.
+        // 2. Otherwise split in four, sharing the five new points; the
+        //    quarters, each a quarter of this square's share of the pixel,
+        //    need four times the spread to be split in turn.
         c.aa_squares_split += 1;
         let h = s / 2;
+        let threshold = threshold * LEVEL_GROWTH;
         let top = self.get(a + h, b, c);
         let left = self.get(a, b + h, c);
         let mid = self.get(a + h, b + h, c);
@@ -276,6 +337,16 @@ where
         ];
         (q[0] + q[1] + q[2] + q[3]) * 0.25
     }
+}
+
+/// How much the four corners of a square differ: the largest per-channel
+/// spread of their colours clamped to `[0, 1]` (display range), so that two
+/// over-exposed corners (both shown as white) never count as different.
+#[inline]
+fn contrast(k: &[DVec3; 4]) -> f64 {
+    let d = |v: DVec3| v.clamp(DVec3::ZERO, DVec3::ONE);
+    let (a, b, e, f) = (d(k[0]), d(k[1]), d(k[2]), d(k[3]));
+    (a.max(b).max(e).max(f) - a.min(b).min(e).min(f)).max_element()
 }
 
 #[cfg(test)]
@@ -321,6 +392,78 @@ mod tests {
         for (s, (x, y)) in seen.iter().enumerate() {
             assert_eq!((x.floor() as usize, y.floor() as usize), (s % 4, s / 4));
         }
+    }
+
+    #[test]
+    fn a_tile_traces_each_shared_corner_once_and_changes_no_pixel() {
+        // Proves: sharing corners with the left and upper neighbours traces
+        // every lattice point of a flat tile exactly once, and on a busy
+        // pattern gives bit for bit the pixels of unshared sampling.
+        let aa = Sampler {
+            aa: AaMode::Adaptive,
+            spp: 1,
+            threshold: 0.1,
+            max_depth: 2,
+        };
+        let (w, h) = (7u32, 5u32);
+        let mut c = Counters::default();
+        let mut rays = 0;
+        let mut tile = Scratch::for_tile(10, w);
+        for j in 3..3 + h {
+            for i in 10..10 + w {
+                aa.pixel(i, j, &mut tile, &mut c, |_, _, _| {
+                    rays += 1;
+                    DVec3::ONE
+                });
+            }
+        }
+        assert_eq!(rays, (w + 1) * (h + 1));
+        // A pattern with edges inside pixels, sampled shared and unshared.
+        let busy = |x: f64, y: f64, _: &mut Counters| {
+            DVec3::new(
+                (x * 1.7).sin().abs(),
+                f64::from(u8::from((x + y) % 1.3 < 0.6)),
+                y * 0.01,
+            )
+        };
+        let (mut shared, mut alone) = (0u64, 0u64);
+        let mut tile = Scratch::for_tile(10, w);
+        for j in 3..3 + h {
+            for i in 10..10 + w {
+                let a = aa.pixel(i, j, &mut tile, &mut c, |x, y, c| {
+                    shared += 1;
+                    busy(x, y, c)
+                });
+                let b = aa.pixel(i, j, &mut Scratch::default(), &mut c, |x, y, c| {
+                    alone += 1;
+                    busy(x, y, c)
+                });
+                assert_eq!(
+                    a.to_array().map(f64::to_bits),
+                    b.to_array().map(f64::to_bits)
+                );
+            }
+        }
+        assert!(shared < alone * 3 / 4, "shared {shared} alone {alone}");
+    }
+
+    #[test]
+    fn contrast_ignores_overexposure() {
+        // Proves: corners all shown as white do not differ; a real step does.
+        let white = [
+            DVec3::splat(1.0),
+            DVec3::splat(3.0),
+            DVec3::splat(1.5),
+            DVec3::splat(9.0),
+        ];
+        assert_eq!(contrast(&white), 0.0);
+        let step = [
+            DVec3::splat(0.2),
+            DVec3::splat(3.0),
+            DVec3::splat(0.2),
+            DVec3::splat(0.2),
+        ];
+        assert!((contrast(&step) - 0.8).abs() < 1e-15);
     }
 
     #[test]

@@ -57,6 +57,9 @@ pub struct Tracer<'a> {
     highlight_floor: &'a [f64],
     /// Lights the plan left out (they are not in `lights`), for the counters.
     lights_left_out: u64,
+    /// Measurement only (0 = off): the contribution oracle's floor, see
+    /// [`Tracer::with_oracle`].
+    oracle_floor: f64,
 }
 
 impl<'a> Tracer<'a> {
@@ -77,6 +80,7 @@ impl<'a> Tracer<'a> {
             filter_shadows,
             highlight_floor: &[],
             lights_left_out: 0,
+            oracle_floor: 0.0,
         }
     }
 
@@ -91,6 +95,48 @@ impl<'a> Tracer<'a> {
         self.lights_left_out = plan.lights_left_out.len() as u64;
         self.highlight_floor = &plan.highlight_floor;
         self
+    }
+
+    /// This tracer as the contribution oracle (a measurement, not a render
+    /// setting): every secondary ray is traced, and one whose actual
+    /// contribution to the pixel (`weight * Ks|T * colour`, largest channel)
+    /// is under `floor` is thrown away with its whole subtree, its counts
+    /// undone as if it had never been cast and `cut_by_weight` counted. No
+    /// rule that decides before casting can drop the same number of rays for
+    /// less error, ray for ray, than dropping the smallest contributions.
+    pub fn with_oracle(mut self, floor: f64) -> Self {
+        self.oracle_floor = floor;
+        self
+    }
+
+    /// Trace secondary ray `r` of `weight` (its share of the pixel, the
+    /// factor `k` included) from a level-`depth` node, and return its
+    /// contribution `k * colour` (the oracle may drop it: see
+    /// [`Tracer::with_oracle`]).
+    /// `count` counts the ray by its kind.
+    #[inline]
+    fn secondary(
+        &self,
+        r: &Ray,
+        depth: u32,
+        (weight, k): (f64, f64),
+        count: fn(&mut Counters),
+        c: &mut Counters,
+    ) -> DVec3 {
+        if self.oracle_floor <= 0.0 {
+            count(c);
+            return self.trace(r, 0.0, depth + 1, weight, c) * k;
+        }
+        let before = c.clone();
+        count(c);
+        let col = self.trace(r, 0.0, depth + 1, weight, c) * k;
+        // `weight` already holds `k`; the pixel sees `weight / k * col`.
+        if (col * (weight / k)).max_element() < self.oracle_floor {
+            *c = before;
+            c.cut_by_weight += 1;
+            return DVec3::ZERO;
+        }
+        col
     }
 
     /// Colour seen along `ray` beyond `tmin`; `depth` is this ray's level in
@@ -161,32 +207,26 @@ impl<'a> Tracer<'a> {
                 // An interpolated normal can send the mirror ray into the surface.
                 dir = reflect(ray.dir, ng);
             }
-            c.rays_reflected += 1;
             let r = Ray {
                 origin: offset_origin(p, ng, dir, magnitude),
                 dir,
             };
-            color += self.trace(&r, 0.0, depth + 1, weight * m.ks, c) * m.ks;
+            let count: fn(&mut Counters) = |c| c.rays_reflected += 1;
+            color += self.secondary(&r, depth, (weight * m.ks, m.ks), count, c);
         }
 
         // 4. Refraction, weighted by T; total internal reflection reflects instead.
         if m.t > 0.0 && self.may_spawn(depth, weight * m.t, c) {
             let eta = if front { 1.0 / m.ior } else { m.ior };
-            let dir = match refract(ray.dir, n, eta) {
-                Some(d) => {
-                    c.rays_refracted += 1;
-                    d
-                }
-                None => {
-                    c.rays_total_internal += 1;
-                    r_view
-                }
+            let (dir, count): (DVec3, fn(&mut Counters)) = match refract(ray.dir, n, eta) {
+                Some(d) => (d, |c| c.rays_refracted += 1),
+                None => (r_view, |c| c.rays_total_internal += 1),
             };
             let r = Ray {
                 origin: offset_origin(p, ng, dir, magnitude),
                 dir,
             };
-            color += self.trace(&r, 0.0, depth + 1, weight * m.t, c) * m.t;
+            color += self.secondary(&r, depth, (weight * m.t, m.t), count, c);
         }
         color
     }

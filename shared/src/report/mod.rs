@@ -34,6 +34,9 @@ pub enum Group {
     Antialiasing,
     /// Ray-tree settings (cutoff, depth), against the 1-spp full-tree render.
     RayTree,
+    /// The contribution oracle (a bound on any cutoff rule, not a setting),
+    /// against the 1-spp full-tree render; never on a Pareto front.
+    Oracle,
 }
 
 impl Group {
@@ -42,6 +45,7 @@ impl Group {
         match self {
             Group::Antialiasing => "aa",
             Group::RayTree => "tree",
+            Group::Oracle => "oracle",
         }
     }
 }
@@ -68,8 +72,9 @@ pub fn reference_settings(base: &RenderSettings, spp: u32) -> RenderSettings {
 }
 
 /// The standard sweep over `base` (whose size, depth, ambient, accelerator
-/// and threads it keeps): uniform 1/4/16 spp, adaptive at five thresholds,
-/// cutoff 0 / 1e-3 / 1e-2 / 5e-2, max depth 1/2/3/5/10.
+/// and threads it keeps): uniform 1/4/16 spp, adaptive at depth 3 with five
+/// thresholds and at depths 1 and 2, cutoff 0 / 1e-3 / 1e-2 / 5e-2, max
+/// depth 1/2/3/5/10 (and, in [`run`], the contribution oracle).
 pub fn standard_cases(base: &RenderSettings) -> Vec<Case> {
     let one = RenderSettings {
         spp: 1,
@@ -86,10 +91,10 @@ pub fn standard_cases(base: &RenderSettings) -> Vec<Case> {
         });
     }
     for (label, threshold) in [
-        ("0.25", 0.25),
         ("0.1", 0.1),
-        ("1/16", 1.0 / 16.0),
+        ("0.05", 0.05),
         ("0.03", 0.03),
+        ("0.02", 0.02),
         ("0.01", 0.01),
     ] {
         cases.push(Case {
@@ -103,7 +108,7 @@ pub fn standard_cases(base: &RenderSettings) -> Vec<Case> {
             },
         });
     }
-    for (depth, threshold) in [(1, 0.1), (2, 0.25), (2, 0.1)] {
+    for (depth, threshold) in [(1, 0.05), (2, 0.1), (2, 0.05), (2, 0.03)] {
         cases.push(Case {
             name: format!("adaptive d{depth} {threshold}"),
             group: Group::Antialiasing,
@@ -177,6 +182,56 @@ pub fn render_timed(
         }
     }
     Ok(best.expect("at least one repeat"))
+}
+
+/// Fractions of the secondary rays the contribution oracle throws away in
+/// the standard report (the cutoff goal asks for 30 % fewer).
+pub const ORACLE_FRACTIONS: &[f64] = &[0.3];
+
+/// The contribution oracle on `settings`: the smallest floor at which it
+/// throws away at least `fraction` of the secondary rays the full tree casts
+/// (bisection on a log scale), and that render.
+pub fn oracle_render(
+    scene: &Scene,
+    settings: &RenderSettings,
+    fraction: f64,
+    threads: usize,
+) -> Result<(f64, Timed)> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .expect("thread pool");
+    let mut renderer = pool.install(|| Renderer::new(scene.clone(), settings))?;
+    let mut render = |floor: f64| {
+        renderer.set_oracle(floor);
+        let started = Instant::now();
+        let block = pool.install(|| renderer.render_rows(0..renderer.height()));
+        Timed {
+            pixels: block.pixels,
+            counters: block.counters,
+            time: started.elapsed(),
+        }
+    };
+    let secondary = |c: &Counters| c.rays_reflected + c.rays_refracted + c.rays_total_internal;
+    let full = secondary(&render(0.0).counters) as f64;
+    let target = ((1.0 - fraction) * full).floor() as u64;
+    // 1. Bracket: at 1e-12 (almost) nothing goes, at 10 everything does.
+    let (mut lo, mut hi) = (1e-12f64, 10.0f64);
+    let mut best = render(hi);
+    // 2. Bisect the exponent; keep the lowest floor that reaches the target.
+    for _ in 0..40 {
+        let mid = (lo * hi).sqrt();
+        let t = render(mid);
+        if secondary(&t.counters) <= target {
+            (hi, best) = (mid, t);
+        } else {
+            lo = mid;
+        }
+        if hi / lo < 1.001 {
+            break;
+        }
+    }
+    Ok((hi, best))
 }
 
 /// One row of the report.
@@ -272,7 +327,7 @@ pub fn to_markdown(rows: &[Row]) -> String {
         let k = |v: u64| format!("{:.0}", v as f64 / 1000.0);
         let against = match r.group {
             Group::Antialiasing => "reference",
-            Group::RayTree => "1 spp, full tree",
+            Group::RayTree | Group::Oracle => "1 spp, full tree",
         };
         let psnr = r.error.psnr();
         let psnr = if psnr.is_finite() {
@@ -363,6 +418,18 @@ pub fn run(
             Row::new(case, t, against)
         })
         .collect();
+    if let Some(k) = tree_ref {
+        for &fraction in ORACLE_FRACTIONS {
+            progress(&format!("oracle {:.0} %", fraction * 100.0));
+            let (floor, t) = oracle_render(scene, &cases[k].settings, fraction, threads)?;
+            let case = Case {
+                name: format!("oracle -{:.0} % (floor {floor:.1e})", fraction * 100.0),
+                group: Group::Oracle,
+                settings: cases[k].settings.clone(),
+            };
+            rows.push(Row::new(&case, &t, &timed[k].pixels));
+        }
+    }
     mark_pareto(&mut rows);
     let probe = Renderer::new(scene.clone(), reference)?;
     Ok(Report {
@@ -413,6 +480,20 @@ mod tests {
         )
         .rmse;
         assert!(ea < e1, "adaptive {ea} vs 1 spp {e1}");
+        // Proves: a lower adaptive threshold traces more rays and lands nearer.
+        let adaptive = |t: f64| {
+            let s = RenderSettings {
+                aa: AaMode::Adaptive,
+                aa_threshold: t,
+                ..base.clone()
+            };
+            let r = render_timed(&scene, &s, 2, 1).unwrap();
+            let e = ErrorStats::between(&r.pixels, &reference.pixels).rmse;
+            (e, r.counters.rays_primary)
+        };
+        let (a, b, c) = (adaptive(0.3), adaptive(0.05), adaptive(0.005));
+        assert!(a.0 > b.0 && b.0 > c.0, "rmse {a:?} {b:?} {c:?}");
+        assert!(a.1 < b.1 && b.1 < c.1, "rays {a:?} {b:?} {c:?}");
     }
 
     #[test]
@@ -426,7 +507,7 @@ mod tests {
         };
         let cases = standard_cases(&base);
         let report = run(&scene, &reference_settings(&base, 16), &cases, 1, 1, |_| {}).unwrap();
-        assert_eq!(report.rows.len(), cases.len());
+        assert_eq!(report.rows.len(), cases.len() + ORACLE_FRACTIONS.len());
         let cut0 = report.rows.iter().find(|r| r.name == "cutoff 0").unwrap();
         assert_eq!(cut0.error.rmse, 0.0);
         assert!(
@@ -441,7 +522,8 @@ mod tests {
                 .iter()
                 .any(|r| r.pareto && r.group == Group::Antialiasing)
         );
-        assert_eq!(to_csv(&report.rows).lines().count(), cases.len() + 1);
-        assert_eq!(to_markdown(&report.rows).lines().count(), cases.len() + 2);
+        let n = report.rows.len();
+        assert_eq!(to_csv(&report.rows).lines().count(), n + 1);
+        assert_eq!(to_markdown(&report.rows).lines().count(), n + 2);
     }
 }
