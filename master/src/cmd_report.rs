@@ -197,6 +197,7 @@ fn panel<DB: DrawingBackend>(
     chart
         .configure_mesh()
         .x_desc("render time (s)")
+        .x_label_formatter(&|v| format!("{v:.2}"))
         .y_desc(format!("RMSE (exact match drawn at {RMSE_FLOOR:.0e})"))
         .label_style(("sans-serif", 14))
         .draw()
