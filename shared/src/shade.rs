@@ -101,9 +101,10 @@ impl<'a> Tracer<'a> {
     /// setting): every secondary ray is traced, and one whose actual
     /// contribution to the pixel (`weight * Ks|T * colour`, largest channel)
     /// is under `floor` is thrown away with its whole subtree, its counts
-    /// undone as if it had never been cast and `cut_by_weight` counted. No
-    /// rule that decides before casting can drop the same number of rays for
-    /// less error, ray for ray, than dropping the smallest contributions.
+    /// undone as if it had never been cast and `cut_by_weight` counted. A
+    /// cutoff rule decides before casting and so knows less; the oracle is
+    /// greedy (not the best subset: subtree sizes and the clamp to [0, 1] are
+    /// ignored), so it is a yardstick for rules, not a proof of optimality.
     pub fn with_oracle(mut self, floor: f64) -> Self {
         self.oracle_floor = floor;
         self
@@ -112,8 +113,7 @@ impl<'a> Tracer<'a> {
     /// Trace secondary ray `r` of `weight` (its share of the pixel, the
     /// factor `k` included) from a level-`depth` node, and return its
     /// contribution `k * colour` (the oracle may drop it: see
-    /// [`Tracer::with_oracle`]).
-    /// `count` counts the ray by its kind.
+    /// [`Tracer::with_oracle`]); `count` counts the ray by its kind.
     #[inline]
     fn secondary(
         &self,

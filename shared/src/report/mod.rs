@@ -14,7 +14,10 @@
 //!   (`--reference-spp` stratified samples, full depth, no cutoff);
 //! - **ray tree** (`cutoff`, `max-depth`): against the 1-sample render with the
 //!   full tree (no cutoff, the base depth), so that aliasing does not drown the
-//!   error the tree cut makes.
+//!   error the tree cut makes;
+//! - **oracle** ([`oracle_render`]): the same reference, for the render that
+//!   throws away the [`ORACLE_FRACTIONS`] of secondary rays with the smallest
+//!   actual contributions — a bound on every cutoff rule, not a setting.
 
 use crate::counters::Counters;
 use crate::error::Result;
