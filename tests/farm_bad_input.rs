@@ -6,7 +6,6 @@ use common::*;
 use octofarm_proto::convert::{counters_to_wire, pixels_to_wire};
 use octofarm_proto::v1;
 use octofarm_proto::v1::lease_task_response::Outcome;
-use octofarm_proto::v1::worker_service_client::WorkerServiceClient;
 use octofarm_shared::{Renderer, nff};
 use std::time::Duration;
 use tonic::Code;
@@ -57,29 +56,9 @@ async fn bad_results_are_refused_and_the_image_is_unaffected() {
     let mut client = master.client().await;
     let job = submit(&mut client, &path, &settings).await;
 
-    let channel = tonic::transport::Channel::from_shared(master.url.clone())
-        .unwrap()
-        .connect()
-        .await
-        .unwrap();
-    let mut w = WorkerServiceClient::new(channel);
-    let register = |name: &str| v1::RegisterRequest {
-        name: name.into(),
-        threads: 1,
-        version: "test".into(),
-    };
-    let a = w
-        .register(register("a"))
-        .await
-        .unwrap()
-        .into_inner()
-        .worker_id;
-    let b = w
-        .register(register("b"))
-        .await
-        .unwrap()
-        .into_inner()
-        .worker_id;
+    let mut w = master.worker_client().await;
+    let a = register(&mut w, "a").await;
+    let b = register(&mut w, "b").await;
     let renderer = Renderer::new(nff::load(&path).unwrap(), &settings).unwrap();
     let complete = |worker, lease_id, pixels: Vec<f32>| v1::CompleteTaskRequest {
         worker_id: worker,

@@ -7,7 +7,6 @@ use common::*;
 use octofarm_proto::convert::{encode_pixels, pixels_to_wire};
 use octofarm_proto::v1;
 use octofarm_proto::v1::lease_task_response::Outcome;
-use octofarm_proto::v1::worker_service_client::WorkerServiceClient;
 use octofarm_shared::{Renderer, nff};
 use std::time::Duration;
 use tokio_stream::StreamExt;
@@ -35,25 +34,8 @@ async fn forged_results_are_refused_and_the_image_is_unaffected() {
     let master = Master::start(test_config(Duration::from_secs(10))).await;
     let mut client = master.client().await;
     let job = submit(&mut client, &path, &settings).await;
-    let channel = tonic::transport::Channel::from_shared(master.url.clone())
-        .unwrap()
-        .connect()
-        .await
-        .unwrap();
-    let mut w = WorkerServiceClient::new(channel);
-    let register = async |name: &str| {
-        w.clone()
-            .register(v1::RegisterRequest {
-                name: name.into(),
-                threads: 1,
-                version: "test".into(),
-            })
-            .await
-            .unwrap()
-            .into_inner()
-            .worker_id
-    };
-    let (a, b) = (register("a").await, register("b").await);
+    let mut w = master.worker_client().await;
+    let (a, b) = (register(&mut w, "a").await, register(&mut w, "b").await);
     let renderer = Renderer::new(nff::load(&path).unwrap(), &settings).unwrap();
     let mut forged_tried = 0;
     loop {
@@ -167,12 +149,7 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
     // threads and a heartbeat with too many leases are INVALID_ARGUMENT; nothing is queued.
     let master = Master::start(test_config(Duration::from_secs(10))).await;
     let mut client = master.client().await;
-    let channel = tonic::transport::Channel::from_shared(master.url.clone())
-        .unwrap()
-        .connect()
-        .await
-        .unwrap();
-    let mut w = WorkerServiceClient::new(channel);
+    let mut w = master.worker_client().await;
     let nope = 424_242;
     let codes = [
         client

@@ -214,8 +214,19 @@ pub struct FetchArgs {
 }
 
 fn block_on<T>(f: impl Future<Output = Result<T, FarmError>>) -> Result<T, FarmError> {
-    tokio::runtime::Builder::new_multi_thread()
-        .enable_all()
+    block_on_with(f, None)
+}
+
+/// [`block_on`] on a runtime of `threads` worker threads (`None`: one per core).
+fn block_on_with<T>(
+    f: impl Future<Output = Result<T, FarmError>>,
+    threads: Option<usize>,
+) -> Result<T, FarmError> {
+    let mut rt = tokio::runtime::Builder::new_multi_thread();
+    if let Some(n) = threads {
+        rt.worker_threads(n.max(1));
+    }
+    rt.enable_all()
         .build()
         .map_err(|e| FarmError::Other(format!("tokio runtime: {e}")))?
         .block_on(f)
@@ -256,10 +267,19 @@ pub fn render_on_local_farm(
         threads_per_worker: 1,
         rows_per_task: 0,
     };
+    // The gRPC side (master, workers' RPCs, this client) gets the cores the render threads
+    // leave, at least one thread: a runtime of one thread per core would put its threads
+    // beside busy render threads, which then lose time slices and caches to them (a 1-worker
+    // farm on 2 cores: the render thread ran 3-4 % slower with a 2-thread runtime).
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let rpc_threads = cores
+        .saturating_sub(workers * farm.threads_per_worker)
+        .max(1);
     let bar = progress_bar(quiet);
-    let (job, png) = block_on(farm_local::render(&farm, scene, settings, |p| {
-        show(&bar, p)
-    }))?;
+    let (job, png) = block_on_with(
+        farm_local::render(&farm, scene, settings, |p| show(&bar, p)),
+        Some(rpc_threads),
+    )?;
     bar.finish_and_clear();
     write_file(out, &png)?;
     print!("{}", farm_client::format_summary(&job));

@@ -16,6 +16,22 @@ use tokio::sync::oneshot;
 use tokio::task::JoinHandle;
 use tokio_stream::StreamExt;
 
+/// A raw WorkerService client.
+pub type WorkerClient = v1::worker_service_client::WorkerServiceClient<tonic::transport::Channel>;
+
+/// Register a hand-played worker called `name` (one thread); its id.
+pub async fn register(w: &mut WorkerClient, name: &str) -> u64 {
+    w.register(v1::RegisterRequest {
+        name: name.into(),
+        threads: 1,
+        version: "test".into(),
+    })
+    .await
+    .unwrap()
+    .into_inner()
+    .worker_id
+}
+
 /// Longest any single wait in a test may take before it fails.
 pub const TIMEOUT: Duration = Duration::from_secs(60);
 
@@ -94,6 +110,16 @@ impl Master {
     /// A client of its JobService.
     pub async fn client(&self) -> JobClient {
         farm_client::connect(&self.url).await.expect("connect")
+    }
+
+    /// A raw client of its WorkerService, for tests that play the worker by hand.
+    pub async fn worker_client(&self) -> WorkerClient {
+        let channel = tonic::transport::Channel::from_shared(self.url.clone())
+            .unwrap()
+            .connect()
+            .await
+            .unwrap();
+        WorkerClient::new(channel)
     }
 
     /// Shut it down and wait until it has stopped serving.
