@@ -1257,6 +1257,12 @@ impl Scheduler {
             .unwrap_or_default()
     }
 
+    /// Whether job `job_id` has reached a final state (an unknown job counts as final:
+    /// nothing more will happen to it).
+    pub fn job_is_final(&self, job_id: JobId) -> bool {
+        self.jobs.get(&job_id).is_none_or(|j| j.state.is_final())
+    }
+
     /// A snapshot of one job.
     pub fn job(&self, job_id: JobId) -> Result<JobView, FarmError> {
         let job = self

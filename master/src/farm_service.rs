@@ -337,9 +337,20 @@ impl JobService for Jobs {
                 }
                 // Coalesce: at most one message per WATCH_INTERVAL, carrying every change
                 // since the last one (a snapshot is complete; rows are accumulated).
-                tokio::select! {
-                    _ = tokio::time::sleep_until(last_sent + WATCH_INTERVAL) => {}
-                    _ = shutdown.wait_for(|s| *s) => {}
+                // The final state goes out at once (a waiting client is done with it), even
+                // if it comes while this coalescing wait is running.
+                let deadline = last_sent + WATCH_INTERVAL;
+                while !farm.sched().job_is_final(job_id) {
+                    tokio::select! {
+                        _ = tokio::time::sleep_until(deadline) => break,
+                        _ = shutdown.wait_for(|s| *s) => break,
+                        ev = events.recv() => match ev {
+                            Ok(Event { job, rows: r }) if job == job_id => rows.extend(r),
+                            Ok(_) => {}
+                            Err(RecvError::Lagged(_)) => resync = true,
+                            Err(RecvError::Closed) => break,
+                        },
+                    }
                 }
                 loop {
                     match events.try_recv() {
