@@ -20,7 +20,7 @@ use octofarm_proto::convert::{counters_from_wire, decode_pixels, pixels_to_wire}
 use octofarm_proto::v1::job_service_server::{JobService, JobServiceServer};
 use octofarm_proto::v1::worker_service_server::{WorkerService, WorkerServiceServer};
 use octofarm_proto::{CHUNK_BYTES, MAX_MESSAGE_BYTES, scene_hash, v1};
-use octofarm_shared::{RenderSettings, Scene, nff};
+use octofarm_shared::{RenderSettings, nff};
 use std::future::Future;
 use std::path::PathBuf;
 use std::pin::Pin;
@@ -190,7 +190,7 @@ fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Submission, Far
     settings
         .validate()
         .map_err(|e| FarmError::InvalidSettings(e.to_string()))?;
-    let (width, height) = output_size(&scene, &settings);
+    let (width, height) = settings.output_size(scene.view.resolution);
     limits::check_image_size(width, height)?;
     settings.width = Some(width);
     settings.height = Some(height);
@@ -205,19 +205,6 @@ fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Submission, Far
     })
 }
 
-/// The image size `Renderer::new` will use: settings, else the scene's resolution with the
-/// aspect kept when only one side is given. (Mirrors `octofarm_shared::Renderer::new`, so the
-/// master learns the size without building an accelerator; workers check they agree.)
-pub fn output_size(scene: &Scene, s: &RenderSettings) -> (u32, u32) {
-    let (sw, sh) = scene.view.resolution;
-    let (sw, sh) = (u64::from(sw.max(1)), u64::from(sh.max(1)));
-    match (s.width, s.height) {
-        (Some(w), Some(h)) => (w, h),
-        (Some(w), None) => (w, ((u64::from(w) * sh) / sw).max(1) as u32),
-        (None, Some(h)) => (((u64::from(h) * sw) / sh).max(1) as u32, h),
-        (None, None) => (sw as u32, sh as u32),
-    }
-}
 
 type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
 

@@ -80,6 +80,18 @@ pub const DEFAULT_AA_MAX_DEPTH: u32 = 2;
 pub const MAX_DEPTH_LIMIT: u32 = 64;
 
 impl RenderSettings {
+    /// The image size these settings give for a scene of `resolution`: width and height
+    /// as set, else the scene's, keeping its aspect when only one side is set.
+    pub fn output_size(&self, resolution: (u32, u32)) -> (u32, u32) {
+        let (sw, sh) = (u64::from(resolution.0.max(1)), u64::from(resolution.1.max(1)));
+        match (self.width, self.height) {
+            (Some(w), Some(h)) => (w, h),
+            (Some(w), None) => (w, ((u64::from(w) * sh) / sw).max(1) as u32),
+            (None, Some(h)) => (((u64::from(h) * sw) / sh).max(1) as u32, h),
+            (None, None) => (sw as u32, sh as u32),
+        }
+    }
+
     /// Check the settings against their limits.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [("width", self.width), ("height", self.height)] {
@@ -179,13 +191,7 @@ impl Renderer {
     /// [`Renderer::new`] with a given plan ([`Plan::everything`] leaves nothing out).
     pub fn with_plan(scene: Scene, settings: &RenderSettings, mut plan: Plan) -> Result<Self> {
         settings.validate()?;
-        let (sw, sh) = scene.view.resolution;
-        let (width, height) = match (settings.width, settings.height) {
-            (Some(w), Some(h)) => (w, h),
-            (Some(w), None) => (w, ((w as u64 * sh as u64) / sw as u64).max(1) as u32),
-            (None, Some(h)) => (((h as u64 * sw as u64) / sh as u64).max(1) as u32, h),
-            (None, None) => (sw, sh),
-        };
+        let (width, height) = settings.output_size(scene.view.resolution);
         // Camera-relative coordinates: a scene far from the origin keeps the
         // precision of one near it (the input's own rounding aside).
         let mut scene = scene;
