@@ -313,9 +313,9 @@ where
         threshold: f64,
         c: &mut Counters,
     ) -> DVec3 {
-        // 1. Flat enough (or as small as allowed): the corners' mean.
-        let flat = contrast(&k) <= threshold;
-        if s == 1 || flat {
+        // 1. As small as allowed (the contrast is not even computed) or
+        //    flat enough: the corners' mean.
+        if s == 1 || contrast(&k) <= threshold {
             return (k[0] + k[1] + k[2] + k[3]) * 0.25;
         }
         // 2. Otherwise split in four, sharing the five new points; the
