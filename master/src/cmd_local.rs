@@ -87,7 +87,9 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         .progress_chars("=> "),
     );
     let render_start = Instant::now();
-    let band = (h / 64).clamp(1, 16);
+    // Whole tiles' rows at a time: adaptive AA shares lattice points down a tile, and a
+    // band cut through tiles would trace some points twice (6.6 % more rays on balls-3).
+    let band = octofarm_shared::render::TILE_ROWS;
     let mut pixels = Vec::with_capacity((w * h) as usize);
     let mut counters = octofarm_shared::Counters::default();
     pool.install(|| {

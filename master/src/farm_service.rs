@@ -205,7 +205,6 @@ fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Submission, Far
     })
 }
 
-
 type BoxStream<T> = Pin<Box<dyn Stream<Item = Result<T, Status>> + Send + 'static>>;
 
 /// Stream `bytes` as chunks built by `make`.

@@ -83,7 +83,10 @@ impl RenderSettings {
     /// The image size these settings give for a scene of `resolution`: width and height
     /// as set, else the scene's, keeping its aspect when only one side is set.
     pub fn output_size(&self, resolution: (u32, u32)) -> (u32, u32) {
-        let (sw, sh) = (u64::from(resolution.0.max(1)), u64::from(resolution.1.max(1)));
+        let (sw, sh) = (
+            u64::from(resolution.0.max(1)),
+            u64::from(resolution.1.max(1)),
+        );
         match (self.width, self.height) {
             (Some(w), Some(h)) => (w, h),
             (Some(w), None) => (w, ((u64::from(w) * sh) / sw).max(1) as u32),
@@ -178,7 +181,8 @@ const TILE_COLS: u32 = 32;
 /// Pixel rows of a tile: adaptive AA shares corners down a tile's rows, so
 /// taller tiles trace fewer rays (on `balls-3` at 256 x 256, 16 -> 64 rows
 /// saves 1.4 % of all rays); 32 keeps a 256 x 256 image at 64 tiles.
-const TILE_ROWS: u32 = 32;
+/// Callers rendering an image in bands should cut them at multiples of this.
+pub const TILE_ROWS: u32 = 32;
 
 impl Renderer {
     /// Check `settings` and build the accelerator over `scene`, leaving out
