@@ -62,6 +62,17 @@ impl Node {
         self.min + DVec3::splat(self.size)
     }
 
+    /// True when `q` is in the node's closed box (as `inside(&self.aabb(), q)`).
+    #[inline(always)]
+    pub fn holds(&self, q: [f64; 3]) -> bool {
+        let min = self.min.to_array();
+        let mut ok = true;
+        for a in 0..3 {
+            ok &= q[a] >= min[a] && q[a] <= min[a] + self.size;
+        }
+        ok
+    }
+
     /// The node's box.
     pub fn aabb(&self) -> Aabb {
         Aabb::new(self.min, self.max())

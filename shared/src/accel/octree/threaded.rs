@@ -8,7 +8,7 @@
 
 use super::build::{NONE, Tree, face};
 use super::params::Maps;
-use super::walk::{NextLeaf, inside};
+use super::walk::NextLeaf;
 use crate::counters::Counters;
 use glam::DVec3;
 
@@ -19,7 +19,7 @@ pub struct Surround {
 }
 
 impl NextLeaf for Surround {
-    #[inline]
+    #[inline(always)]
     fn next(
         &self,
         tree: &Tree,
@@ -29,37 +29,50 @@ impl NextLeaf for Surround {
         q: DVec3,
         c: &mut Counters,
     ) -> u32 {
-        // 1. Without Map 3, an edge or corner exit is a search from the root.
-        if exits.count_ones() > 1 && !self.maps.three() {
-            c.tree_searches_root += 1;
-            return tree.descend(0, q, &mut c.descent_steps);
-        }
-        // 2. One hop per exit axis whose face the point is still beyond.
-        let mut n = leaf;
         let qa = q.to_array();
-        for a in 0..3 {
-            if exits & (1 << a) == 0 {
-                continue;
-            }
+        let mut n = leaf;
+        if exits & (exits - 1) == 0 {
+            // 1. A face exit (nearly every exit): one hop, when the point is
+            //    beyond the face (it is, unless Min_len / 2 rounds away
+            //    against the coordinates).
+            let a = exits.trailing_zeros() as usize;
             let node = &tree.nodes[n as usize];
             let lo = node.min.to_array()[a];
-            let hi = lo + node.size;
-            if qa[a] >= lo && qa[a] <= hi {
-                continue;
+            if !(qa[a] >= lo && qa[a] <= lo + node.size) {
+                n = tree.surround[n as usize][face(a, positive[a])];
+                c.pointer_hops += 1;
             }
-            n = tree.surround[n as usize][face(a, positive[a])];
-            c.pointer_hops += 1;
-            if n == NONE {
-                break;
+        } else {
+            // 2. Without Map 3, an edge or corner exit is a search from the root.
+            if !self.maps.three() {
+                c.tree_searches_root += 1;
+                return tree.descend(0, q, &mut c.descent_steps);
+            }
+            // 3. One hop per exit axis whose face the point is still beyond.
+            for a in 0..3 {
+                if exits & (1 << a) == 0 {
+                    continue;
+                }
+                let node = &tree.nodes[n as usize];
+                let lo = node.min.to_array()[a];
+                let hi = lo + node.size;
+                if qa[a] >= lo && qa[a] <= hi {
+                    continue;
+                }
+                n = tree.surround[n as usize][face(a, positive[a])];
+                c.pointer_hops += 1;
+                if n == NONE {
+                    break;
+                }
             }
         }
-        // 3. A pointer chain that does not hold the point (only after rounding
+        // 4. A pointer chain that does not hold the point (only after rounding
         //    trouble) falls back to the root.
-        if n == NONE || !inside(&tree.nodes[n as usize].aabb(), q) {
+        if n == NONE || !tree.nodes[n as usize].holds(qa) {
             c.tree_searches_root += 1;
             return tree.descend(0, q, &mut c.descent_steps);
         }
-        // 4. A split neighbour: descend from it.
+        // 5. A split neighbour: descend from it.
         if !tree.nodes[n as usize].is_leaf() {
             c.tree_searches_neighbour += 1;
             return tree.descend(n, q, &mut c.descent_steps);

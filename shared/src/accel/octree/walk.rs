@@ -42,71 +42,107 @@ pub trait NextLeaf {
 }
 
 /// A ray prepared for plane tests: components as arrays (a runtime
-/// `DVec3[a]` is a branchy match per access), reciprocal direction.
+/// `DVec3[a]` is a branchy match per access), reciprocal direction (NaN on a
+/// zero component: a NaN distance never wins the `<` scan, as an infinite one
+/// would not), and which components move at all. The signs are not stored:
+/// the walk is compiled once per direction octant (`PX`, `PY`, `PZ`), so every
+/// plane choice, step direction and surround face is a constant.
 struct Prepared {
     origin: [f64; 3],
     dir: [f64; 3],
     inv: [f64; 3],
-    positive: [bool; 3],
+    moving: [bool; 3],
 }
 
-/// What a leaf visit tells the walk.
-enum Visit {
-    /// Go on to the next leaf.
-    Continue,
-    /// The answer is known.
-    Stop,
+/// Call `$f::<$n, PX, PY, PZ>($arg, ...)` for the octant of direction `$d`.
+macro_rules! by_octant {
+    ($d:expr, $f:ident, $n:ty, $($arg:expr),*) => {
+        match ($d.x > 0.0, $d.y > 0.0, $d.z > 0.0) {
+            (false, false, false) => $f::<$n, false, false, false>($($arg),*),
+            (true, false, false) => $f::<$n, true, false, false>($($arg),*),
+            (false, true, false) => $f::<$n, false, true, false>($($arg),*),
+            (true, true, false) => $f::<$n, true, true, false>($($arg),*),
+            (false, false, true) => $f::<$n, false, false, true>($($arg),*),
+            (true, false, true) => $f::<$n, true, false, true>($($arg),*),
+            (false, true, true) => $f::<$n, false, true, true>($($arg),*),
+            (true, true, true) => $f::<$n, true, true, true>($($arg),*),
+        }
+    };
 }
 
-/// Walk the leaves `ray` crosses in `(tmin, tmax)`, in order, calling `visit`
-/// with each leaf and its exit distance. Returns false when the walk gave up
-/// (the caller then answers by brute force).
-#[inline]
-fn walk<N: NextLeaf>(
-    tree: &Tree,
-    search: &N,
-    ray: &Ray,
-    tmin: f64,
-    tmax: f64,
-    c: &mut Counters,
-    mut visit: impl FnMut(&Node, f64, &mut Counters) -> Visit,
-) -> bool {
-    // 1. Clip to the cube; rays that miss it hit nothing.
-    let Some((t0, t1)) = tree.root.clip(ray, tmin, tmax) else {
-        return true;
-    };
-    let prep = Prepared {
-        origin: ray.origin.to_array(),
-        dir: ray.dir.to_array(),
-        inv: (DVec3::ONE / ray.dir).to_array(),
-        positive: [ray.dir.x > 0.0, ray.dir.y > 0.0, ray.dir.z > 0.0],
-    };
-    // 2. The first leaf, from the root.
-    c.tree_searches_start += 1;
-    let mut leaf = tree.descend(0, ray.at(t0), &mut c.descent_steps);
-    let mut t = t0;
-    let max_steps = STEP_FACTOR * 3 * (2u64 << tree.stats().depth) + 64;
-    for _ in 0..max_steps {
-        c.voxel_visits += 1;
-        let node = &tree.nodes[leaf as usize];
-        // 3. Exit distance and point.
-        let (t_exit, exits, q) = exit(tree, node, ray, &prep, t);
-        if let Visit::Stop = visit(node, t_exit, c) {
-            return true;
+/// A walk in progress through the cube up to `t1`, for a direction whose
+/// components are positive where `PX`, `PY`, `PZ` say: the current leaf and
+/// the distance at which the ray entered it.
+struct Walker<const PX: bool, const PY: bool, const PZ: bool> {
+    prep: Prepared,
+    t: f64,
+    t1: f64,
+    leaf: u32,
+    steps_left: u64,
+}
+
+/// What [`Walker::advance`] found.
+enum Step {
+    /// The ray went on into a next leaf.
+    Next,
+    /// The ray left the cube (or passed `t1`).
+    Done,
+    /// The walk took more steps than a sound one can (abandon it).
+    GaveUp,
+}
+
+impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
+    /// Start inside the cube at `t0`: the first leaf, from the root.
+    #[inline(always)]
+    fn new(tree: &Tree, ray: &Ray, t0: f64, t1: f64, c: &mut Counters) -> Self {
+        let d = ray.dir.to_array();
+        let prep = Prepared {
+            origin: ray.origin.to_array(),
+            dir: d,
+            inv: d.map(|x| if x != 0.0 { 1.0 / x } else { f64::NAN }),
+            moving: d.map(|x| x != 0.0),
+        };
+        c.tree_searches_start += 1;
+        Walker {
+            prep,
+            t: t0,
+            t1,
+            leaf: tree.descend(0, ray.at(t0), &mut c.descent_steps),
+            steps_left: STEP_FACTOR * 3 * (2u64 << tree.stats().depth) + 64,
         }
-        if t_exit >= t1 || !inside(&tree.root, q) {
-            return true;
+    }
+
+    /// The current leaf's exit: distance, exit axes, the point past it.
+    #[inline(always)]
+    fn exit(&self, tree: &Tree, node: &Node) -> (f64, u32, DVec3) {
+        exit::<PX, PY, PZ>(tree, node, &self.prep, self.t)
+    }
+
+    /// Go on past the current leaf's exit (from [`Walker::exit`]).
+    #[inline(always)]
+    fn advance<N: NextLeaf>(
+        &mut self,
+        tree: &Tree,
+        search: &N,
+        (t_exit, exits, q): (f64, u32, DVec3),
+        c: &mut Counters,
+    ) -> Step {
+        if t_exit >= self.t1 || !inside(&tree.root, q) {
+            return Step::Done;
         }
+        if self.steps_left == 0 {
+            return Step::GaveUp;
+        }
+        self.steps_left -= 1;
         match exits.count_ones() {
             1 => c.exits_face += 1,
             2 => c.exits_edge += 1,
             _ => c.exits_corner += 1,
         }
-        // 4. The next leaf, from the search.
-        leaf = search.next(tree, leaf, exits, prep.positive, q, c);
-        t = t_exit;
+        self.leaf = search.next(tree, self.leaf, exits, [PX, PY, PZ], q, c);
+        self.t = t_exit;
+        Step::Next
     }
-    false
 }
 
 /// Exit of `node` for a ray inside it from `t`: the nearest of the three
@@ -114,23 +150,23 @@ fn walk<N: NextLeaf>(
 /// multiplication each), the axes whose exit plane the exit point is on (or
 /// past, within the tolerance), and the point `Min_len / 2` past the exit
 /// along those axes' normals.
-#[inline]
-fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u32, DVec3) {
-    // 1. The three candidate planes and their distances (straight-line code
-    //    per axis: the compiler keeps everything in registers).
+#[inline(always)]
+fn exit<const PX: bool, const PY: bool, const PZ: bool>(
+    tree: &Tree,
+    node: &Node,
+    prep: &Prepared,
+    t: f64,
+) -> (f64, u32, DVec3) {
+    let positive = [PX, PY, PZ];
+    // 1. The three candidate planes and their distances (a zero direction
+    //    component gives NaN, which never wins).
     let min = node.min.to_array();
     let max = node.max().to_array();
-    let plane = |a: usize| if prep.positive[a] { max[a] } else { min[a] };
-    let dist = |a: usize| {
-        if prep.dir[a] != 0.0 {
-            (plane(a) - prep.origin[a]) * prep.inv[a]
-        } else {
-            f64::INFINITY
-        }
-    };
+    let plane = |a: usize| if positive[a] { max[a] } else { min[a] };
+    let dist = |a: usize| (plane(a) - prep.origin[a]) * prep.inv[a];
     let (t0, t1, t2) = (dist(0), dist(1), dist(2));
     // The first strictly smallest wins, as a scan with `<` from +inf picks
-    // (a NaN, from a subnormal direction on the plane, never wins).
+    // (a NaN, from a zero or subnormal direction, never wins).
     let (mut t_exit, mut nearest) = (f64::INFINITY, 0);
     if t0 < t_exit {
         t_exit = t0;
@@ -143,7 +179,11 @@ fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u
     }
     // 2. Never behind the walk (a rounding error can put the ray a hair outside).
     let t_exit = t_exit.max(t);
-    let p = ray.at(t_exit).to_array();
+    let p = [
+        prep.origin[0] + prep.dir[0] * t_exit,
+        prep.origin[1] + prep.dir[1] * t_exit,
+        prep.origin[2] + prep.dir[2] * t_exit,
+    ];
     // 3. Every axis whose exit plane the point is on is crossed; step past them.
     //    The other coordinates stay on the voxel's face (clamped as
     //    `DVec3::clamp` does: a rounding error must not put the point outside
@@ -156,24 +196,20 @@ fn exit(tree: &Tree, node: &Node, ray: &Ray, prep: &Prepared, t: f64) -> (f64, u
     let step = |a: usize| -> (u32, f64) {
         let lo = if p[a] > min[a] { p[a] } else { min[a] };
         let clamped = if lo < max[a] { lo } else { max[a] };
-        if prep.dir[a] == 0.0 {
+        if !prep.moving[a] {
             return (0, clamped);
         }
         let pl = plane(a);
-        let beyond = if prep.positive[a] {
-            p[a] - pl
-        } else {
-            pl - p[a]
-        };
+        let beyond = if positive[a] { p[a] - pl } else { pl - p[a] };
         if a == nearest || beyond >= -tau {
-            let q = if prep.positive[a] {
+            let q = if positive[a] {
                 pl + tree.step
             } else {
                 pl - tree.step
             };
             (1 << a, q)
         } else {
-            (0, clamped + if prep.positive[a] { tau } else { -tau })
+            (0, clamped + if positive[a] { tau } else { -tau })
         }
     };
     let ((e0, q0), (e1, q1), (e2, q2)) = (step(0), step(1), step(2));
@@ -210,19 +246,48 @@ pub fn nearest<N: NextLeaf>(
     tmax: f64,
     c: &mut Counters,
 ) -> Option<Hit> {
+    // Rays that miss the cube hit nothing.
+    let (t0, t1) = tree.root.clip(ray, tmin, tmax)?;
+    let range = (tmin, tmax, t0, t1);
+    match by_octant!(ray.dir, nearest_in, N, tree, search, objects, ray, range, c) {
+        Some(best) => best,
+        None => {
+            c.octree_fallbacks += 1;
+            crate::accel::Brute.intersect(objects, ray, tmin, tmax, c)
+        }
+    }
+}
+
+/// [`nearest`] for one direction octant, inside the cube from `t0` to `t1`;
+/// `None` when the walk gave up.
+#[inline(never)]
+fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    ray: &Ray,
+    (tmin, tmax, t0, t1): (f64, f64, f64, f64),
+    c: &mut Counters,
+) -> Option<Option<Hit>> {
     // A hit this close to a leaf's exit may still be beaten (or tied by a
     // lower index) in the next leaf: go on until the walk is past it.
     let slack = tree.tol;
     let pr = PreparedRay::new(ray);
-    let done = mailbox::with(objects.len(), |mb| {
+    mailbox::with(objects.len(), |mb| {
+        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, t0, t1, c);
         let mut best: Option<Hit> = None;
-        let ok = walk(tree, search, ray, tmin, tmax, c, |node, t_exit, c| {
+        // Objects are tested up to just past the best `t`, so an equal `t`
+        // of a lower index is still seen.
+        let mut far = tmax;
+        loop {
+            c.voxel_visits += 1;
+            let node = &tree.nodes[w.leaf as usize];
+            // 1. The leaf's objects not yet tested by this ray.
             for &j in tree.leaf_objects(node) {
                 if mb.seen(j) {
                     c.mailbox_skips += 1;
                     continue;
                 }
-                let far = best.map_or(tmax, |b| next_up(b.t).min(tmax));
                 if let Some(s) = tree.prims.test(objects, j, &pr, tmin, far, c) {
                     let better = match best {
                         None => true,
@@ -234,23 +299,25 @@ pub fn nearest<N: NextLeaf>(
                             object: j,
                             surface: s,
                         });
+                        far = next_up(s.t).min(tmax);
                     }
                 }
             }
-            match best {
-                Some(b) if b.t + slack <= t_exit => Visit::Stop,
-                _ => Visit::Continue,
+            // 2. Done when the best hit is before this leaf's exit.
+            let exit = w.exit(tree, node);
+            if let Some(b) = best
+                && b.t + slack <= exit.0
+            {
+                return Some(best);
             }
-        });
-        ok.then_some(best)
-    });
-    match done {
-        Some(best) => best,
-        None => {
-            c.octree_fallbacks += 1;
-            crate::accel::Brute.intersect(objects, ray, tmin, tmax, c)
+            // 3. The next leaf.
+            match w.advance(tree, search, exit, c) {
+                Step::Next => {}
+                Step::Done => return Some(best),
+                Step::GaveUp => return None,
+            }
         }
-    }
+    })
 }
 
 /// True when anything is hit with `tmin < t < tmax` (stops at the first).
@@ -263,31 +330,54 @@ pub fn any<N: NextLeaf>(
     tmax: f64,
     c: &mut Counters,
 ) -> bool {
-    let pr = PreparedRay::new(ray);
-    let done = mailbox::with(objects.len(), |mb| {
-        let mut hit = false;
-        let ok = walk(tree, search, ray, tmin, tmax, c, |node, _, c| {
-            for &j in tree.leaf_objects(node) {
-                if mb.seen(j) {
-                    c.mailbox_skips += 1;
-                    continue;
-                }
-                if tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some() {
-                    hit = true;
-                    return Visit::Stop;
-                }
-            }
-            Visit::Continue
-        });
-        ok.then_some(hit)
-    });
-    match done {
+    let Some((t0, t1)) = tree.root.clip(ray, tmin, tmax) else {
+        return false;
+    };
+    let range = (tmin, tmax, t0, t1);
+    match by_octant!(ray.dir, any_in, N, tree, search, objects, ray, range, c) {
         Some(hit) => hit,
         None => {
             c.octree_fallbacks += 1;
             crate::accel::Brute.occluded(objects, ray, tmin, tmax, c)
         }
     }
+}
+
+/// [`any`] for one direction octant; `None` when the walk gave up.
+#[inline(never)]
+fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    ray: &Ray,
+    (tmin, tmax, t0, t1): (f64, f64, f64, f64),
+    c: &mut Counters,
+) -> Option<bool> {
+    let pr = PreparedRay::new(ray);
+    mailbox::with(objects.len(), |mb| {
+        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, t0, t1, c);
+        loop {
+            c.voxel_visits += 1;
+            let node = &tree.nodes[w.leaf as usize];
+            // 1. Any of the leaf's objects not yet tested by this ray.
+            for &j in tree.leaf_objects(node) {
+                if mb.seen(j) {
+                    c.mailbox_skips += 1;
+                    continue;
+                }
+                if tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some() {
+                    return Some(true);
+                }
+            }
+            // 2. The next leaf.
+            let exit = w.exit(tree, node);
+            match w.advance(tree, search, exit, c) {
+                Step::Next => {}
+                Step::Done => return Some(false),
+                Step::GaveUp => return None,
+            }
+        }
+    })
 }
 
 #[cfg(test)]
