@@ -126,7 +126,10 @@ impl Prims {
     }
 
     /// Test object `j`, counting the test by shape (as `accel::test_object` does).
-    #[inline]
+    /// Inlined into the walks' leaf loops (a call per test cost ~25
+    /// instructions of spills around it); shapes without a compact copy go
+    /// through one out-of-line call.
+    #[inline(always)]
     pub fn test(
         &self,
         objects: &[Object],
@@ -159,9 +162,21 @@ impl Prims {
                 intersect_polygon(q.normal, q.d, q.axes, &q.projected, &pr.ray, tmin, tmax)
                     .map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
             }
-            _ => crate::accel::test_object(&objects[j as usize], &pr.ray, tmin, tmax, c),
+            _ => test_other(&objects[j as usize], &pr.ray, tmin, tmax, c),
         }
     }
+}
+
+/// A shape without a compact copy (cones, polygons of 5+ vertices).
+#[inline(never)]
+fn test_other(
+    obj: &Object,
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+    c: &mut Counters,
+) -> Option<SurfaceHit> {
+    crate::accel::test_object(obj, ray, tmin, tmax, c)
 }
 
 #[cfg(test)]
