@@ -21,6 +21,30 @@ pub struct Cone {
     height: f64,
     /// Radius change per unit of height.
     slope: f64,
+    /// Centre of the bounding sphere (midway between the end centres).
+    bound_center: DVec3,
+    /// Squared radius of the bounding sphere (to the farther rim), enlarged
+    /// by [`BOUND_MARGIN`].
+    bound_r2: f64,
+}
+
+/// Relative enlargement of the squared bounding radius for the miss pre-test:
+/// the pre-test only ever rejects rays that miss the cone by far more than
+/// any rounding error, so it never changes a result of the full test.
+const BOUND_MARGIN: f64 = 1e-6;
+/// Margin of the pre-test in units of the squared origin-to-centre distance:
+/// the closest-approach vector of a far origin is a difference of large
+/// numbers, off by ~1e-16 of that distance; 1e-15 of its square covers any
+/// such error at a bounding radius ~1e-6 of the distance and beyond.
+const BOUND_FAR: f64 = 1e-15;
+
+/// Squared bounding radius of a frustum of height `h` with end radii `rb`, `ra`:
+/// every surface point is within `sqrt((h/2)^2 + max(rb, ra)^2)` of the
+/// midpoint (distance to the midpoint is convex along a ruling line, so an end
+/// rim is farthest).
+fn bound_r2(h: f64, rb: f64, ra: f64) -> f64 {
+    let r = rb.max(ra);
+    ((0.5 * h) * (0.5 * h) + r * r) * (1.0 + BOUND_MARGIN)
 }
 
 impl Cone {
@@ -38,6 +62,8 @@ impl Cone {
             axis: (apex - base) / h,
             height: h,
             slope: (apex_radius - base_radius) / h,
+            bound_center: (base + apex) * 0.5,
+            bound_r2: bound_r2(h, base_radius, apex_radius),
         })
     }
 
@@ -46,6 +72,7 @@ impl Cone {
         Cone {
             base: self.base + by,
             apex: self.apex + by,
+            bound_center: (self.base + by + self.apex + by) * 0.5,
             ..*self
         }
     }
@@ -69,6 +96,15 @@ impl Cone {
     /// Nearest hit in `(tmin, tmax)` on the side surface between the ends.
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<f64> {
+        // 0. Lines that pass well outside the bounding sphere miss (a quarter
+        //    of the full test; most rays a leaf lists a cone for miss it).
+        //    Squared line distance = |f x d|^2 / |d|^2, compared without a division.
+        let f = ray.origin - self.bound_center;
+        let dd = ray.dir.length_squared();
+        let far = (self.bound_r2 + BOUND_FAR * f.length_squared()) * dd;
+        if f.cross(ray.dir).length_squared() > far {
+            return None;
+        }
         // 1. Split origin and direction into parts along and across the axis.
         let w = self.axis;
         let oc = ray.origin - self.base;
