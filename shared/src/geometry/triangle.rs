@@ -105,7 +105,7 @@ impl Shear {
 /// `origin` with shear `sh` against the triangle `v`: nearest hit in
 /// `(tmin, tmax)` with barycentrics `(u, v)` of `v[1]`, `v[2]`. Every caller
 /// (the shape, every accelerator) goes through here, so `t` is bit-identical.
-#[inline]
+#[inline(always)]
 pub fn intersect_sheared(
     v: &[DVec3; 3],
     origin: DVec3,
@@ -137,7 +137,11 @@ fn sheared<const KX: usize, const KY: usize, const KZ: usize>(
 ) -> Option<(f64, f64, f64)> {
     // 1. Vertices relative to the origin, sheared so the ray runs along +z.
     let [sx, sy, sz] = sh.s;
-    let [a, b, c] = v.map(|p| (p - origin).to_array());
+    let (a, b, c) = (
+        (v[0] - origin).to_array(),
+        (v[1] - origin).to_array(),
+        (v[2] - origin).to_array(),
+    );
     let (ax, ay) = (a[KX] - sx * a[KZ], a[KY] - sy * a[KZ]);
     let (bx, by) = (b[KX] - sx * b[KZ], b[KY] - sy * b[KZ]);
     let (cx, cy) = (c[KX] - sx * c[KZ], c[KY] - sy * c[KZ]);
