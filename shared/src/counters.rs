@@ -92,6 +92,9 @@ counters! {
     exits_corner,
     /// Object tests saved by mailboxing (object already tested by this ray).
     mailbox_skips,
+    /// Empty boxes crossed in one step (runs of empty leaves; each is one
+    /// voxel visit, and the leaf past it is searched from the root).
+    empty_skips,
     /// Octree walks abandoned for brute force after too many steps (numerical
     /// trouble; 0 in every test and benchmark).
     octree_fallbacks,

@@ -31,6 +31,9 @@ const TOLERANCE: f64 = 1e-9;
 /// One octree node (48 bytes).
 #[derive(Debug, Clone, Copy)]
 pub struct Node {
+    /// Empty leaf inside a larger empty box: its index in
+    /// [`Tree::empty_boxes`]; else [`NONE`].
+    pub skip: u32,
     /// Lower corner.
     pub min: DVec3,
     /// Side length (voxels are cubes).
@@ -182,8 +185,27 @@ pub struct Tree {
     pub object_count: usize,
     /// Spheres and triangles copied compactly for the leaf tests.
     pub prims: Prims,
+    /// Boxes of empty space, each a union of empty leaves grown from one
+    /// empty leaf (see [`Tree::grow_empty_boxes`]); the walks cross one in a
+    /// single step.
+    pub empty_boxes: Vec<EmptyBox>,
     stats: BuildStats,
 }
+
+/// An axis-aligned box no leaf with objects overlaps.
+#[derive(Debug, Clone, Copy)]
+pub struct EmptyBox {
+    /// Lower corner.
+    pub min: [f64; 3],
+    /// Upper corner.
+    pub max: [f64; 3],
+}
+
+/// Rounds of growing an empty box by one leaf side on each of its six faces.
+const EMPTY_GROW_ROUNDS: usize = 6;
+/// Least volume, in leaves, of an empty box worth its search from the root
+/// after it (smaller boxes: the walk hops leaf by leaf).
+const EMPTY_MIN_GROWTH: f64 = 8.0;
 
 /// A node of the level being built, with its object list.
 struct Pending {
@@ -220,6 +242,7 @@ impl Tree {
                 child: NONE,
                 start: 0,
                 len: 0,
+                skip: NONE,
             }],
             objects: Vec::new(),
             surround: if maps.is_some() {
@@ -232,6 +255,7 @@ impl Tree {
             step: 0.0,
             object_count: scene.objects.len(),
             prims: Prims::new(&scene.objects),
+            empty_boxes: Vec::new(),
             stats: BuildStats {
                 params: *params,
                 maps,
@@ -299,6 +323,7 @@ impl Tree {
                                 child: NONE,
                                 start: 0,
                                 len: 0,
+                                skip: NONE,
                             });
                             next.push(Pending {
                                 node: first + i as u32,
@@ -326,7 +351,8 @@ impl Tree {
             level = next;
         }
 
-        // 3. Statistics.
+        // 3. Empty boxes, then statistics.
+        tree.grow_empty_boxes();
         let min_len = side / f64::powi(2.0, tree.stats.depth as i32);
         tree.step = min_len * 0.5;
         let s = &mut tree.stats;
@@ -335,9 +361,71 @@ impl Tree {
         s.references = tree.objects.len();
         s.memory_bytes = tree.nodes.len() * std::mem::size_of::<Node>()
             + tree.objects.len() * 4
-            + tree.surround.len() * std::mem::size_of::<[u32; 6]>();
+            + tree.surround.len() * std::mem::size_of::<[u32; 6]>()
+            + tree.empty_boxes.len() * std::mem::size_of::<EmptyBox>();
         s.build_time = started.elapsed();
         tree
+    }
+
+    /// Grow, from every empty leaf, a box of empty leaves: rounds of adding
+    /// a slab one leaf side thick on each face, kept when every leaf the slab
+    /// overlaps lists no object (and the slab stays in the cube). A leaf
+    /// lists every object whose surface comes within the tolerance of it, so
+    /// no surface passes through such a box and a ray crosses it in one step.
+    /// Leaves whose box does not grow keep `skip == NONE`.
+    fn grow_empty_boxes(&mut self) {
+        let root = (self.root.min.to_array(), self.root.max.to_array());
+        for i in 0..self.nodes.len() {
+            let n = self.nodes[i];
+            if !n.is_leaf() || n.len != 0 || i == 0 {
+                continue;
+            }
+            let (mut lo, mut hi) = (n.min.to_array(), n.max().to_array());
+            let mut grown = false;
+            for _ in 0..EMPTY_GROW_ROUNDS {
+                let mut any = false;
+                for a in 0..3 {
+                    // Toward -a, then +a.
+                    let (mut slo, mut shi) = (lo, hi);
+                    slo[a] = lo[a] - n.size;
+                    shi[a] = lo[a];
+                    if slo[a] >= root.0[a] && self.region_empty(0, &slo, &shi) {
+                        lo[a] = slo[a];
+                        any = true;
+                    }
+                    let (mut slo, mut shi) = (lo, hi);
+                    slo[a] = hi[a];
+                    shi[a] = hi[a] + n.size;
+                    if shi[a] <= root.1[a] && self.region_empty(0, &slo, &shi) {
+                        hi[a] = shi[a];
+                        any = true;
+                    }
+                }
+                grown |= any;
+                if !any {
+                    break;
+                }
+            }
+            let volume: f64 = (0..3).map(|a| (hi[a] - lo[a]) / n.size).product();
+            if grown && volume >= EMPTY_MIN_GROWTH {
+                self.nodes[i].skip = self.empty_boxes.len() as u32;
+                self.empty_boxes.push(EmptyBox { min: lo, max: hi });
+            }
+        }
+    }
+
+    /// True when no leaf under `node` that overlaps the open box `(lo, hi)`
+    /// lists an object.
+    fn region_empty(&self, node: u32, lo: &[f64; 3], hi: &[f64; 3]) -> bool {
+        let n = &self.nodes[node as usize];
+        let (min, max) = (n.min.to_array(), n.max().to_array());
+        if (0..3).any(|a| max[a] <= lo[a] || min[a] >= hi[a]) {
+            return true;
+        }
+        if n.is_leaf() {
+            return n.len == 0;
+        }
+        (0..8).all(|k| self.region_empty(n.child + k, lo, hi))
     }
 
     /// Make `node` a leaf listing `list`.

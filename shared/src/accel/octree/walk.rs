@@ -10,7 +10,7 @@
 //! of a lower index (in a later voxel) still wins, as it does in brute force.
 //! Must not shade or build.
 
-use super::build::{Node, Tree};
+use super::build::{EmptyBox, NONE, Node, Tree};
 use super::mailbox;
 use crate::accel::Hit;
 use crate::accel::prims::PreparedRay;
@@ -115,7 +115,36 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
     /// The current leaf's exit: distance, exit axes, the point past it.
     #[inline(always)]
     fn exit(&self, tree: &Tree, node: &Node) -> (f64, u32, DVec3) {
-        exit::<PX, PY, PZ>(tree, node, &self.prep, self.t)
+        exit::<PX, PY, PZ>(
+            tree,
+            node.min.to_array(),
+            node.max().to_array(),
+            &self.prep,
+            self.t,
+        )
+    }
+
+    /// The exit of the empty box the current leaf is in.
+    #[inline(always)]
+    fn exit_box(&self, tree: &Tree, b: &EmptyBox) -> (f64, u32, DVec3) {
+        exit::<PX, PY, PZ>(tree, b.min, b.max, &self.prep, self.t)
+    }
+
+    /// Go on past an empty box's exit (from [`Walker::exit_box`]): the leaf
+    /// holding the point past it, from the root.
+    #[inline(always)]
+    fn jump(&mut self, tree: &Tree, (t_exit, _, q): (f64, u32, DVec3), c: &mut Counters) -> Step {
+        if t_exit >= self.t1 || !inside(&tree.root, q) {
+            return Step::Done;
+        }
+        if self.steps_left == 0 {
+            return Step::GaveUp;
+        }
+        self.steps_left -= 1;
+        c.empty_skips += 1;
+        self.leaf = tree.descend(0, q, &mut c.descent_steps);
+        self.t = t_exit;
+        Step::Next
     }
 
     /// Go on past the current leaf's exit (from [`Walker::exit`]).
@@ -145,7 +174,8 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
     }
 }
 
-/// Exit of `node` for a ray inside it from `t`: the nearest of the three
+/// Exit of the box `min`..`max` (a leaf or an empty box) for a ray inside it
+/// from `t`: the nearest of the three
 /// candidate planes (chosen by direction sign; one subtraction and one
 /// multiplication each), the axes whose exit plane the exit point is on (or
 /// past, within the tolerance), and the point `Min_len / 2` past the exit
@@ -153,15 +183,14 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
 #[inline(always)]
 fn exit<const PX: bool, const PY: bool, const PZ: bool>(
     tree: &Tree,
-    node: &Node,
+    min: [f64; 3],
+    max: [f64; 3],
     prep: &Prepared,
     t: f64,
 ) -> (f64, u32, DVec3) {
     let positive = [PX, PY, PZ];
     // 1. The three candidate planes and their distances (a zero direction
     //    component gives NaN, which never wins).
-    let min = node.min.to_array();
-    let max = node.max().to_array();
     let plane = |a: usize| if positive[a] { max[a] } else { min[a] };
     let dist = |a: usize| (plane(a) - prep.origin[a]) * prep.inv[a];
     let (t0, t1, t2) = (dist(0), dist(1), dist(2));
@@ -282,7 +311,21 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         loop {
             c.voxel_visits += 1;
             let node = &tree.nodes[w.leaf as usize];
-            // 1. The leaf's objects not yet tested by this ray.
+            // 1. An empty leaf in a larger empty box: cross the box at once.
+            if node.skip != NONE {
+                let exit = w.exit_box(tree, &tree.empty_boxes[node.skip as usize]);
+                if let Some(b) = best
+                    && b.t + slack <= exit.0
+                {
+                    return Some(best);
+                }
+                match w.jump(tree, exit, c) {
+                    Step::Next => continue,
+                    Step::Done => return Some(best),
+                    Step::GaveUp => return None,
+                }
+            }
+            // 2. The leaf's objects not yet tested by this ray.
             for &j in tree.leaf_objects(node) {
                 if mb.seen(j) {
                     c.mailbox_skips += 1;
@@ -303,14 +346,14 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                     }
                 }
             }
-            // 2. Done when the best hit is before this leaf's exit.
+            // 3. Done when the best hit is before this leaf's exit.
             let exit = w.exit(tree, node);
             if let Some(b) = best
                 && b.t + slack <= exit.0
             {
                 return Some(best);
             }
-            // 3. The next leaf.
+            // 4. The next leaf.
             match w.advance(tree, search, exit, c) {
                 Step::Next => {}
                 Step::Done => return Some(best),
@@ -359,6 +402,14 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         loop {
             c.voxel_visits += 1;
             let node = &tree.nodes[w.leaf as usize];
+            if node.skip != NONE {
+                let exit = w.exit_box(tree, &tree.empty_boxes[node.skip as usize]);
+                match w.jump(tree, exit, c) {
+                    Step::Next => continue,
+                    Step::Done => return Some(false),
+                    Step::GaveUp => return None,
+                }
+            }
             // 1. Any of the leaf's objects not yet tested by this ray.
             for &j in tree.leaf_objects(node) {
                 if mb.seen(j) {
