@@ -8,21 +8,23 @@
 
 use crate::counters::Counters;
 use crate::geometry::{
-    Ray, Shape, Shear, SurfaceHit, intersect_polygon, intersect_sheared, intersect_sphere,
+    Cone, Ray, Shape, Shear, SurfaceHit, intersect_polygon, intersect_sheared, intersect_sphere,
 };
 use crate::scene::Object;
 use glam::{DVec2, DVec3};
 
 /// Bits of a reference that hold the kind (the rest is the index in its array).
-const KIND_SHIFT: u32 = 30;
+const KIND_SHIFT: u32 = 29;
 /// Kind: an entry of [`Prims::spheres`].
 const SPHERE: u32 = 0;
 /// Kind: an entry of [`Prims::triangles`].
 const TRIANGLE: u32 = 1;
 /// Kind: an entry of [`Prims::quads`].
 const QUAD: u32 = 2;
+/// Kind: an entry of [`Prims::cones`].
+const CONE: u32 = 3;
 /// Kind: anything else, tested through the scene's shape.
-const OTHER: u32 = 3;
+const OTHER: u32 = 4;
 
 /// A sphere as the test needs it: centre and squared radius.
 #[derive(Debug, Clone, Copy)]
@@ -57,6 +59,9 @@ pub struct Prims {
     triangles: Vec<[DVec3; 3]>,
     /// Every four-vertex polygon, in object order.
     quads: Vec<PackedQuad>,
+    /// Every cone, in object order (copies: the test's bounding-sphere
+    /// pre-test then runs inline, without a call through the shape).
+    cones: Vec<Cone>,
 }
 
 /// A ray with what every primitive test of it shares, computed once.
@@ -110,6 +115,10 @@ impl Prims {
                     });
                     QUAD << KIND_SHIFT | (p.quads.len() - 1) as u32
                 }
+                Shape::Cone(k) => {
+                    p.cones.push(*k);
+                    CONE << KIND_SHIFT | (p.cones.len() - 1) as u32
+                }
                 _ => OTHER << KIND_SHIFT,
             };
             p.refs.push(r);
@@ -123,6 +132,7 @@ impl Prims {
             + self.spheres.len() * std::mem::size_of::<PackedSphere>()
             + self.triangles.len() * std::mem::size_of::<[DVec3; 3]>()
             + self.quads.len() * std::mem::size_of::<PackedQuad>()
+            + self.cones.len() * std::mem::size_of::<Cone>()
     }
 
     /// Test object `j`, counting the test by shape (as `accel::test_object` does).
@@ -160,6 +170,12 @@ impl Prims {
                 c.tests_polygon += 1;
                 let q = &self.quads[i];
                 intersect_polygon(q.normal, q.d, q.axes, &q.projected, &pr.ray, tmin, tmax)
+                    .map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
+            }
+            CONE => {
+                c.tests_cone += 1;
+                self.cones[i]
+                    .intersect(&pr.ray, tmin, tmax)
                     .map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
             }
             _ => test_other(&objects[j as usize], &pr.ray, tmin, tmax, c),

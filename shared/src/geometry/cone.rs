@@ -94,7 +94,8 @@ impl Cone {
     }
 
     /// Nearest hit in `(tmin, tmax)` on the side surface between the ends.
-    #[inline]
+    /// The cheap pre-test inlines into callers; the quadratic is one call.
+    #[inline(always)]
     pub fn intersect(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<f64> {
         // 0. Lines that pass well outside the bounding sphere miss (a quarter
         //    of the full test; most rays a leaf lists a cone for miss it).
@@ -105,6 +106,12 @@ impl Cone {
         if f.cross(ray.dir).length_squared() > far {
             return None;
         }
+        self.intersect_surface(ray, tmin, tmax)
+    }
+
+    /// [`Cone::intersect`] past the pre-test: the quadratic and the ends.
+    #[inline(never)]
+    fn intersect_surface(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<f64> {
         // 1. Split origin and direction into parts along and across the axis.
         let w = self.axis;
         let oc = ray.origin - self.base;
