@@ -374,58 +374,73 @@ impl Tree {
     /// no surface passes through such a box and a ray crosses it in one step.
     /// Leaves whose box does not grow keep `skip == NONE`.
     fn grow_empty_boxes(&mut self) {
-        let root = (self.root.min.to_array(), self.root.max.to_array());
-        for i in 0..self.nodes.len() {
-            let n = self.nodes[i];
-            if !n.is_leaf() || n.len != 0 || i == 0 {
-                continue;
-            }
-            let (mut lo, mut hi) = (n.min.to_array(), n.max().to_array());
-            let mut grown = false;
-            for _ in 0..EMPTY_GROW_ROUNDS {
-                let mut any = false;
-                for a in 0..3 {
-                    // Toward -a, then +a.
-                    let (mut slo, mut shi) = (lo, hi);
-                    slo[a] = lo[a] - n.size;
-                    shi[a] = lo[a];
-                    if slo[a] >= root.0[a] && self.region_empty(0, &slo, &shi) {
-                        lo[a] = slo[a];
-                        any = true;
-                    }
-                    let (mut slo, mut shi) = (lo, hi);
-                    slo[a] = hi[a];
-                    shi[a] = hi[a] + n.size;
-                    if shi[a] <= root.1[a] && self.region_empty(0, &slo, &shi) {
-                        hi[a] = shi[a];
-                        any = true;
-                    }
-                }
-                grown |= any;
-                if !any {
-                    break;
-                }
-            }
-            let volume: f64 = (0..3).map(|a| (hi[a] - lo[a]) / n.size).product();
-            if grown && volume >= EMPTY_MIN_GROWTH {
+        // Boxes are grown independently (in parallel), then numbered in node order.
+        let boxes: Vec<Option<EmptyBox>> = (0..self.nodes.len() as u32)
+            .into_par_iter()
+            .map(|i| self.grow_empty_box(i))
+            .collect();
+        for (i, b) in boxes.into_iter().enumerate() {
+            if let Some(b) = b {
                 self.nodes[i].skip = self.empty_boxes.len() as u32;
-                self.empty_boxes.push(EmptyBox { min: lo, max: hi });
+                self.empty_boxes.push(b);
             }
         }
     }
 
+    /// The empty box grown from leaf `i`, when it is an empty leaf whose box
+    /// reaches [`EMPTY_MIN_GROWTH`] leaves.
+    fn grow_empty_box(&self, i: u32) -> Option<EmptyBox> {
+        let n = self.nodes[i as usize];
+        if !n.is_leaf() || n.len != 0 || i == 0 {
+            return None;
+        }
+        let root = (self.root.min.to_array(), self.root.max.to_array());
+        let (mut lo, mut hi) = (n.min.to_array(), n.max().to_array());
+        for _ in 0..EMPTY_GROW_ROUNDS {
+            let mut any = false;
+            for a in 0..3 {
+                // Toward -a, then +a.
+                let (mut slo, mut shi) = (lo, hi);
+                slo[a] = lo[a] - n.size;
+                shi[a] = lo[a];
+                if slo[a] >= root.0[a] && self.region_empty(0, &slo, &shi) {
+                    lo[a] = slo[a];
+                    any = true;
+                }
+                let (mut slo, mut shi) = (lo, hi);
+                slo[a] = hi[a];
+                shi[a] = hi[a] + n.size;
+                if shi[a] <= root.1[a] && self.region_empty(0, &slo, &shi) {
+                    hi[a] = shi[a];
+                    any = true;
+                }
+            }
+            if !any {
+                break;
+            }
+        }
+        let volume: f64 = (0..3).map(|a| (hi[a] - lo[a]) / n.size).product();
+        (volume >= EMPTY_MIN_GROWTH).then_some(EmptyBox { min: lo, max: hi })
+    }
+
     /// True when no leaf under `node` that overlaps the open box `(lo, hi)`
-    /// lists an object.
+    /// lists an object (`node` itself overlaps it). Children are entered
+    /// only on the sides of the centre planes the box reaches.
     fn region_empty(&self, node: u32, lo: &[f64; 3], hi: &[f64; 3]) -> bool {
         let n = &self.nodes[node as usize];
-        let (min, max) = (n.min.to_array(), n.max().to_array());
-        if (0..3).any(|a| max[a] <= lo[a] || min[a] >= hi[a]) {
-            return true;
-        }
         if n.is_leaf() {
             return n.len == 0;
         }
-        (0..8).all(|k| self.region_empty(n.child + k, lo, hi))
+        let c = n.center().to_array();
+        // Per axis: bit 0 = the lower half is reached, bit 1 = the upper.
+        let side = |a: usize| (lo[a] < c[a]) as u32 | ((hi[a] > c[a]) as u32) << 1;
+        let (sx, sy, sz) = (side(0), side(1), side(2));
+        (0..8u32).all(|k| {
+            let reached = sx >> (k & 1) & 1 == 1
+                && sy >> (k >> 1 & 1) & 1 == 1
+                && sz >> (k >> 2 & 1) & 1 == 1;
+            !reached || self.region_empty(n.child + k, lo, hi)
+        })
     }
 
     /// Make `node` a leaf listing `list`.
