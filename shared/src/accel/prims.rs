@@ -8,7 +8,8 @@
 
 use crate::counters::Counters;
 use crate::geometry::{
-    Cone, Ray, Shape, Shear, SurfaceHit, intersect_polygon, intersect_sheared, intersect_sphere,
+    Cone, Ray, Shape, Shear, SurfaceHit, Window, intersect_polygon, intersect_sheared,
+    intersect_sphere, window,
 };
 use crate::scene::Object;
 use glam::{DVec2, DVec3};
@@ -46,6 +47,8 @@ pub struct PackedQuad {
     pub axes: (usize, usize),
     /// Vertices projected on `axes`.
     pub projected: [DVec2; 4],
+    /// Bounds of `projected`, grown (see [`window`]).
+    pub window: Window,
 }
 
 /// Spheres, triangles and quads by type, and where each object's copy is.
@@ -112,6 +115,7 @@ impl Prims {
                         d: q.d,
                         axes: q.axes(),
                         projected: [pr[0], pr[1], pr[2], pr[3]],
+                        window: window(pr),
                     });
                     QUAD << KIND_SHIFT | (p.quads.len() - 1) as u32
                 }
@@ -169,8 +173,17 @@ impl Prims {
             QUAD => {
                 c.tests_polygon += 1;
                 let q = &self.quads[i];
-                intersect_polygon(q.normal, q.d, q.axes, &q.projected, &pr.ray, tmin, tmax)
-                    .map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
+                intersect_polygon(
+                    q.normal,
+                    q.d,
+                    q.axes,
+                    &q.projected,
+                    &q.window,
+                    &pr.ray,
+                    tmin,
+                    tmax,
+                )
+                .map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
             }
             CONE => {
                 c.tests_cone += 1;

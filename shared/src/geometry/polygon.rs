@@ -23,6 +23,37 @@ pub struct Polygon {
     axes: (usize, usize),
     /// Vertices projected on `axes`.
     projected: Vec<DVec2>,
+    /// Bounds of `projected`, grown (see [`window`]).
+    window: Window,
+}
+
+/// The projected vertices' bounds grown by a margin: `[u_min, u_max,
+/// v_min, v_max]`. A hit point outside them is outside the polygon for the
+/// crossing test too (see [`window`]), so the test can stop before its loop.
+pub type Window = [f64; 4];
+
+/// Relative margin of a [`Window`]: beyond it every vertex differs from the
+/// point by far more than the rounding of the crossing abscissa.
+const WINDOW_MARGIN: f64 = 1e-9;
+
+/// The [`Window`] of projected vertices. Outside it the crossing test
+/// answers "outside" by itself: past `v_max` or before `v_min` no edge
+/// changes side of the U axis; past `u_max` every crossing abscissa is a
+/// rounded mix of negative numbers, each at least the margin below zero, so
+/// none counts; before `u_min` every crossing counts, and a closed polygon
+/// changes side an even number of times.
+pub fn window(projected: &[DVec2]) -> Window {
+    let mut w = [
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for q in projected {
+        w = [w[0].min(q.x), w[1].max(q.x), w[2].min(q.y), w[3].max(q.y)];
+    }
+    let m = WINDOW_MARGIN * ((w[1] - w[0]) + (w[3] - w[2])) + f64::MIN_POSITIVE;
+    [w[0] - m, w[1] + m, w[2] - m, w[3] + m]
 }
 
 impl Polygon {
@@ -52,10 +83,11 @@ impl Polygon {
         let d = -normal.dot(vertices.iter().copied().sum::<DVec3>() / vertices.len() as f64);
         let drop = normal.abs().max_position();
         let axes = ((drop + 1) % 3, (drop + 2) % 3);
-        let projected = vertices
+        let projected: Vec<DVec2> = vertices
             .iter()
             .map(|v| DVec2::new(v[axes.0], v[axes.1]))
             .collect();
+        let window = window(&projected);
         let vertex_normals = vertex_normals.map(|ns| {
             ns.into_iter()
                 .map(|m| m.try_normalize().unwrap_or(normal))
@@ -73,6 +105,7 @@ impl Polygon {
             magnitude,
             axes,
             projected,
+            window,
         }))
     }
 
@@ -80,10 +113,11 @@ impl Polygon {
     pub fn translated(&self, by: DVec3) -> Shape {
         let vertices: Vec<DVec3> = self.vertices.iter().map(|v| *v + by).collect();
         let d = self.d - self.normal.dot(by);
-        let projected = vertices
+        let projected: Vec<DVec2> = vertices
             .iter()
             .map(|v| DVec2::new(v[self.axes.0], v[self.axes.1]))
             .collect();
+        let window = window(&projected);
         let magnitude = vertices
             .iter()
             .map(|v| v.abs().max_element())
@@ -92,6 +126,7 @@ impl Polygon {
             vertices,
             d,
             projected,
+            window,
             magnitude,
             ..self.clone()
         })
@@ -112,6 +147,7 @@ impl Polygon {
             self.d,
             self.axes,
             &self.projected,
+            &self.window,
             ray,
             tmin,
             tmax,
@@ -165,6 +201,7 @@ pub fn intersect_polygon(
     d: f64,
     axes: (usize, usize),
     projected: &[DVec2],
+    window: &Window,
     ray: &Ray,
     tmin: f64,
     tmax: f64,
@@ -180,7 +217,12 @@ pub fn intersect_polygon(
     }
     // 2. Inside test on the projection of the hit point.
     let p = ray.at(t).to_array();
-    contains(projected, DVec2::new(p[axes.0], p[axes.1])).then_some(t)
+    let (u, v) = (p[axes.0], p[axes.1]);
+    //    Outside the window is outside (the same answer, without the loop).
+    if u < window[0] || u > window[1] || v < window[2] || v > window[3] {
+        return None;
+    }
+    contains(projected, DVec2::new(u, v)).then_some(t)
 }
 
 /// Crossing-count test: translate so `p` is the origin and count the edges
