@@ -174,8 +174,7 @@ impl Prims {
                 c.tests_polygon += 1;
                 let q = &self.quads[i];
                 intersect_polygon(
-                    q.normal,
-                    q.d,
+                    (q.normal, q.d),
                     q.axes,
                     &q.projected,
                     &q.window,

@@ -143,8 +143,7 @@ impl Polygon {
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<f64> {
         intersect_polygon(
-            self.normal,
-            self.d,
+            (self.normal, self.d),
             self.axes,
             &self.projected,
             &self.window,
@@ -197,8 +196,7 @@ impl Polygon {
 /// it, so every caller gets bit-identical `t`.
 #[inline]
 pub fn intersect_polygon(
-    normal: DVec3,
-    d: f64,
+    (normal, d): (DVec3, f64),
     axes: (usize, usize),
     projected: &[DVec2],
     window: &Window,
