@@ -311,21 +311,11 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         loop {
             c.voxel_visits += 1;
             let node = &tree.nodes[w.leaf as usize];
-            // 1. An empty leaf in a larger empty box: cross the box at once.
-            if node.skip != NONE {
-                let exit = w.exit_box(tree, &tree.empty_boxes[node.skip as usize]);
-                if let Some(b) = best
-                    && b.t + slack <= exit.0
-                {
-                    return Some(best);
-                }
-                match w.jump(tree, exit, c) {
-                    Step::Next => continue,
-                    Step::Done => return Some(best),
-                    Step::GaveUp => return None,
-                }
-            }
-            // 2. The leaf's objects not yet tested by this ray.
+            // 1. The leaf's objects not yet tested by this ray. (Empty boxes
+            //    are not crossed here: for nearest-hit rays, which mostly stop
+            //    in a few leaves, the extra branch and the searches from the
+            //    root cost more wall time than the hops they save, though
+            //    fewer instructions; see docs/benchmarks.md.)
             for &j in tree.leaf_objects(node) {
                 if mb.seen(j) {
                     c.mailbox_skips += 1;
@@ -346,14 +336,14 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                     }
                 }
             }
-            // 3. Done when the best hit is before this leaf's exit.
+            // 2. Done when the best hit is before this leaf's exit.
             let exit = w.exit(tree, node);
             if let Some(b) = best
                 && b.t + slack <= exit.0
             {
                 return Some(best);
             }
-            // 4. The next leaf.
+            // 3. The next leaf.
             match w.advance(tree, search, exit, c) {
                 Step::Next => {}
                 Step::Done => return Some(best),
@@ -402,6 +392,8 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         loop {
             c.voxel_visits += 1;
             let node = &tree.nodes[w.leaf as usize];
+            // 1. An empty leaf in a larger empty box: cross the box at once
+            //    (shadow rays walk long stretches of empty space to a light).
             if node.skip != NONE {
                 let exit = w.exit_box(tree, &tree.empty_boxes[node.skip as usize]);
                 match w.jump(tree, exit, c) {
@@ -410,7 +402,7 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                     Step::GaveUp => return None,
                 }
             }
-            // 1. Any of the leaf's objects not yet tested by this ray.
+            // 2. Any of the leaf's objects not yet tested by this ray.
             for &j in tree.leaf_objects(node) {
                 if mb.seen(j) {
                     c.mailbox_skips += 1;
@@ -420,7 +412,7 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                     return Some(true);
                 }
             }
-            // 2. The next leaf.
+            // 3. The next leaf.
             let exit = w.exit(tree, node);
             match w.advance(tree, search, exit, c) {
                 Step::Next => {}
