@@ -8,21 +8,24 @@
 
 use crate::counters::Counters;
 use crate::geometry::{
-    Ray, Shape, Shear, SurfaceHit, intersect_polygon, intersect_sheared, intersect_sphere,
+    Cone, Ray, Shape, Shear, SurfaceHit, Window, intersect_polygon, intersect_sheared,
+    intersect_sphere, window,
 };
 use crate::scene::Object;
 use glam::{DVec2, DVec3};
 
 /// Bits of a reference that hold the kind (the rest is the index in its array).
-const KIND_SHIFT: u32 = 30;
+const KIND_SHIFT: u32 = 29;
 /// Kind: an entry of [`Prims::spheres`].
 const SPHERE: u32 = 0;
 /// Kind: an entry of [`Prims::triangles`].
 const TRIANGLE: u32 = 1;
 /// Kind: an entry of [`Prims::quads`].
 const QUAD: u32 = 2;
+/// Kind: an entry of [`Prims::cones`].
+const CONE: u32 = 3;
 /// Kind: anything else, tested through the scene's shape.
-const OTHER: u32 = 3;
+const OTHER: u32 = 4;
 
 /// A sphere as the test needs it: centre and squared radius.
 #[derive(Debug, Clone, Copy)]
@@ -44,6 +47,8 @@ pub struct PackedQuad {
     pub axes: (usize, usize),
     /// Vertices projected on `axes`.
     pub projected: [DVec2; 4],
+    /// Bounds of `projected`, grown (see [`window`]).
+    pub window: Window,
 }
 
 /// Spheres, triangles and quads by type, and where each object's copy is.
@@ -57,6 +62,9 @@ pub struct Prims {
     triangles: Vec<[DVec3; 3]>,
     /// Every four-vertex polygon, in object order.
     quads: Vec<PackedQuad>,
+    /// Every cone, in object order (copies: the test's bounding-sphere
+    /// pre-test then runs inline, without a call through the shape).
+    cones: Vec<Cone>,
 }
 
 /// A ray with what every primitive test of it shares, computed once.
@@ -107,8 +115,13 @@ impl Prims {
                         d: q.d,
                         axes: q.axes(),
                         projected: [pr[0], pr[1], pr[2], pr[3]],
+                        window: window(pr),
                     });
                     QUAD << KIND_SHIFT | (p.quads.len() - 1) as u32
+                }
+                Shape::Cone(k) => {
+                    p.cones.push(*k);
+                    CONE << KIND_SHIFT | (p.cones.len() - 1) as u32
                 }
                 _ => OTHER << KIND_SHIFT,
             };
@@ -123,10 +136,14 @@ impl Prims {
             + self.spheres.len() * std::mem::size_of::<PackedSphere>()
             + self.triangles.len() * std::mem::size_of::<[DVec3; 3]>()
             + self.quads.len() * std::mem::size_of::<PackedQuad>()
+            + self.cones.len() * std::mem::size_of::<Cone>()
     }
 
     /// Test object `j`, counting the test by shape (as `accel::test_object` does).
-    #[inline]
+    /// Inlined into the walks' leaf loops (a call per test cost ~25
+    /// instructions of spills around it); shapes without a compact copy go
+    /// through one out-of-line call.
+    #[inline(always)]
     pub fn test(
         &self,
         objects: &[Object],
@@ -156,12 +173,38 @@ impl Prims {
             QUAD => {
                 c.tests_polygon += 1;
                 let q = &self.quads[i];
-                intersect_polygon(q.normal, q.d, q.axes, &q.projected, &pr.ray, tmin, tmax)
+                intersect_polygon(
+                    (q.normal, q.d),
+                    q.axes,
+                    &q.projected,
+                    &q.window,
+                    &pr.ray,
+                    tmin,
+                    tmax,
+                )
+                .map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
+            }
+            CONE => {
+                c.tests_cone += 1;
+                self.cones[i]
+                    .intersect(&pr.ray, tmin, tmax)
                     .map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
             }
-            _ => crate::accel::test_object(&objects[j as usize], &pr.ray, tmin, tmax, c),
+            _ => test_other(&objects[j as usize], &pr.ray, tmin, tmax, c),
         }
     }
+}
+
+/// A shape without a compact copy (cones, polygons of 5+ vertices).
+#[inline(never)]
+fn test_other(
+    obj: &Object,
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+    c: &mut Counters,
+) -> Option<SurfaceHit> {
+    crate::accel::test_object(obj, ray, tmin, tmax, c)
 }
 
 #[cfg(test)]

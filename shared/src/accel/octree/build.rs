@@ -31,6 +31,9 @@ const TOLERANCE: f64 = 1e-9;
 /// One octree node (48 bytes).
 #[derive(Debug, Clone, Copy)]
 pub struct Node {
+    /// Empty leaf inside a larger empty box: its index in
+    /// [`Tree::empty_boxes`]; else [`NONE`].
+    pub skip: u32,
     /// Lower corner.
     pub min: DVec3,
     /// Side length (voxels are cubes).
@@ -60,6 +63,17 @@ impl Node {
     #[inline]
     pub fn max(&self) -> DVec3 {
         self.min + DVec3::splat(self.size)
+    }
+
+    /// True when `q` is in the node's closed box (as `inside(&self.aabb(), q)`).
+    #[inline(always)]
+    pub fn holds(&self, q: [f64; 3]) -> bool {
+        let min = self.min.to_array();
+        let mut ok = true;
+        for a in 0..3 {
+            ok &= q[a] >= min[a] && q[a] <= min[a] + self.size;
+        }
+        ok
     }
 
     /// The node's box.
@@ -171,8 +185,27 @@ pub struct Tree {
     pub object_count: usize,
     /// Spheres and triangles copied compactly for the leaf tests.
     pub prims: Prims,
+    /// Boxes of empty space, each a union of empty leaves grown from one
+    /// empty leaf (see [`Tree::grow_empty_boxes`]); the walks cross one in a
+    /// single step.
+    pub empty_boxes: Vec<EmptyBox>,
     stats: BuildStats,
 }
+
+/// An axis-aligned box no leaf with objects overlaps.
+#[derive(Debug, Clone, Copy)]
+pub struct EmptyBox {
+    /// Lower corner.
+    pub min: [f64; 3],
+    /// Upper corner.
+    pub max: [f64; 3],
+}
+
+/// Rounds of growing an empty box by one leaf side on each of its six faces.
+const EMPTY_GROW_ROUNDS: usize = 6;
+/// Least volume, in leaves, of an empty box worth its search from the root
+/// after it (smaller boxes: the walk hops leaf by leaf).
+const EMPTY_MIN_GROWTH: f64 = 8.0;
 
 /// A node of the level being built, with its object list.
 struct Pending {
@@ -209,6 +242,7 @@ impl Tree {
                 child: NONE,
                 start: 0,
                 len: 0,
+                skip: NONE,
             }],
             objects: Vec::new(),
             surround: if maps.is_some() {
@@ -221,6 +255,7 @@ impl Tree {
             step: 0.0,
             object_count: scene.objects.len(),
             prims: Prims::new(&scene.objects),
+            empty_boxes: Vec::new(),
             stats: BuildStats {
                 params: *params,
                 maps,
@@ -288,6 +323,7 @@ impl Tree {
                                 child: NONE,
                                 start: 0,
                                 len: 0,
+                                skip: NONE,
                             });
                             next.push(Pending {
                                 node: first + i as u32,
@@ -315,7 +351,8 @@ impl Tree {
             level = next;
         }
 
-        // 3. Statistics.
+        // 3. Empty boxes, then statistics.
+        tree.grow_empty_boxes();
         let min_len = side / f64::powi(2.0, tree.stats.depth as i32);
         tree.step = min_len * 0.5;
         let s = &mut tree.stats;
@@ -324,9 +361,86 @@ impl Tree {
         s.references = tree.objects.len();
         s.memory_bytes = tree.nodes.len() * std::mem::size_of::<Node>()
             + tree.objects.len() * 4
-            + tree.surround.len() * std::mem::size_of::<[u32; 6]>();
+            + tree.surround.len() * std::mem::size_of::<[u32; 6]>()
+            + tree.empty_boxes.len() * std::mem::size_of::<EmptyBox>();
         s.build_time = started.elapsed();
         tree
+    }
+
+    /// Grow, from every empty leaf, a box of empty leaves: rounds of adding
+    /// a slab one leaf side thick on each face, kept when every leaf the slab
+    /// overlaps lists no object (and the slab stays in the cube). A leaf
+    /// lists every object whose surface comes within the tolerance of it, so
+    /// no surface passes through such a box and a ray crosses it in one step.
+    /// Leaves whose box does not grow keep `skip == NONE`.
+    fn grow_empty_boxes(&mut self) {
+        // Boxes are grown independently (in parallel), then numbered in node order.
+        let boxes: Vec<Option<EmptyBox>> = (0..self.nodes.len() as u32)
+            .into_par_iter()
+            .map(|i| self.grow_empty_box(i))
+            .collect();
+        for (i, b) in boxes.into_iter().enumerate() {
+            if let Some(b) = b {
+                self.nodes[i].skip = self.empty_boxes.len() as u32;
+                self.empty_boxes.push(b);
+            }
+        }
+    }
+
+    /// The empty box grown from leaf `i`, when it is an empty leaf whose box
+    /// reaches [`EMPTY_MIN_GROWTH`] leaves.
+    fn grow_empty_box(&self, i: u32) -> Option<EmptyBox> {
+        let n = self.nodes[i as usize];
+        if !n.is_leaf() || n.len != 0 || i == 0 {
+            return None;
+        }
+        let root = (self.root.min.to_array(), self.root.max.to_array());
+        let (mut lo, mut hi) = (n.min.to_array(), n.max().to_array());
+        for _ in 0..EMPTY_GROW_ROUNDS {
+            let mut any = false;
+            for a in 0..3 {
+                // Toward -a, then +a.
+                let (mut slo, mut shi) = (lo, hi);
+                slo[a] = lo[a] - n.size;
+                shi[a] = lo[a];
+                if slo[a] >= root.0[a] && self.region_empty(0, &slo, &shi) {
+                    lo[a] = slo[a];
+                    any = true;
+                }
+                let (mut slo, mut shi) = (lo, hi);
+                slo[a] = hi[a];
+                shi[a] = hi[a] + n.size;
+                if shi[a] <= root.1[a] && self.region_empty(0, &slo, &shi) {
+                    hi[a] = shi[a];
+                    any = true;
+                }
+            }
+            if !any {
+                break;
+            }
+        }
+        let volume: f64 = (0..3).map(|a| (hi[a] - lo[a]) / n.size).product();
+        (volume >= EMPTY_MIN_GROWTH).then_some(EmptyBox { min: lo, max: hi })
+    }
+
+    /// True when no leaf under `node` that overlaps the open box `(lo, hi)`
+    /// lists an object (`node` itself overlaps it). Children are entered
+    /// only on the sides of the centre planes the box reaches.
+    fn region_empty(&self, node: u32, lo: &[f64; 3], hi: &[f64; 3]) -> bool {
+        let n = &self.nodes[node as usize];
+        if n.is_leaf() {
+            return n.len == 0;
+        }
+        let c = n.center().to_array();
+        // Per axis: bit 0 = the lower half is reached, bit 1 = the upper.
+        let side = |a: usize| (lo[a] < c[a]) as u32 | ((hi[a] > c[a]) as u32) << 1;
+        let (sx, sy, sz) = (side(0), side(1), side(2));
+        (0..8u32).all(|k| {
+            let reached = sx >> (k & 1) & 1 == 1
+                && sy >> (k >> 1 & 1) & 1 == 1
+                && sz >> (k >> 2 & 1) & 1 == 1;
+            !reached || self.region_empty(n.child + k, lo, hi)
+        })
     }
 
     /// Make `node` a leaf listing `list`.
