@@ -231,6 +231,15 @@ type Client = WorkerServiceClient<
 /// fetching and building included, is reported so the master can tell transfer from it).
 type Queued = (v1::Task, Instant);
 
+/// Renders handed to the pool at once (one running, one queued behind it).
+const IN_FLIGHT: usize = 2;
+
+/// A render on the pool: its task and where its block, render time and queue wait come.
+struct InFlight {
+    task: v1::Task,
+    rx: tokio::sync::oneshot::Receiver<(octofarm_shared::RowBlock, Duration, Duration)>,
+}
+
 impl Worker {
     fn stopping(&self) -> bool {
         *self.stop.borrow()
@@ -290,6 +299,12 @@ impl Worker {
     }
 
     /// Render queued tasks until the leaser closes the queue; on shutdown return the rest.
+    ///
+    /// Up to [`IN_FLIGHT`] renders are handed to the pool at once, so that when one ends the
+    /// next is already queued on a render thread: the thread goes straight on instead of
+    /// idling until this loop has been woken, handed the result on and spawned the next
+    /// (two thread wake-ups a task; measured +19 % wall on a 1-worker farm render of
+    /// balls-4 at 1024x1024 with one render at a time, see docs/scaling.md).
     async fn render_stage(
         &mut self,
         mut client: Client,
@@ -304,73 +319,68 @@ impl Worker {
             revoked,
             starving,
         } = links;
+        let mut in_flight: VecDeque<InFlight> = VecDeque::new();
+        // The queue was closed (the leaser ended): nothing more will come.
+        let mut closed = false;
         loop {
-            let task = match tasks.try_recv() {
-                Ok(t) => Some(t),
-                Err(TryRecvError::Disconnected) => None,
-                Err(TryRecvError::Empty) => {
-                    // Nothing queued: ask the leaser to long-poll for work.
-                    starving.notify_one();
-                    let mut stop = self.stop.clone();
+            let mut next = None;
+            if in_flight.is_empty() {
+                if closed {
+                    break;
+                }
+                next = match tasks.try_recv() {
+                    Ok(t) => Some(t),
+                    Err(TryRecvError::Disconnected) => None,
+                    Err(TryRecvError::Empty) => {
+                        // Nothing queued, nothing rendering: ask the leaser to long-poll.
+                        starving.notify_one();
+                        let mut stop = self.stop.clone();
+                        tokio::select! {
+                            t = tasks.recv() => t,
+                            _ = stop.wait_for(|s| *s) => None,
+                        }
+                    }
+                };
+                if next.is_none() {
+                    break;
+                }
+            }
+            let result = match next {
+                Some(t) => Err(t),
+                None => {
+                    // Wait for the oldest render, or, with room on the pool, for a task to
+                    // queue behind it.
+                    let room = in_flight.len() < IN_FLIGHT && !closed;
+                    let front = in_flight.front_mut().expect("a render in flight");
                     tokio::select! {
-                        t = tasks.recv() => t,
-                        _ = stop.wait_for(|s| *s) => None,
+                        biased;
+                        r = &mut front.rx => Ok(r),
+                        t = tasks.recv(), if room => match t {
+                            Some(t) => Err(t),
+                            None => {
+                                closed = true;
+                                continue;
+                            }
+                        },
                     }
                 }
             };
-            let Some((task, queued_at)) = task else {
-                break;
-            };
-            if self.stopping() {
-                forget(&held, task.lease_id);
-                release(
-                    &mut client,
-                    id,
-                    task.lease_id,
-                    v1::ReleaseReason::Returned,
-                    "worker stopping",
-                )
-                .await?;
-                continue;
-            }
-            if lock(&revoked).remove(&task.lease_id) {
-                forget(&held, task.lease_id);
-                continue;
-            }
-            let renderer = match self.renderer(&mut client, &task).await {
-                Ok(r) => r,
-                Err(WorkerError::Task(msg)) => {
-                    forget(&held, task.lease_id);
-                    release(
-                        &mut client,
-                        id,
-                        task.lease_id,
-                        v1::ReleaseReason::Failed,
-                        &msg,
-                    )
-                    .await?;
+            let r = match result {
+                Err((task, queued_at)) => {
+                    if let Some(f) = self
+                        .start_render(&mut client, id, task, queued_at, &held, &revoked)
+                        .await?
+                    {
+                        in_flight.push_back(f);
+                    }
                     continue;
                 }
-                Err(e) => return Err(e),
+                Ok(r) => r,
             };
-            let pool = self.pool.clone();
-            let (y0, y1) = (task.y0, task.y1);
-            // A row segment (x1 > 0 and not the whole row) renders only its pixels.
-            let segment =
-                (task.x1 > 0 && (task.x0, task.x1) != (0, task.width)).then_some(task.x0..task.x1);
-            // Straight onto the render pool (one thread hop each way, no blocking thread).
-            let (tx, rx) = tokio::sync::oneshot::channel();
-            pool.spawn(move || {
-                let started = Instant::now();
-                let block = match segment {
-                    Some(xs) => renderer.render_segment(y0, xs),
-                    None => renderer.render_rows(y0..y1),
-                };
-                let _ = tx.send((block, started.elapsed(), started - queued_at));
-            });
-            let (block, took, waited) = rx
-                .await
-                .map_err(|_| WorkerError::Task("render panicked".into()))?;
+            let f = in_flight.pop_front().expect("the render that ended");
+            let (block, took, waited) =
+                r.map_err(|_| WorkerError::Task("render panicked".into()))?;
+            let task = f.task;
             if lock(&revoked).remove(&task.lease_id) {
                 forget(&held, task.lease_id);
                 continue;
@@ -382,7 +392,7 @@ impl Worker {
             let (pixels, packed) = encode_pixels(&block.pixels, encoding);
             let _ = done.send(Done {
                 lease_id: task.lease_id,
-                rows: u64::from(y1.saturating_sub(y0)),
+                rows: u64::from(task.y1.saturating_sub(task.y0)),
                 request: v1::CompleteTaskRequest {
                     worker_id: id,
                     lease_id: task.lease_id,
@@ -410,6 +420,59 @@ impl Worker {
             .await?;
         }
         Ok(())
+    }
+
+    /// Check a dequeued task and put its render on the pool; `None` when it is not to be
+    /// rendered (stopping: returned; revoked: dropped; its scene failed: released).
+    async fn start_render(
+        &mut self,
+        client: &mut Client,
+        id: u64,
+        task: v1::Task,
+        queued_at: Instant,
+        held: &Held,
+        revoked: &Held,
+    ) -> Result<Option<InFlight>, WorkerError> {
+        if self.stopping() {
+            forget(held, task.lease_id);
+            release(
+                client,
+                id,
+                task.lease_id,
+                v1::ReleaseReason::Returned,
+                "worker stopping",
+            )
+            .await?;
+            return Ok(None);
+        }
+        if lock(revoked).remove(&task.lease_id) {
+            forget(held, task.lease_id);
+            return Ok(None);
+        }
+        let renderer = match self.renderer(client, &task).await {
+            Ok(r) => r,
+            Err(WorkerError::Task(msg)) => {
+                forget(held, task.lease_id);
+                release(client, id, task.lease_id, v1::ReleaseReason::Failed, &msg).await?;
+                return Ok(None);
+            }
+            Err(e) => return Err(e),
+        };
+        let (y0, y1) = (task.y0, task.y1);
+        // A row segment (x1 > 0 and not the whole row) renders only its pixels.
+        let segment =
+            (task.x1 > 0 && (task.x0, task.x1) != (0, task.width)).then_some(task.x0..task.x1);
+        // Straight onto the render pool (one thread hop each way, no blocking thread).
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        self.pool.spawn(move || {
+            let started = Instant::now();
+            let block = match segment {
+                Some(xs) => renderer.render_segment(y0, xs),
+                None => renderer.render_rows(y0..y1),
+            };
+            let _ = tx.send((block, started.elapsed(), started - queued_at));
+        });
+        Ok(Some(InFlight { task, rx }))
     }
 
     /// The renderer for a task's scene and settings: cached, else fetched and built.
