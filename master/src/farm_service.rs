@@ -128,6 +128,25 @@ impl Farm {
         let _ = self.events.send(Event { job, rows });
     }
 
+    /// Cancel a job (gRPC CancelJob and the dashboard's button): in the scheduler, then
+    /// durably in the store (a restarted master keeps it cancelled), then tell watchers.
+    pub(crate) async fn cancel(
+        &self,
+        id: JobId,
+    ) -> Result<crate::farm_scheduler::JobView, FarmError> {
+        let view = self.sched().cancel(id)?;
+        if let Some(store) = &self.store
+            && view.state == JobState::Cancelled
+        {
+            let store = store.clone();
+            tokio::task::spawn_blocking(move || store.append_end(id, JobState::Cancelled, None))
+                .await
+                .map_err(|e| FarmError::Other(format!("store task panicked: {e}")))??;
+        }
+        self.publish(id, None);
+        Ok(view)
+    }
+
     fn shutting_down(&self) -> bool {
         *self.shutdown.borrow()
     }
@@ -369,16 +388,7 @@ impl JobService for Jobs {
         req: Request<v1::CancelJobRequest>,
     ) -> Result<Response<v1::Job>, Status> {
         let id = req.into_inner().job_id;
-        let view = self.0.sched().cancel(id)?;
-        if let Some(store) = &self.0.store
-            && view.state == JobState::Cancelled
-        {
-            let store = store.clone();
-            tokio::task::spawn_blocking(move || store.append_end(id, JobState::Cancelled, None))
-                .await
-                .map_err(|e| Status::internal(e.to_string()))??;
-        }
-        self.0.publish(id, None);
+        let view = self.0.cancel(id).await?;
         Ok(Response::new((&view).into()))
     }
 

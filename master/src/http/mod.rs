@@ -5,7 +5,7 @@
 //! binary from `master/assets/dashboard/`: plain HTML, CSS and one script, no build step,
 //! nothing from a CDN), the JSON shapes the pages read ([`views`]), the server-sent event
 //! streams ([`sse`]) and the Prometheus text ([`metrics`]). Must not touch: scheduling
-//! (it reads snapshots and cancels through the scheduler's own API) or the gRPC services.
+//! (it reads snapshots and cancels through `Farm::cancel`, as gRPC CancelJob does, so a cancel is stored) or the gRPC services.
 //!
 //! | route | what |
 //! |---|---|
@@ -308,12 +308,8 @@ async fn image(State(app): State<App>, Path(id): Path<u64>) -> Response {
 }
 
 async fn cancel(State(app): State<App>, Path(id): Path<u64>) -> Response {
-    let res = app.farm.sched().cancel(id);
-    match res {
-        Ok(_) => {
-            app.farm.publish(id, None);
-            Redirect::to(&format!("/jobs/{id}")).into_response()
-        }
+    match app.farm.cancel(id).await {
+        Ok(_) => Redirect::to(&format!("/jobs/{id}")).into_response(),
         Err(e) => error(e),
     }
 }
