@@ -254,6 +254,7 @@ pub fn render_on_local_farm(
     scene: &Path,
     settings: &RenderSettings,
     workers: usize,
+    rows_per_task: u32,
     out: &Path,
     quiet: bool,
 ) -> Result<(), FarmError> {
@@ -265,7 +266,7 @@ pub fn render_on_local_farm(
     let farm = LocalFarm {
         workers,
         threads_per_worker: 1,
-        rows_per_task: 0,
+        rows_per_task,
     };
     // The gRPC side (master, workers' RPCs, this client) gets the cores the render threads
     // leave, at least one thread: a runtime of one thread per core would put its threads

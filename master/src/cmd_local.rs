@@ -27,6 +27,10 @@ pub struct RenderArgs {
     /// Local workers to start for a farm render (default: one per core).
     #[arg(long, value_name = "N", conflicts_with = "local")]
     pub workers: Option<usize>,
+    /// Scanlines per task for a farm render (default 1, the thesis'; 32 = one tile row,
+    /// which removes most of the per-task overhead on one machine: docs/scaling.md).
+    #[arg(long, value_name = "N", conflicts_with = "local", value_parser = clap::value_parser!(u32).range(1..))]
+    pub rows_per_task: Option<u32>,
     #[command(flatten)]
     pub opts: RenderOpts,
     /// Also write the linear float image as PFM.

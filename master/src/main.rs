@@ -55,7 +55,14 @@ fn render_on_farm(a: &cmd_local::RenderArgs) -> Result<(), Box<dyn std::error::E
     }
     let settings = a.opts.to_settings();
     settings.validate()?;
-    cmd_farm::render_on_local_farm(&a.scene, &settings, a.workers.unwrap_or(0), &a.out, a.quiet)?;
+    cmd_farm::render_on_local_farm(
+        &a.scene,
+        &settings,
+        a.workers.unwrap_or(0),
+        a.rows_per_task.unwrap_or(0),
+        &a.out,
+        a.quiet,
+    )?;
     Ok(())
 }
 
