@@ -80,22 +80,27 @@ async fn load(data_dir: Option<std::path::PathBuf>) {
                 submits.push(t.elapsed());
                 jobs.push((id, k));
             }
-            for &(id, k) in &jobs {
-                loop {
-                    let t = Instant::now();
-                    let job = client
-                        .get_job(v1::GetJobRequest { job_id: id })
-                        .await
-                        .unwrap()
-                        .into_inner();
-                    gets.push(t.elapsed());
-                    if job.state().is_final() {
-                        assert_eq!(job.state(), v1::JobState::Finished);
-                        break;
-                    }
-                    tokio::time::sleep(Duration::from_millis(10)).await;
-                }
-                let _ = k;
+            // GetJob under load: once per job while the farm is busy, once when it is done
+            // (the end itself is awaited on the watch stream, not polled).
+            let mut get = async |client: &mut octofarm_master::farm_client::JobClient, id| {
+                let t = Instant::now();
+                let job = client
+                    .get_job(v1::GetJobRequest { job_id: id })
+                    .await
+                    .unwrap()
+                    .into_inner();
+                gets.push(t.elapsed());
+                job
+            };
+            for &(id, _) in &jobs {
+                get(&mut client, id).await;
+            }
+            for &(id, _) in &jobs {
+                assert_eq!(
+                    wait_final(&mut client, id).await.state(),
+                    v1::JobState::Finished
+                );
+                assert_eq!(get(&mut client, id).await.state(), v1::JobState::Finished);
             }
             let mut pngs = Vec::new();
             for &(id, k) in &jobs {
