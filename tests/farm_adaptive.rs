@@ -4,7 +4,6 @@
 
 mod common;
 use common::*;
-use octofarm_proto::v1;
 use octofarm_shared::AaMode;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -18,14 +17,7 @@ async fn adaptive_farm_render_matches_local_render() {
         ..sized(64, 48)
     };
     let expected = local_png(&path, &settings);
-    let master = Master::start(test_config(std::time::Duration::from_secs(10))).await;
-    let ws: Vec<Worker> = (0..2)
-        .map(|i| Worker::start(&master.url, &format!("w{i}"), 1))
-        .collect();
-    let mut client = master.client().await;
-    let job = submit(&mut client, &path, &settings).await;
-    let done = wait_final(&mut client, job).await;
-    assert_eq!(done.state(), v1::JobState::Finished, "{done:?}");
+    let (done, png) = farm_job(&path, &settings, 2).await;
     let summary = done.summary.clone().unwrap();
     let split = summary
         .counters
@@ -33,13 +25,8 @@ async fn adaptive_farm_render_matches_local_render() {
         .find(|c| c.name == "aa_squares_split")
         .map_or(0, |c| c.value);
     assert!(split > 0, "adaptive AA split no square");
-    let png = fetch(&mut client, job).await;
     assert!(
         png == expected,
         "adaptive farm PNG differs from the local render"
     );
-    for w in ws {
-        w.stop().await;
-    }
-    master.stop().await;
 }

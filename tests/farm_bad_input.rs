@@ -60,14 +60,7 @@ async fn bad_results_are_refused_and_the_image_is_unaffected() {
     let a = register(&mut w, "a").await;
     let b = register(&mut w, "b").await;
     let renderer = Renderer::new(nff::load(&path).unwrap(), &settings).unwrap();
-    let complete = |worker, lease_id, pixels: Vec<f32>| v1::CompleteTaskRequest {
-        worker_id: worker,
-        lease_id,
-        pixels,
-        counters: Vec::new(),
-        render_ms: 1,
-        ..Default::default()
-    };
+    let complete = complete_request;
 
     let mut first_lease = None;
     loop {

@@ -12,15 +12,7 @@ use std::time::Duration;
 use tokio_stream::StreamExt;
 use tonic::Code;
 
-fn complete(worker: u64, lease_id: u64, pixels: Vec<f32>) -> v1::CompleteTaskRequest {
-    v1::CompleteTaskRequest {
-        worker_id: worker,
-        lease_id,
-        pixels,
-        render_ms: 1,
-        ..Default::default()
-    }
-}
+use common::complete_request as complete;
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn forged_results_are_refused_and_the_image_is_unaffected() {

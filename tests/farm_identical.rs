@@ -3,20 +3,12 @@
 
 mod common;
 use common::*;
-use octofarm_proto::v1;
 
 async fn farm_render(workers: usize) {
     let path = scene("spd/balls-2.nff");
     let settings = sized(64, 64);
     let expected = local_png(&path, &settings);
-    let master = Master::start(test_config(std::time::Duration::from_secs(10))).await;
-    let ws: Vec<Worker> = (0..workers)
-        .map(|i| Worker::start(&master.url, &format!("w{i}"), 1))
-        .collect();
-    let mut client = master.client().await;
-    let job = submit(&mut client, &path, &settings).await;
-    let done = wait_final(&mut client, job).await;
-    assert_eq!(done.state(), v1::JobState::Finished, "{done:?}");
+    let (done, png) = farm_job(&path, &settings, workers).await;
     assert_eq!(done.rows_done, 64);
     let summary = done.summary.clone().unwrap();
     assert_eq!(summary.workers.iter().map(|w| w.rows).sum::<u32>(), 64);
@@ -25,15 +17,10 @@ async fn farm_render(workers: usize) {
         summary.counters.iter().any(|c| c.value > 0),
         "counters carried back"
     );
-    let png = fetch(&mut client, job).await;
     assert!(
         png == expected,
         "farm PNG with {workers} workers differs from the local render"
     );
-    for w in ws {
-        w.stop().await;
-    }
-    master.stop().await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

@@ -5,9 +5,10 @@
 //! Owns: flag parsing and printing for those four subcommands. Must not touch: the
 //! simulation itself (`octofarm_master::simulate`) or the scheduler.
 
+use crate::cmd_farm::Results;
 use octofarm_master::farm_client;
 use octofarm_master::farm_scheduler::TaskPolicy;
-use octofarm_master::simulate::{self, Network, Results, RowCosts, SimConfig, plot, validate};
+use octofarm_master::simulate::{self, Network, RowCosts, SimConfig, plot, validate};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -63,8 +64,8 @@ pub struct CostsArgs {
 pub struct MasterModel {
     /// How results travel, as `serve --results`: lz4 (the measured LZ4 size of each row,
     /// from the cost file), rgb8 (3 bytes a pixel), float (12 bytes a pixel).
-    #[arg(long, value_enum, default_value_t = ResultsArg::Lz4)]
-    pub results: ResultsArg,
+    #[arg(long, value_enum, default_value_t = Results::Lz4)]
+    pub results: Results,
     /// Master CPU time per message in microseconds (messages served one at a time);
     /// the default is what `docs/scaling.md` measured for `octofarm serve`.
     #[arg(long, default_value_t = MASTER_US_MEASURED)]
@@ -79,25 +80,10 @@ pub struct MasterModel {
 /// cost per message").
 pub const MASTER_US_MEASURED: f64 = 60.0;
 
-/// `--results` of the model.
-#[derive(clap::ValueEnum, Debug, Clone, Copy)]
-pub enum ResultsArg {
-    /// 8-bit RGB in LZ4.
-    Lz4,
-    /// 8-bit RGB.
-    Rgb8,
-    /// 32-bit float RGB.
-    Float,
-}
-
 impl MasterModel {
     fn apply(self, cfg: SimConfig) -> SimConfig {
         SimConfig {
-            results: match self.results {
-                ResultsArg::Lz4 => Results::Lz4,
-                ResultsArg::Rgb8 => Results::Rgb8,
-                ResultsArg::Float => Results::Float,
-            },
+            results: self.results.into(),
             master_service: Duration::from_secs_f64(self.master_us.max(0.0) * 1e-6),
             master_cores: self.master_cores.max(1),
             ..cfg

@@ -1034,9 +1034,9 @@ impl Scheduler {
     /// Pixels a result for `lease_id` from `worker` must hold; `None` when the lease is
     /// unknown or not that worker's.
     pub fn lease_pixels(&self, worker: WorkerId, lease_id: LeaseId) -> Option<usize> {
-        let l = self.leases.get(&lease_id).filter(|l| l.worker == worker)?;
-        let t = self.jobs.get(&l.job)?.tasks.get(l.task)?;
-        Some((t.y1 - t.y0) as usize * (t.x1 - t.x0) as usize)
+        self.leases.get(&lease_id).filter(|l| l.worker == worker)?;
+        let (_, y0, y1, x0, x1) = self.lease_piece(lease_id)?;
+        Some((y1 - y0) as usize * (x1 - x0) as usize)
     }
 
     pub fn lease_piece(&self, lease_id: LeaseId) -> Option<(JobId, u32, u32, u32, u32)> {

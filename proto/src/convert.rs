@@ -203,27 +203,25 @@ pub fn decode_pixels(
         got,
         pixels: expected,
     };
-    let bytes = match enc {
-        v1::PixelEncoding::Rgb8Lz4 => {
-            let mut out = vec![0u8; want];
-            let n = lz4_flex::block::decompress_into(packed, &mut out)
-                .map_err(|e| ConvertError::BadLz4(e.to_string()))?;
-            if n != want {
-                return Err(size_error(n));
-            }
-            out
-        }
-        _ => {
-            if packed.len() != want {
-                return Err(size_error(packed.len()));
-            }
-            packed.to_vec()
-        }
+    let to_floats = |bytes: &[u8]| -> Vec<[f32; 3]> {
+        bytes
+            .chunks_exact(3)
+            .map(|c| [c[0], c[1], c[2]].map(|v| f32::from(v) / 255.0))
+            .collect()
     };
-    Ok(bytes
-        .chunks_exact(3)
-        .map(|c| [c[0], c[1], c[2]].map(|v| f32::from(v) / 255.0))
-        .collect())
+    if enc == v1::PixelEncoding::Rgb8Lz4 {
+        let mut out = vec![0u8; want];
+        let n = lz4_flex::block::decompress_into(packed, &mut out)
+            .map_err(|e| ConvertError::BadLz4(e.to_string()))?;
+        if n != want {
+            return Err(size_error(n));
+        }
+        Ok(to_floats(&out))
+    } else if packed.len() != want {
+        Err(size_error(packed.len()))
+    } else {
+        Ok(to_floats(packed))
+    }
 }
 
 /// Content hash of a scene: 64-bit FNV-1a of the bytes, then the length, as hex

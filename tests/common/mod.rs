@@ -32,6 +32,17 @@ pub async fn register(w: &mut WorkerClient, name: &str) -> u64 {
     .worker_id
 }
 
+/// A hand-played worker's result: float `pixels` for `lease_id`, 1 ms of render.
+pub fn complete_request(worker: u64, lease_id: u64, pixels: Vec<f32>) -> v1::CompleteTaskRequest {
+    v1::CompleteTaskRequest {
+        worker_id: worker,
+        lease_id,
+        pixels,
+        render_ms: 1,
+        ..Default::default()
+    }
+}
+
 /// Longest any single wait in a test may take before it fails.
 pub const TIMEOUT: Duration = Duration::from_secs(60);
 
@@ -263,6 +274,29 @@ pub async fn fetch(client: &mut JobClient, job_id: u64) -> Vec<u8> {
     farm_client::fetch_image(client, job_id)
         .await
         .expect("fetch image")
+}
+
+/// One job on a fresh in-process master with `workers` one-thread workers: the job once
+/// final (asserted Finished) and its PNG; everything is stopped before returning.
+pub async fn farm_job(
+    path: &Path,
+    settings: &RenderSettings,
+    workers: usize,
+) -> (v1::Job, Vec<u8>) {
+    let master = Master::start(test_config(Duration::from_secs(10))).await;
+    let ws: Vec<Worker> = (0..workers)
+        .map(|i| Worker::start(&master.url, &format!("w{i}"), 1))
+        .collect();
+    let mut client = master.client().await;
+    let job = submit(&mut client, path, settings).await;
+    let done = wait_final(&mut client, job).await;
+    assert_eq!(done.state(), v1::JobState::Finished, "{done:?}");
+    let png = fetch(&mut client, job).await;
+    for w in ws {
+        w.stop().await;
+    }
+    master.stop().await;
+    (done, png)
 }
 
 /// The `octofarm-worker` binary built by the same `cargo test` run.

@@ -234,10 +234,19 @@ type Queued = (v1::Task, Instant);
 /// Renders handed to the pool at once (one running, one queued behind it).
 const IN_FLIGHT: usize = 2;
 
-/// A render on the pool: its task and where its block, render time and queue wait come.
+/// What a render returns: its block, render time and time queued before it.
+type Rendered = (octofarm_shared::RowBlock, Duration, Duration);
+
+/// A render on the pool: its task and where its result comes.
 struct InFlight {
     task: v1::Task,
-    rx: tokio::sync::oneshot::Receiver<(octofarm_shared::RowBlock, Duration, Duration)>,
+    rx: tokio::sync::oneshot::Receiver<Rendered>,
+}
+
+/// What the render stage has next: a task to put on the pool, or a render that ended.
+enum Ready {
+    Task(Queued),
+    Rendered(Result<Rendered, tokio::sync::oneshot::error::RecvError>),
 }
 
 impl Worker {
@@ -323,12 +332,11 @@ impl Worker {
         // The queue was closed (the leaser ended): nothing more will come.
         let mut closed = false;
         loop {
-            let mut next = None;
-            if in_flight.is_empty() {
+            let ready = if in_flight.is_empty() {
                 if closed {
                     break;
                 }
-                next = match tasks.try_recv() {
+                let next = match tasks.try_recv() {
                     Ok(t) => Some(t),
                     Err(TryRecvError::Disconnected) => None,
                     Err(TryRecvError::Empty) => {
@@ -341,32 +349,29 @@ impl Worker {
                         }
                     }
                 };
-                if next.is_none() {
-                    break;
+                match next {
+                    Some(t) => Ready::Task(t),
+                    None => break,
                 }
-            }
-            let result = match next {
-                Some(t) => Err(t),
-                None => {
-                    // Wait for the oldest render, or, with room on the pool, for a task to
-                    // queue behind it.
-                    let room = in_flight.len() < IN_FLIGHT && !closed;
-                    let front = in_flight.front_mut().expect("a render in flight");
-                    tokio::select! {
-                        biased;
-                        r = &mut front.rx => Ok(r),
-                        t = tasks.recv(), if room => match t {
-                            Some(t) => Err(t),
-                            None => {
-                                closed = true;
-                                continue;
-                            }
-                        },
-                    }
+            } else {
+                // Wait for the oldest render, or, with room on the pool, for a task to
+                // queue behind it.
+                let room = in_flight.len() < IN_FLIGHT && !closed;
+                let front = in_flight.front_mut().expect("a render in flight");
+                tokio::select! {
+                    biased;
+                    r = &mut front.rx => Ready::Rendered(r),
+                    t = tasks.recv(), if room => match t {
+                        Some(t) => Ready::Task(t),
+                        None => {
+                            closed = true;
+                            continue;
+                        }
+                    },
                 }
             };
-            let r = match result {
-                Err((task, queued_at)) => {
+            let r = match ready {
+                Ready::Task((task, queued_at)) => {
                     if let Some(f) = self
                         .start_render(&mut client, id, task, queued_at, &held, &revoked)
                         .await?
@@ -375,7 +380,7 @@ impl Worker {
                     }
                     continue;
                 }
-                Ok(r) => r,
+                Ready::Rendered(r) => r,
             };
             let f = in_flight.pop_front().expect("the render that ended");
             let (block, took, waited) =

@@ -18,7 +18,7 @@
 //!    task itself (`lease_next`) if the queue is short;
 //! 5. a result travels `latency`, then crosses the master's link, shared by every worker,
 //!    at `bandwidth` (one result at a time). Its size is what `octofarm-worker` sends for
-//!    the master's `--results` encoding ([`Results`]): 12 bytes a pixel as floats, 3 as
+//!    the master's `--results` encoding ([`result_bytes`]): 12 bytes a pixel as floats, 3 as
 //!    8-bit RGB, or the row's measured LZ4 size (from the cost file), plus
 //!    [`MESSAGE_BYTES`] of framing;
 //! 6. the master serves messages (each LeaseTask, each result with its `lease_next`) on
@@ -39,6 +39,7 @@ use crate::farm_scheduler::{
     Submission, TaskPolicy, TaskReport, WorkerId,
 };
 pub use costs::RowCosts;
+use octofarm_proto::v1::PixelEncoding;
 use octofarm_shared::{Counters, RenderSettings};
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap, VecDeque};
@@ -56,32 +57,21 @@ pub const SERIAL_SHARE: f64 = 0.055;
 /// Bytes of gRPC, HTTP/2 and TCP/IP framing and the other fields of one result message.
 pub const MESSAGE_BYTES: u64 = 200;
 
-/// How results travel (the master's `serve --results`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Results {
-    /// 32-bit float RGB: 12 bytes a pixel.
-    Float,
-    /// 8-bit RGB: 3 bytes a pixel.
-    Rgb8,
-    /// 8-bit RGB in LZ4: the cost file's measured row sizes (3 bytes a pixel without them).
-    Lz4,
-}
-
-impl Results {
-    /// Bytes on the wire for `a`'s pixels.
-    fn bytes(self, costs: &RowCosts, a: &Assignment) -> u64 {
-        let px = a.pixels() as u64;
-        MESSAGE_BYTES
-            + match (self, &costs.lz4_bytes) {
-                (Results::Float, _) => px * BYTES_PER_PIXEL,
-                (Results::Lz4, Some(rows)) => {
-                    let frac = f64::from(a.x1 - a.x0) / f64::from(costs.width);
-                    let b: f64 = (a.y0..a.y1).map(|y| rows[y as usize]).sum();
-                    (b * frac).ceil() as u64
-                }
-                (Results::Rgb8 | Results::Lz4, _) => px * 3,
+/// Bytes on the wire for `a`'s pixels sent as `enc` (the master's `serve --results`):
+/// 12 a pixel as floats, 3 as 8-bit RGB, the cost file's measured row sizes as 8-bit LZ4
+/// (3 a pixel without them), plus [`MESSAGE_BYTES`].
+fn result_bytes(enc: PixelEncoding, costs: &RowCosts, a: &Assignment) -> u64 {
+    let px = a.pixels() as u64;
+    MESSAGE_BYTES
+        + match (enc, &costs.lz4_bytes) {
+            (PixelEncoding::Unspecified, _) => px * BYTES_PER_PIXEL,
+            (PixelEncoding::Rgb8Lz4, Some(rows)) => {
+                let frac = f64::from(a.x1 - a.x0) / f64::from(costs.width);
+                let b: f64 = (a.y0..a.y1).map(|y| rows[y as usize]).sum();
+                (b * frac).ceil() as u64
             }
-    }
+            (PixelEncoding::Rgb8 | PixelEncoding::Rgb8Lz4, _) => px * 3,
+        }
 }
 
 /// A network between the workers and the master.
@@ -131,7 +121,7 @@ pub struct SimConfig {
     /// calibrates it from a real 1-worker run.
     pub task_overhead: Duration,
     /// How results travel (their size on the link).
-    pub results: Results,
+    pub results: PixelEncoding,
     /// Master CPU per message (decode, schedule, store, answer).
     pub master_service: Duration,
     /// Master cores serving messages in parallel (the scheduler lock is still one at a
@@ -150,7 +140,7 @@ impl SimConfig {
             policy,
             prefetch: 1,
             task_overhead: Duration::ZERO,
-            results: Results::Lz4,
+            results: PixelEncoding::Rgb8Lz4,
             master_service: Duration::ZERO,
             master_cores: 1,
         }
@@ -360,7 +350,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
                 if lease_next {
                     w.asking += 1;
                 }
-                let bytes = cfg.results.bytes(costs, &task);
+                let bytes = result_bytes(cfg.results, costs, &task);
                 link_free = link_free.max(now + latency) + link(bytes);
                 agenda.push(
                     link_free,
@@ -491,7 +481,7 @@ mod tests {
         };
         let cfg = SimConfig {
             prefetch: 0,
-            results: Results::Float,
+            results: PixelEncoding::Unspecified,
             ..SimConfig::new(1, TaskPolicy::Rows(1), net)
         };
         let r = simulate(&costs, &cfg);
@@ -556,11 +546,20 @@ mod tests {
         let LeaseOutcome::Task(a) = sched.lease(w).unwrap() else {
             panic!("a task")
         };
-        assert_eq!(Results::Float.bytes(&costs, &a), MESSAGE_BYTES + 2 * 8 * 12);
-        assert_eq!(Results::Rgb8.bytes(&costs, &a), MESSAGE_BYTES + 2 * 8 * 3);
-        assert_eq!(Results::Lz4.bytes(&costs, &a), MESSAGE_BYTES + 12);
         assert_eq!(
-            Results::Lz4.bytes(&flat(3, 0.01), &a),
+            result_bytes(PixelEncoding::Unspecified, &costs, &a),
+            MESSAGE_BYTES + 2 * 8 * 12
+        );
+        assert_eq!(
+            result_bytes(PixelEncoding::Rgb8, &costs, &a),
+            MESSAGE_BYTES + 2 * 8 * 3
+        );
+        assert_eq!(
+            result_bytes(PixelEncoding::Rgb8Lz4, &costs, &a),
+            MESSAGE_BYTES + 12
+        );
+        assert_eq!(
+            result_bytes(PixelEncoding::Rgb8Lz4, &flat(3, 0.01), &a),
             MESSAGE_BYTES + 2 * 8 * 3
         );
     }
