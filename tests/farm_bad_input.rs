@@ -68,6 +68,7 @@ async fn bad_results_are_refused_and_the_image_is_unaffected() {
             .lease_task(v1::LeaseTaskRequest {
                 worker_id: a,
                 wait_ms: 0,
+                max_rows: 0,
             })
             .await
             .unwrap()

@@ -35,6 +35,7 @@ async fn forged_results_are_refused_and_the_image_is_unaffected() {
             .lease_task(v1::LeaseTaskRequest {
                 worker_id: a,
                 wait_ms: 0,
+                max_rows: 0,
             })
             .await
             .unwrap()
@@ -174,6 +175,7 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
         w.lease_task(v1::LeaseTaskRequest {
             worker_id: nope,
             wait_ms: 0,
+            max_rows: 0,
         })
         .await
         .map(|_| ()),
@@ -264,5 +266,116 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
         .unwrap()
         .into_inner();
     assert!(list.jobs.is_empty(), "nothing queued");
+    master.stop().await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn forged_runs_are_refused_whole_and_honest_runs_go_in() {
+    // Proves: a run of leases handed in with a gap, a repeated lease, another worker's
+    // lease or pixels for fewer rows is refused as a whole (INVALID_ARGUMENT,
+    // PERMISSION_DENIED) without a row counted; leased runs are consecutive one-row tasks;
+    // the honest run, packed, is accepted task by task and leases the next run; the image
+    // is then byte-identical to the local render.
+    let path = scene("spd/balls-2.nff");
+    let settings = sized(16, 32);
+    let master = Master::start(test_config(Duration::from_secs(10))).await;
+    let mut client = master.client().await;
+    let job = submit(&mut client, &path, &settings).await;
+    let mut w = master.worker_client().await;
+    let (a, b) = (register(&mut w, "a").await, register(&mut w, "b").await);
+    let renderer = Renderer::new(nff::load(&path).unwrap(), &settings).unwrap();
+    let lease = |worker: u64, max_rows: u32| v1::LeaseTaskRequest {
+        worker_id: worker,
+        wait_ms: 0,
+        max_rows,
+    };
+    let resp = w.lease_task(lease(a, 4)).await.unwrap().into_inner();
+    let Some(Outcome::Task(first)) = resp.outcome else {
+        panic!("a task")
+    };
+    let run: Vec<v1::Task> = std::iter::once(first).chain(resp.run).collect();
+    let rows: Vec<(u32, u32)> = run.iter().map(|t| (t.y0, t.y1)).collect();
+    assert_eq!(rows, vec![(0, 1), (1, 2), (2, 3), (3, 4)]);
+    let ids: Vec<u64> = run.iter().map(|t| t.lease_id).collect();
+    let resp = w.lease_task(lease(b, 1)).await.unwrap().into_inner();
+    assert!(resp.run.is_empty(), "max_rows 1: no run");
+    let Some(Outcome::Task(theirs)) = resp.outcome else {
+        panic!("a task for b")
+    };
+    let band = |y0: u32, y1: u32| pixels_to_wire(&renderer.render_rows(y0..y1).pixels);
+    let forged_run = |leases: &[u64], pixels: Vec<f32>| v1::CompleteTaskRequest {
+        run_lease_ids: leases[1..].to_vec(),
+        ..complete(a, leases[0], pixels)
+    };
+    for (leases, pixels, code) in [
+        (vec![ids[0], ids[2]], band(0, 2), Code::InvalidArgument),
+        (
+            vec![ids[0], ids[1], ids[1]],
+            band(0, 3),
+            Code::InvalidArgument,
+        ),
+        (
+            vec![ids[2], ids[3], theirs.lease_id],
+            band(2, 5),
+            Code::PermissionDenied,
+        ),
+        (ids.clone(), band(0, 3), Code::InvalidArgument),
+        (vec![ids[0], 1 << 40], band(0, 2), Code::NotFound),
+    ] {
+        let e = w
+            .complete_task(forged_run(&leases, pixels))
+            .await
+            .unwrap_err();
+        assert_eq!(e.code(), code, "{leases:?}: {e:?}");
+    }
+    let now = client
+        .get_job(v1::GetJobRequest { job_id: job })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(now.rows_done, 0, "no forged run counted a row");
+    // The honest run, packed, also leasing the next run.
+    let (_, packed) = encode_pixels(
+        &renderer.render_rows(0..4).pixels,
+        v1::PixelEncoding::Rgb8Lz4,
+    );
+    let r = w
+        .complete_task(v1::CompleteTaskRequest {
+            encoding: v1::PixelEncoding::Rgb8Lz4 as i32,
+            packed,
+            lease_next: true,
+            lease_max_rows: 4,
+            ..forged_run(&ids, vec![])
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(r.accepted, "{r:?}");
+    assert_eq!(r.tasks_accepted, 4);
+    let next: Vec<v1::Task> = r.next.into_iter().chain(r.next_run).collect();
+    assert!(!next.is_empty());
+    for pair in next.windows(2) {
+        assert_eq!(pair[0].y1, pair[1].y0, "the next run is consecutive");
+    }
+    // Finish honestly: b's row, the next run, then one task at a time.
+    let mut pending: Vec<(u64, v1::Task)> = vec![(b, theirs)];
+    pending.extend(next.into_iter().map(|t| (a, t)));
+    while let Some((worker, t)) = pending.pop() {
+        let r = w
+            .complete_task(complete(worker, t.lease_id, band(t.y0, t.y1)))
+            .await
+            .unwrap()
+            .into_inner();
+        assert!(r.accepted, "{r:?}");
+        if pending.is_empty() {
+            let resp = w.lease_task(lease(a, 1)).await.unwrap().into_inner();
+            if let Some(Outcome::Task(t)) = resp.outcome {
+                pending.push((a, t));
+            }
+        }
+    }
+    let done = wait_final(&mut client, job).await;
+    assert_eq!(done.state(), v1::JobState::Finished, "{done:?}");
+    assert!(fetch(&mut client, job).await == local_png(&path, &settings));
     master.stop().await;
 }

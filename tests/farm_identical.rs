@@ -1,17 +1,24 @@
-//! A farm render is byte-identical to the local render, with 1, 2 and 3 workers; the
-//! master also serves health checking and reflection.
+//! A farm render is byte-identical to the local render, with 1, 2 and 3 workers, with
+//! workers leasing runs of rows (the default) and one task at a time; the master also
+//! serves health checking and reflection.
 
 mod common;
 use common::*;
 
 async fn farm_render(workers: usize) {
+    farm_render_runs(workers, octofarm_worker::DEFAULT_RUN_ROWS).await;
+}
+
+async fn farm_render_runs(workers: usize, run_rows: u32) {
     let path = scene("spd/balls-2.nff");
     let settings = sized(64, 64);
     let expected = local_png(&path, &settings);
-    let (done, png) = farm_job(&path, &settings, workers).await;
+    let (done, png) = farm_job_runs(&path, &settings, workers, run_rows).await;
     assert_eq!(done.rows_done, 64);
     let summary = done.summary.clone().unwrap();
     assert_eq!(summary.workers.iter().map(|w| w.rows).sum::<u32>(), 64);
+    // Runs or not, a task is one scanline (each its own lease and result).
+    assert_eq!(summary.workers.iter().map(|w| w.tasks).sum::<u32>(), 64);
     assert!(summary.workers.len() <= workers);
     assert!(
         summary.counters.iter().any(|c| c.value > 0),
@@ -39,6 +46,13 @@ async fn two_workers_match_local_render() {
 async fn three_workers_match_local_render() {
     // Proves: rows from three workers assemble into exactly the local image.
     farm_render(3).await;
+}
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn two_workers_one_task_a_call_match_local_render() {
+    // Proves: without runs (one task leased and handed in per call, as the thesis) the
+    // image is the same.
+    farm_render_runs(2, 1).await;
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]

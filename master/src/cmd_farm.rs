@@ -255,6 +255,7 @@ pub fn render_on_local_farm(
     settings: &RenderSettings,
     workers: usize,
     rows_per_task: u32,
+    run_rows: u32,
     out: &Path,
     quiet: bool,
 ) -> Result<(), FarmError> {
@@ -267,6 +268,7 @@ pub fn render_on_local_farm(
         workers,
         threads_per_worker: 1,
         rows_per_task,
+        run_rows,
     };
     // The gRPC side (master, workers' RPCs, this client) gets the cores the render threads
     // leave, at least one thread: a runtime of one thread per core would put its threads

@@ -31,6 +31,11 @@ pub struct RenderArgs {
     /// which removes most of the per-task overhead on one machine: docs/scaling.md).
     #[arg(long, value_name = "N", conflicts_with = "local", value_parser = clap::value_parser!(u32).range(1..))]
     pub rows_per_task: Option<u32>,
+    /// Rows a farm worker leases and renders together as one run of consecutive tasks
+    /// (tasks stay one scanline each, leased and requeued on their own); 1 = one task a
+    /// round trip, as the thesis.
+    #[arg(long, value_name = "N", conflicts_with = "local", default_value_t = octofarm_worker::DEFAULT_RUN_ROWS, value_parser = clap::value_parser!(u32).range(1..))]
+    pub run_rows: u32,
     #[command(flatten)]
     pub opts: RenderOpts,
     /// Also write the linear float image as PFM.

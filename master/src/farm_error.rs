@@ -31,6 +31,9 @@ pub enum FarmError {
         /// Pixels sent.
         got: usize,
     },
+    /// A run handed in whose leases do not make one band of rows (gap, repeat, another job).
+    #[error("bad run: {0}")]
+    BadRun(String),
     /// A result with a value the renderer never makes (NaN, infinite, negative).
     #[error("pixel {index} has the value {value}: results must be finite and >= 0")]
     BadPixels {
@@ -114,6 +117,7 @@ impl From<FarmError> for tonic::Status {
             | FarmError::UnknownScene(_) => Status::not_found(msg),
             FarmError::NotYourLease { .. } => Status::permission_denied(msg),
             FarmError::WrongLength { .. }
+            | FarmError::BadRun(_)
             | FarmError::BadPixels { .. }
             | FarmError::InvalidScene(_)
             | FarmError::InvalidSettings(_)

@@ -22,6 +22,8 @@ pub struct LocalFarm {
     pub threads_per_worker: usize,
     /// Scanlines per task (0 = default, 1).
     pub rows_per_task: u32,
+    /// Rows each worker leases as one run ([`WorkerConfig::run_rows`]).
+    pub run_rows: u32,
 }
 
 /// Render `scene_path` on a private farm; returns the finished job and its PNG bytes.
@@ -63,6 +65,7 @@ pub async fn render(
         let cfg = WorkerConfig {
             name: format!("local-{}", i + 1),
             threads: farm.threads_per_worker.max(1),
+            run_rows: farm.run_rows,
             ..WorkerConfig::new(&url)
         };
         workers.push(tokio::spawn(octofarm_worker::run(cfg, async {

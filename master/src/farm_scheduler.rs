@@ -765,6 +765,50 @@ impl Scheduler {
         }))
     }
 
+    /// Lease a run: the next task as [`Scheduler::lease`], then, while the run stays within
+    /// `max_rows` rows, further tasks of the same job whose rows follow it directly (each
+    /// with its own lease). Runs are made only of whole-row tasks cut fresh from the job
+    /// (a requeued task goes alone), and at most `max(1, rows left / (2 x live workers))`
+    /// rows long, so a job's last rows still spread over the workers. Empty: nothing now.
+    pub fn lease_run(
+        &mut self,
+        worker: WorkerId,
+        max_rows: u32,
+    ) -> Result<Vec<Assignment>, FarmError> {
+        let LeaseOutcome::Task(first) = self.lease(worker)? else {
+            return Ok(Vec::new());
+        };
+        let live = self.live_workers().max(1);
+        let mut run = vec![first];
+        loop {
+            let last = run.last().expect("the run has its first task");
+            let rows: u32 = run.iter().map(|a| a.y1 - a.y0).sum();
+            let Some(job) = self.jobs.get(&last.job_id) else {
+                break;
+            };
+            let next_rows = match job.policy {
+                TaskPolicy::Rows(n) => n.max(1),
+                _ => break,
+            };
+            // The rows left when the run began (those cut for it included).
+            let left = job.sub.height - job.cut_y + rows;
+            let cap = max_rows.min((left / (2 * live)).max(1));
+            let follows = job.pending.is_empty()
+                && job.cut_x == 0
+                && job.cut_y == last.y1
+                && job.cut_y < job.sub.height
+                && (last.x0, last.x1) == (0, job.sub.width);
+            if !follows || rows + next_rows.min(job.sub.height - job.cut_y) > cap {
+                break;
+            }
+            match self.lease(worker)? {
+                LeaseOutcome::Task(a) => run.push(a),
+                LeaseOutcome::NoTask => break,
+            }
+        }
+        Ok(run)
+    }
+
     /// Extend the worker's live leases among `leases`; returns those that are not (revoked).
     pub fn heartbeat(
         &mut self,
@@ -944,6 +988,88 @@ impl Scheduler {
         })
     }
 
+    /// Hand in a run (leases in row order, each one's rows directly after the previous
+    /// one's, whole rows of one job, all this worker's) with the pixels of all its rows.
+    /// Checked as a whole first: a bad run changes nothing. Then each task is completed on
+    /// its own ([`Scheduler::complete_timed`]: late duplicates dropped, the rest accepted);
+    /// the counters go with the first, render time is shared by rows.
+    pub fn complete_run(
+        &mut self,
+        worker: WorkerId,
+        leases: &[LeaseId],
+        pixels: &[[f32; 3]],
+        counters: &Counters,
+        report: TaskReport,
+    ) -> Result<Vec<Completion>, FarmError> {
+        if leases.len() == 1 {
+            return Ok(vec![
+                self.complete_timed(worker, leases[0], pixels, counters, report)?,
+            ]);
+        }
+        self.known_worker(worker)?;
+        let mut pieces = Vec::with_capacity(leases.len());
+        for (i, &id) in leases.iter().enumerate() {
+            let lease = self.leases.get(&id).ok_or(FarmError::UnknownLease(id))?;
+            if lease.worker != worker {
+                return Err(FarmError::NotYourLease { lease: id });
+            }
+            if leases[..i].contains(&id) {
+                return Err(FarmError::BadRun(format!("lease {id} is in the run twice")));
+            }
+            let job = self
+                .jobs
+                .get(&lease.job)
+                .ok_or(FarmError::UnknownJob(lease.job))?;
+            let t = &job.tasks[lease.task];
+            if (t.x0, t.x1) != (0, job.sub.width) {
+                return Err(FarmError::BadRun(format!(
+                    "lease {id} is a row segment: a run is whole rows"
+                )));
+            }
+            if let Some(&(prev_job, _, prev_y1)) = pieces.last()
+                && (prev_job != lease.job || prev_y1 != t.y0)
+            {
+                return Err(FarmError::BadRun(format!(
+                    "lease {id} (job {}, rows {}..{}) does not follow the run's rows (job {prev_job}, up to row {prev_y1})",
+                    lease.job, t.y0, t.y1
+                )));
+            }
+            pieces.push((lease.job, t.y0, t.y1));
+        }
+        let width = self.jobs[&pieces[0].0].sub.width as usize;
+        let rows: u32 = pieces.iter().map(|&(_, y0, y1)| y1 - y0).sum();
+        let expected = rows as usize * width;
+        if pixels.len() != expected {
+            return Err(FarmError::WrongLength {
+                expected,
+                got: pixels.len(),
+            });
+        }
+        crate::limits::check_pixels(pixels)?;
+        let mut out = Vec::with_capacity(leases.len());
+        let mut at = 0;
+        let none = Counters::default();
+        // The run's counters go in with its first accepted task.
+        let mut unmerged = Some(counters);
+        for (&id, &(_, y0, y1)) in leases.iter().zip(&pieces) {
+            let n = (y1 - y0) as usize * width;
+            // Each task's share of the band's render; the rest of it the task waited.
+            let render = report.render * (y1 - y0) / rows;
+            let share = TaskReport {
+                render,
+                worker_wait: report.worker_wait + (report.render - render),
+            };
+            let c = unmerged.unwrap_or(&none);
+            let done = self.complete_timed(worker, id, &pixels[at..at + n], c, share)?;
+            if matches!(done, Completion::Accepted { .. }) {
+                unmerged = None;
+            }
+            out.push(done);
+            at += n;
+        }
+        Ok(out)
+    }
+
     /// Give a lease back without a result.
     pub fn release(
         &mut self,
@@ -1037,6 +1163,20 @@ impl Scheduler {
         self.leases.get(&lease_id).filter(|l| l.worker == worker)?;
         let (_, y0, y1, x0, x1) = self.lease_piece(lease_id)?;
         Some((y1 - y0) as usize * (x1 - x0) as usize)
+    }
+
+    /// Pixels a run of the worker's leases covers together, if every one is the worker's,
+    /// none repeats and they fit in one image (else `None`: `complete_run` says why).
+    pub fn run_pixels(&self, worker: WorkerId, leases: &[LeaseId]) -> Option<usize> {
+        let distinct: HashSet<LeaseId> = leases.iter().copied().collect();
+        if distinct.len() != leases.len() {
+            return None;
+        }
+        let total: usize = leases
+            .iter()
+            .map(|&id| self.lease_pixels(worker, id))
+            .sum::<Option<usize>>()?;
+        (total as u64 <= crate::limits::MAX_JOB_PIXELS).then_some(total)
     }
 
     pub fn lease_piece(&self, lease_id: LeaseId) -> Option<(JobId, u32, u32, u32, u32)> {
@@ -1459,6 +1599,173 @@ mod tests {
             Duration::from_millis(10),
         )
         .unwrap()
+    }
+
+    fn ids(run: &[Assignment]) -> Vec<LeaseId> {
+        run.iter().map(|a| a.lease_id).collect()
+    }
+
+    fn rows_of(run: &[Assignment]) -> Vec<(u32, u32)> {
+        run.iter().map(|a| (a.y0, a.y1)).collect()
+    }
+
+    #[test]
+    fn a_run_is_consecutive_one_row_tasks_with_their_own_leases() {
+        let (mut s, _) = farm();
+        let w = s.register("w");
+        let job = s.submit(submission(40)).unwrap();
+        let run = s.lease_run(w, 8).unwrap();
+        assert_eq!(
+            rows_of(&run),
+            (0..8).map(|y| (y, y + 1)).collect::<Vec<_>>()
+        );
+        let mut l = ids(&run);
+        l.dedup();
+        assert_eq!(l.len(), 8, "one lease per task");
+        // Handed in as one band: every task done, the rows in place.
+        let px: Vec<[f32; 3]> = (0..8).flat_map(|y| row(y as f32, 1)).collect();
+        let c = s
+            .complete_run(
+                w,
+                &ids(&run),
+                &px,
+                &Counters::default(),
+                TaskReport::default(),
+            )
+            .unwrap();
+        assert!(c.iter().all(|c| matches!(c, Completion::Accepted { .. })));
+        assert_eq!(s.job(job).unwrap().rows_done, 8);
+        assert_eq!(s.rows(job, 3, 4), row(3.0, 1));
+        // The next run follows on.
+        assert_eq!(s.lease_run(w, 8).unwrap()[0].y0, 8);
+    }
+
+    #[test]
+    fn runs_shrink_near_the_end_and_never_take_a_requeued_task_along() {
+        let (mut s, clock) = farm();
+        let a = s.register("a");
+        let b = s.register("b");
+        s.submit(submission(20)).unwrap();
+        // 20 rows, 2 workers: at most 20 / 4 = 5 rows a run.
+        let ra = s.lease_run(a, 8).unwrap();
+        assert_eq!(rows_of(&ra).len(), 5);
+        // 15 left: 3.
+        let rb = s.lease_run(b, 8).unwrap();
+        assert_eq!(rows_of(&rb), vec![(5, 6), (6, 7), (7, 8)]);
+        // a's leases expire (b keeps heartbeating): the requeued rows go one at a time.
+        clock.advance(Duration::from_secs(4));
+        s.heartbeat(b, &ids(&rb)).unwrap();
+        clock.advance(Duration::from_secs(2));
+        let again = s.lease_run(b, 8).unwrap();
+        assert_eq!(
+            again.len(),
+            1,
+            "a requeued task is not extended: {:?}",
+            rows_of(&again)
+        );
+        assert!(again[0].y0 < 5);
+        // max_rows 1 = one task, as `lease`.
+        assert_eq!(s.lease_run(b, 1).unwrap().len(), 1);
+        // Row segments never make runs.
+        let (mut s, _) = farm();
+        let w = s.register("w");
+        s.submit(Submission {
+            rows_per_task: Some(3),
+            ..submission(30)
+        })
+        .unwrap();
+        // Tasks of 3 rows: a run of 8 rows holds two of them.
+        assert_eq!(rows_of(&s.lease_run(w, 8).unwrap()), vec![(0, 3), (3, 6)]);
+    }
+
+    #[test]
+    fn a_bad_run_changes_nothing() {
+        let (mut s, _) = farm();
+        let a = s.register("a");
+        let b = s.register("b");
+        let job = s.submit(submission(40)).unwrap();
+        let ra = s.lease_run(a, 4).unwrap();
+        let rb = s.lease_run(b, 4).unwrap();
+        let l = ids(&ra);
+        let px = |rows: u32| row(1.0, rows);
+        let none = Counters::default();
+        let t = TaskReport::default();
+        // A gap, a repeat, another worker's lease, the wrong total size.
+        let gap = [l[0], l[2]];
+        assert!(matches!(
+            s.complete_run(a, &gap, &px(2), &none, t),
+            Err(FarmError::BadRun(_))
+        ));
+        let twice = [l[0], l[1], l[1]];
+        assert!(matches!(
+            s.complete_run(a, &twice, &px(3), &none, t),
+            Err(FarmError::BadRun(_))
+        ));
+        assert_eq!(s.run_pixels(a, &twice), None);
+        let theirs = [l[3], rb[0].lease_id];
+        assert!(matches!(
+            s.complete_run(a, &theirs, &px(2), &none, t),
+            Err(FarmError::NotYourLease { .. })
+        ));
+        assert!(matches!(
+            s.complete_run(a, &l, &px(3), &none, t),
+            Err(FarmError::WrongLength {
+                expected: 16,
+                got: 12
+            })
+        ));
+        assert!(matches!(
+            s.complete_run(a, &[l[0], 999], &px(2), &none, t),
+            Err(FarmError::UnknownLease(999))
+        ));
+        assert_eq!(s.job(job).unwrap().rows_done, 0, "nothing went in");
+        assert_eq!(s.rows(job, 0, 1), row(0.0, 1));
+        // The good run still goes in afterwards.
+        assert_eq!(s.run_pixels(a, &l), Some(16));
+        let c = s.complete_run(a, &l, &px(4), &none, t).unwrap();
+        assert_eq!(c.len(), 4);
+        assert_eq!(s.job(job).unwrap().rows_done, 4);
+    }
+
+    #[test]
+    fn a_run_with_a_task_done_meanwhile_drops_only_that_task() {
+        let (mut s, clock) = farm();
+        let a = s.register("a");
+        let b = s.register("b");
+        let job = s.submit(submission(40)).unwrap();
+        let ra = s.lease_run(a, 3).unwrap();
+        // a's leases expire; b takes one of their rows again (requeued: alone) and hands
+        // it in first.
+        clock.advance(Duration::from_secs(6));
+        let rb = s.lease_run(b, 3).unwrap();
+        assert_eq!(rb.len(), 1);
+        let y = rb[0].y0;
+        assert!(y < 3);
+        let Completion::Accepted { .. } = done(&mut s, b, &rb[0]) else {
+            panic!("b's row goes in")
+        };
+        let px = row(7.0, 3);
+        let c = s
+            .complete_run(
+                a,
+                &ids(&ra),
+                &px,
+                &Counters::default(),
+                TaskReport::default(),
+            )
+            .unwrap();
+        for (i, c) in c.iter().enumerate() {
+            assert_eq!(
+                matches!(c, Completion::Dropped(_)),
+                i as u32 == y,
+                "{i}: {c:?}"
+            );
+        }
+        assert_eq!(s.job(job).unwrap().rows_done, 3);
+        for r in 0..3 {
+            let want = if r == y { y as f32 } else { 7.0 };
+            assert_eq!(s.rows(job, r, r + 1), row(want, 1), "row {r}");
+        }
     }
 
     #[test]

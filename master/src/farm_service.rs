@@ -11,8 +11,8 @@ use crate::auth::RequireToken;
 use crate::farm_convert::task_to_wire;
 use crate::farm_error::FarmError;
 use crate::farm_scheduler::{
-    Clock, Completion, JobId, JobState, LeaseOutcome, ReleaseReason, Scheduler, SchedulerConfig,
-    Submission, TaskReport, TokioClock,
+    Clock, Completion, JobId, JobState, ReleaseReason, Scheduler, SchedulerConfig, Submission,
+    TaskReport, TokioClock,
 };
 use crate::limits;
 use crate::store::{Piece, Store};
@@ -145,6 +145,17 @@ impl Farm {
         }
         self.publish(id, None);
         Ok(view)
+    }
+
+    /// Lease the worker a run of up to `max_rows` rows ([`Scheduler::lease_run`]) as wire
+    /// tasks, in row order; empty = nothing now.
+    fn lease_run(&self, worker: u64, max_rows: u32) -> Result<Vec<v1::Task>, FarmError> {
+        let mut s = self.sched();
+        let timeout = s.config().lease_timeout;
+        Ok(s.lease_run(worker, max_rows)?
+            .iter()
+            .map(|a| task_to_wire(a, timeout, self.config.results))
+            .collect())
     }
 
     fn shutting_down(&self) -> bool {
@@ -521,36 +532,35 @@ impl WorkerService for Workers {
         let mut shutdown = self.0.shutdown.clone();
         let outcome = loop {
             if *shutdown.borrow() {
-                break Outcome::Stop(v1::Stop {
-                    reason: "the master is shutting down".into(),
-                });
+                break (
+                    Outcome::Stop(v1::Stop {
+                        reason: "the master is shutting down".into(),
+                    }),
+                    Vec::new(),
+                );
             }
             // Register interest before looking, so a submit in between wakes us.
             let notified = self.0.work.notified();
             tokio::pin!(notified);
             notified.as_mut().enable();
-            let leased = {
-                let mut s = self.0.sched();
-                let timeout = s.config().lease_timeout;
-                match s.lease(req.worker_id)? {
-                    LeaseOutcome::Task(a) => Some(task_to_wire(&a, timeout, self.0.config.results)),
-                    LeaseOutcome::NoTask => None,
-                }
-            };
-            if let Some(task) = leased {
+            let mut leased = self.0.lease_run(req.worker_id, req.max_rows)?;
+            if !leased.is_empty() {
+                let task = leased.remove(0);
                 self.0.publish(task.job_id, None);
-                break Outcome::Task(task);
+                break (Outcome::Task(task), leased);
             }
             tokio::select! {
                 _ = &mut notified => continue,
-                _ = tokio::time::sleep_until(deadline) => break Outcome::NoTask(v1::NoTask {
+                _ = tokio::time::sleep_until(deadline) => break (Outcome::NoTask(v1::NoTask {
                     retry_after_ms: if wait.is_zero() { 200 } else { 0 },
-                }),
+                }), Vec::new()),
                 _ = shutdown.changed() => continue,
             }
         };
+        let (outcome, run) = outcome;
         Ok(Response::new(v1::LeaseTaskResponse {
             outcome: Some(outcome),
+            run,
         }))
     }
 
@@ -569,9 +579,14 @@ impl WorkerService for Workers {
         req: Request<v1::CompleteTaskRequest>,
     ) -> Result<Response<v1::CompleteTaskResponse>, Status> {
         let req = req.into_inner();
-        // The lease's size bounds the packed decode; an unknown (or another worker's)
-        // lease decodes to nothing and `complete_timed` names the real problem.
-        let expected = self.0.sched().lease_pixels(req.worker_id, req.lease_id);
+        limits::check_run(req.run_lease_ids.len())?;
+        // The run's leases, lease_id's first.
+        let leases: Vec<u64> = std::iter::once(req.lease_id)
+            .chain(req.run_lease_ids.iter().copied())
+            .collect();
+        // The leases' size bounds the packed decode; an unknown (or another worker's)
+        // lease decodes to nothing and `complete_run` names the real problem.
+        let expected = self.0.sched().run_pixels(req.worker_id, &leases);
         let pixels = match expected {
             Some(n) => decode_pixels(req.encoding, &req.pixels, &req.packed, n),
             None => Ok(Vec::new()),
@@ -586,67 +601,80 @@ impl WorkerService for Workers {
             },
             worker_wait: Duration::from_micros(req.worker_wait_us),
         };
-        let (completion, piece) = {
+        let (completions, pieces) = {
             let mut s = self.0.sched();
-            let piece = s.lease_piece(req.lease_id);
-            let c = s.complete_timed(req.worker_id, req.lease_id, &pixels, &counters, report)?;
-            (c, piece)
+            let pieces: Vec<_> = leases.iter().map(|&l| s.lease_piece(l)).collect();
+            let c = s.complete_run(req.worker_id, &leases, &pixels, &counters, report)?;
+            (c, pieces)
         };
-        // Durable before acknowledged: an accepted piece is on disk before the worker hears.
-        if let (Some(store), Completion::Accepted { .. }, Some((job, y0, y1, x0, x1))) =
-            (&self.0.store, &completion, piece)
-        {
-            let store = store.clone();
-            let piece = Piece {
-                y0,
-                y1,
-                x0,
-                x1,
-                pixels,
-            };
-            tokio::task::spawn_blocking(move || store.append_piece(job, &piece))
+        // Durable before acknowledged: accepted pieces are on disk before the worker hears.
+        if let Some(store) = &self.0.store {
+            let mut at = 0;
+            let mut accepted = Vec::new();
+            for (c, piece) in completions.iter().zip(&pieces) {
+                let Some((job, y0, y1, x0, x1)) = *piece else {
+                    continue;
+                };
+                let n = (y1 - y0) as usize * (x1 - x0) as usize;
+                if matches!(c, Completion::Accepted { .. }) {
+                    let pixels = pixels[at..at + n].to_vec();
+                    accepted.push((
+                        job,
+                        Piece {
+                            y0,
+                            y1,
+                            x0,
+                            x1,
+                            pixels,
+                        },
+                    ));
+                }
+                at += n;
+            }
+            if !accepted.is_empty() {
+                let store = store.clone();
+                tokio::task::spawn_blocking(move || {
+                    accepted
+                        .iter()
+                        .try_for_each(|(job, piece)| store.append_piece(*job, piece))
+                })
                 .await
                 .map_err(|e| Status::internal(e.to_string()))?
                 .map_err(|e| Status::internal(format!("storing the result failed: {e}")))?;
+            }
         }
-        let reply = match completion {
-            Completion::Accepted {
-                job_id,
-                y0,
-                y1,
-                job_complete,
-            } => {
-                // A row segment that does not finish its row adds no row (y0 == y1).
-                self.0.publish(job_id, (y1 > y0).then_some((y0, y1)));
-                if job_complete {
-                    self.0.assemble(job_id).await;
+        let mut reply = v1::CompleteTaskResponse::default();
+        for c in completions {
+            match c {
+                Completion::Accepted {
+                    job_id,
+                    y0,
+                    y1,
+                    job_complete,
+                } => {
+                    reply.tasks_accepted += 1;
+                    // A row segment that does not finish its row adds no row (y0 == y1).
+                    self.0.publish(job_id, (y1 > y0).then_some((y0, y1)));
+                    if job_complete {
+                        self.0.assemble(job_id).await;
+                    }
                 }
-                v1::CompleteTaskResponse {
-                    accepted: true,
-                    reason: String::new(),
-                    next: None,
+                Completion::Dropped(why) => {
+                    if reply.reason.is_empty() {
+                        reply.reason = why.to_string();
+                    }
                 }
             }
-            Completion::Dropped(why) => v1::CompleteTaskResponse {
-                accepted: false,
-                reason: why.to_string(),
-                next: None,
-            },
-        };
-        let mut reply = reply;
+        }
+        reply.accepted = reply.tasks_accepted as usize == leases.len();
         if req.lease_next && !self.0.shutting_down() {
-            let next = {
-                let mut s = self.0.sched();
-                let timeout = s.config().lease_timeout;
-                match s.lease(req.worker_id)? {
-                    LeaseOutcome::Task(a) => Some(task_to_wire(&a, timeout, self.0.config.results)),
-                    LeaseOutcome::NoTask => None,
-                }
-            };
-            if let Some(t) = &next {
-                self.0.publish(t.job_id, None);
+            let mut run = self.0.lease_run(req.worker_id, req.lease_max_rows)?;
+            if !run.is_empty() {
+                let next = run.remove(0);
+                self.0.publish(next.job_id, None);
+                reply.next = Some(next);
+                reply.next_run = run;
             }
-            reply.next = next;
         }
         Ok(Response::new(reply))
     }

@@ -25,6 +25,19 @@ pub const MAX_WORKER_THREADS: u32 = 4096;
 /// Most lease ids in one heartbeat (a worker holds a few).
 pub const MAX_HEARTBEAT_LEASES: usize = 4096;
 
+/// Most leases handed in as one run (a worker asks for a few rows at a time).
+pub const MAX_RUN_LEASES: usize = 4096;
+
+/// Refuse a run of more than [`MAX_RUN_LEASES`] leases.
+pub fn check_run(leases: usize) -> Result<(), FarmError> {
+    if leases > MAX_RUN_LEASES {
+        return Err(FarmError::BadRun(format!(
+            "{leases} leases, over the {MAX_RUN_LEASES} limit"
+        )));
+    }
+    Ok(())
+}
+
 /// Refuse a name over [`MAX_NAME_BYTES`] or with control characters.
 pub fn check_name(what: &str, name: &str) -> Result<(), FarmError> {
     if name.len() > MAX_NAME_BYTES {

@@ -60,6 +60,7 @@ fn render_on_farm(a: &cmd_local::RenderArgs) -> Result<(), Box<dyn std::error::E
         &settings,
         a.workers.unwrap_or(0),
         a.rows_per_task.unwrap_or(0),
+        a.run_rows,
         &a.out,
         a.quiet,
     )?;

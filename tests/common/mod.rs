@@ -166,14 +166,25 @@ impl Worker {
         threads: usize,
         access: octofarm_proto::auth::Access,
     ) -> Worker {
-        let config = WorkerConfig {
+        Self::start_config(WorkerConfig {
+            access,
+            ..Self::config(url, name, threads)
+        })
+    }
+
+    /// A test worker's configuration (short backoff).
+    pub fn config(url: &str, name: &str, threads: usize) -> WorkerConfig {
+        WorkerConfig {
             name: name.to_string(),
             threads,
             min_backoff: Duration::from_millis(50),
             max_backoff: Duration::from_millis(500),
-            access,
             ..WorkerConfig::new(url)
-        };
+        }
+    }
+
+    /// Start a worker with `config`.
+    pub fn start_config(config: WorkerConfig) -> Worker {
         let (stop, stopped) = oneshot::channel::<()>();
         let handle = tokio::spawn(async move {
             octofarm_worker::run(config, async {
@@ -283,9 +294,24 @@ pub async fn farm_job(
     settings: &RenderSettings,
     workers: usize,
 ) -> (v1::Job, Vec<u8>) {
+    farm_job_runs(path, settings, workers, octofarm_worker::DEFAULT_RUN_ROWS).await
+}
+
+/// [`farm_job`] with workers leasing runs of up to `run_rows` rows (1 = one task a call).
+pub async fn farm_job_runs(
+    path: &Path,
+    settings: &RenderSettings,
+    workers: usize,
+    run_rows: u32,
+) -> (v1::Job, Vec<u8>) {
     let master = Master::start(test_config(Duration::from_secs(10))).await;
     let ws: Vec<Worker> = (0..workers)
-        .map(|i| Worker::start(&master.url, &format!("w{i}"), 1))
+        .map(|i| {
+            Worker::start_config(WorkerConfig {
+                run_rows,
+                ..Worker::config(&master.url, &format!("w{i}"), 1)
+            })
+        })
         .collect();
     let mut client = master.client().await;
     let job = submit(&mut client, path, settings).await;

@@ -72,7 +72,15 @@ pub struct WorkerConfig {
     pub max_backoff: Duration,
     /// The master's token and the CA to trust (`--token`, `--ca`); default: none, plain TCP.
     pub access: octofarm_proto::auth::Access,
+    /// Lease runs of up to this many rows (consecutive one-row tasks rendered as one band
+    /// and handed in together, see `LeaseTaskRequest.max_rows`); 1 = one task at a time.
+    pub run_rows: u32,
 }
+
+/// Default [`WorkerConfig::run_rows`]: rows rendered together share caches (balls-4, one
+/// thread: 8 single rows +3.2 % time against one 8-row band, 4-row bands +0.5 %), and a
+/// run costs one round trip instead of eight. The master shortens runs near a job's end.
+pub const DEFAULT_RUN_ROWS: u32 = 8;
 
 impl WorkerConfig {
     /// Defaults for a master URL: all cores, the host name, 100 ms..2 s backoff.
@@ -84,6 +92,7 @@ impl WorkerConfig {
             min_backoff: Duration::from_millis(100),
             max_backoff: Duration::from_secs(2),
             access: octofarm_proto::auth::Access::default(),
+            run_rows: DEFAULT_RUN_ROWS,
         }
     }
 }
@@ -153,6 +162,7 @@ pub async fn run(
         stop,
         cache: Cache::default(),
         report: Arc::default(),
+        run_rows: config.run_rows.max(1),
     };
     let mut backoff = config.min_backoff;
     while !worker.stopping() {
@@ -214,11 +224,14 @@ struct Worker {
     stop: watch::Receiver<bool>,
     cache: Cache,
     report: Arc<Mutex<WorkerReport>>,
+    /// [`WorkerConfig::run_rows`].
+    run_rows: u32,
 }
 
-/// A rendered task waiting to be handed in.
+/// A rendered run waiting to be handed in.
 struct Done {
-    lease_id: u64,
+    /// Its leases, in row order.
+    leases: Vec<u64>,
     rows: u64,
     request: v1::CompleteTaskRequest,
 }
@@ -227,9 +240,10 @@ type Client = WorkerServiceClient<
     tonic::service::interceptor::InterceptedService<Channel, octofarm_proto::auth::Bearer>,
 >;
 
-/// A leased task in the worker's queue, with when it arrived (its wait before rendering,
-/// fetching and building included, is reported so the master can tell transfer from it).
-type Queued = (v1::Task, Instant);
+/// A leased run (one task, or consecutive tasks of one job in row order) in the worker's
+/// queue, with when it arrived (its wait before rendering, fetching and building included,
+/// is reported so the master can tell transfer from it).
+type Queued = (Vec<v1::Task>, Instant);
 
 /// Renders handed to the pool at once (one running, one queued behind it).
 const IN_FLIGHT: usize = 2;
@@ -237,16 +251,16 @@ const IN_FLIGHT: usize = 2;
 /// What a render returns: its block, render time and time queued before it.
 type Rendered = (octofarm_shared::RowBlock, Duration, Duration);
 
-/// A render on the pool: its task and where its result comes.
+/// A render on the pool: its run and where its result comes.
 struct InFlight {
-    task: v1::Task,
+    tasks: Vec<v1::Task>,
     rx: tokio::sync::oneshot::Receiver<Rendered>,
 }
 
 /// What the render stage has next: a task to put on the pool, or a render that ended.
 enum Ready {
     Task(Queued),
-    Rendered(Result<Rendered, tokio::sync::oneshot::error::RecvError>),
+    Rendered(Box<Result<Rendered, tokio::sync::oneshot::error::RecvError>>),
 }
 
 impl Worker {
@@ -284,6 +298,7 @@ impl Worker {
         let leaser = leaser(
             client.clone(),
             id,
+            self.run_rows,
             self.stop.clone(),
             task_tx.clone(),
             held.clone(),
@@ -293,6 +308,7 @@ impl Worker {
             held,
             revoked,
             starving,
+            run_rows: self.run_rows,
         };
         let completer = completer(
             client.clone(),
@@ -327,6 +343,7 @@ impl Worker {
             held,
             revoked,
             starving,
+            ..
         } = links;
         let mut in_flight: VecDeque<InFlight> = VecDeque::new();
         // The queue was closed (the leaser ended): nothing more will come.
@@ -360,7 +377,7 @@ impl Worker {
                 let front = in_flight.front_mut().expect("a render in flight");
                 tokio::select! {
                     biased;
-                    r = &mut front.rx => Ready::Rendered(r),
+                    r = &mut front.rx => Ready::Rendered(Box::new(r)),
                     t = tasks.recv(), if room => match t {
                         Some(t) => Ready::Task(t),
                         None => {
@@ -380,27 +397,38 @@ impl Worker {
                     }
                     continue;
                 }
-                Ready::Rendered(r) => r,
+                Ready::Rendered(r) => *r,
             };
             let f = in_flight.pop_front().expect("the render that ended");
             let (block, took, waited) =
                 r.map_err(|_| WorkerError::Task("render panicked".into()))?;
-            let task = f.task;
-            if lock(&revoked).remove(&task.lease_id) {
-                forget(&held, task.lease_id);
+            let tasks = f.tasks;
+            let leases: Vec<u64> = tasks.iter().map(|t| t.lease_id).collect();
+            // Revoked leases: a run whose every lease is revoked is dropped; otherwise the
+            // whole run goes in and the master takes what is still wanted.
+            let revoked_now = {
+                let mut r = lock(&revoked);
+                leases.iter().filter(|l| r.remove(l)).count()
+            };
+            if revoked_now == leases.len() {
+                leases.iter().for_each(|&l| forget(&held, l));
                 continue;
             }
             // The encoding the master asked for (an unknown one: floats, which every
             // master takes).
-            let encoding = v1::PixelEncoding::try_from(task.result_encoding)
+            let encoding = v1::PixelEncoding::try_from(tasks[0].result_encoding)
                 .unwrap_or(v1::PixelEncoding::Unspecified);
             let (pixels, packed) = encode_pixels(&block.pixels, encoding);
+            let rows = tasks
+                .iter()
+                .map(|t| u64::from(t.y1.saturating_sub(t.y0)))
+                .sum();
             let _ = done.send(Done {
-                lease_id: task.lease_id,
-                rows: u64::from(task.y1.saturating_sub(task.y0)),
                 request: v1::CompleteTaskRequest {
                     worker_id: id,
-                    lease_id: task.lease_id,
+                    lease_id: leases[0],
+                    run_lease_ids: leases[1..].to_vec(),
+                    lease_max_rows: 0,
                     pixels,
                     encoding: encoding as i32,
                     packed,
@@ -410,63 +438,90 @@ impl Worker {
                     worker_wait_us: waited.as_micros() as u64,
                     lease_next: false,
                 },
+                leases,
+                rows,
             });
         }
         // Stopping: give back whatever is still queued.
-        while let Ok((t, _)) = tasks.try_recv() {
-            forget(&held, t.lease_id);
-            release(
-                &mut client,
-                id,
-                t.lease_id,
-                v1::ReleaseReason::Returned,
-                "worker stopping",
-            )
-            .await?;
+        while let Ok((run, _)) = tasks.try_recv() {
+            for t in run {
+                forget(&held, t.lease_id);
+                release(
+                    &mut client,
+                    id,
+                    t.lease_id,
+                    v1::ReleaseReason::Returned,
+                    "worker stopping",
+                )
+                .await?;
+            }
         }
         Ok(())
     }
 
-    /// Check a dequeued task and put its render on the pool; `None` when it is not to be
-    /// rendered (stopping: returned; revoked: dropped; its scene failed: released).
+    /// Check a dequeued run and put its render on the pool (one band of its rows); `None`
+    /// when it is not to be rendered (stopping: returned; every lease revoked: dropped; its
+    /// scene failed: the first lease released as failed, the rest returned).
     async fn start_render(
         &mut self,
         client: &mut Client,
         id: u64,
-        task: v1::Task,
+        tasks: Vec<v1::Task>,
         queued_at: Instant,
         held: &Held,
         revoked: &Held,
     ) -> Result<Option<InFlight>, WorkerError> {
         if self.stopping() {
-            forget(held, task.lease_id);
-            release(
-                client,
-                id,
-                task.lease_id,
-                v1::ReleaseReason::Returned,
-                "worker stopping",
-            )
-            .await?;
+            for t in &tasks {
+                forget(held, t.lease_id);
+                release(
+                    client,
+                    id,
+                    t.lease_id,
+                    v1::ReleaseReason::Returned,
+                    "worker stopping",
+                )
+                .await?;
+            }
             return Ok(None);
         }
-        if lock(revoked).remove(&task.lease_id) {
-            forget(held, task.lease_id);
+        let all_revoked = {
+            let r = lock(revoked);
+            tasks.iter().all(|t| r.contains(&t.lease_id))
+        };
+        if all_revoked {
+            let mut r = lock(revoked);
+            for t in &tasks {
+                r.remove(&t.lease_id);
+                forget(held, t.lease_id);
+            }
             return Ok(None);
         }
-        let renderer = match self.renderer(client, &task).await {
+        let renderer = match self.renderer(client, &tasks[0]).await {
             Ok(r) => r,
             Err(WorkerError::Task(msg)) => {
-                forget(held, task.lease_id);
-                release(client, id, task.lease_id, v1::ReleaseReason::Failed, &msg).await?;
+                for (i, t) in tasks.iter().enumerate() {
+                    forget(held, t.lease_id);
+                    let (reason, why) = if i == 0 {
+                        (v1::ReleaseReason::Failed, msg.as_str())
+                    } else {
+                        (
+                            v1::ReleaseReason::Returned,
+                            "an earlier task of the run failed",
+                        )
+                    };
+                    release(client, id, t.lease_id, reason, why).await?;
+                }
                 return Ok(None);
             }
             Err(e) => return Err(e),
         };
-        let (y0, y1) = (task.y0, task.y1);
+        let first = &tasks[0];
+        let (y0, y1) = (first.y0, tasks.last().map_or(first.y1, |t| t.y1));
         // A row segment (x1 > 0 and not the whole row) renders only its pixels.
         let segment =
-            (task.x1 > 0 && (task.x0, task.x1) != (0, task.width)).then_some(task.x0..task.x1);
+            (tasks.len() == 1 && first.x1 > 0 && (first.x0, first.x1) != (0, first.width))
+                .then_some(first.x0..first.x1);
         // Straight onto the render pool (one thread hop each way, no blocking thread).
         let (tx, rx) = tokio::sync::oneshot::channel();
         self.pool.spawn(move || {
@@ -477,7 +532,7 @@ impl Worker {
             };
             let _ = tx.send((block, started.elapsed(), started - queued_at));
         });
-        Ok(Some(InFlight { task, rx }))
+        Ok(Some(InFlight { tasks, rx }))
     }
 
     /// The renderer for a task's scene and settings: cached, else fetched and built.
@@ -547,6 +602,8 @@ struct Links {
     revoked: Held,
     /// Signalled when the renderer may run dry: the leaser should long-poll.
     starving: Arc<Notify>,
+    /// Rows to lease as one run ([`WorkerConfig::run_rows`]).
+    run_rows: u32,
 }
 
 /// Leases held (queued, rendering or being handed in), shared with the heartbeat task.
@@ -566,6 +623,7 @@ fn forget(held: &Held, lease_id: u64) {
 async fn leaser(
     mut client: Client,
     id: u64,
+    run_rows: u32,
     mut stop: watch::Receiver<bool>,
     tasks: mpsc::Sender<Queued>,
     held: Held,
@@ -585,15 +643,16 @@ async fn leaser(
         };
         let Ok(room) = room else { return Ok(()) };
         let outcome = tokio::select! {
-            r = lease(&mut client, id, LEASE_WAIT) => r?,
+            r = lease(&mut client, id, LEASE_WAIT, run_rows) => r?,
             _ = stop.wait_for(|s| *s) => return Ok(()),
         };
         match outcome {
-            Some(Outcome::Task(t)) => {
-                lock(&held).insert(t.lease_id);
-                room.send((t, Instant::now()));
+            Some((Outcome::Task(t), rest)) => {
+                let run: Vec<v1::Task> = std::iter::once(t).chain(rest).collect();
+                lock(&held).extend(run.iter().map(|t| t.lease_id));
+                room.send((run, Instant::now()));
             }
-            Some(Outcome::NoTask(n)) => {
+            Some((Outcome::NoTask(n), _)) => {
                 drop(room);
                 let wait = Duration::from_millis(u64::from(n.retry_after_ms));
                 tokio::select! {
@@ -601,7 +660,7 @@ async fn leaser(
                     _ = stop.wait_for(|s| *s) => return Ok(()),
                 }
             }
-            Some(Outcome::Stop(_)) | None => {
+            Some((Outcome::Stop(_), _)) | None => {
                 return Err(WorkerError::Task("the master is stopping".into()));
             }
         }
@@ -621,7 +680,12 @@ async fn completer(
     links: Links,
 ) -> Result<(), WorkerError> {
     use tonic::Code;
-    let Links { held, starving, .. } = links;
+    let Links {
+        held,
+        starving,
+        run_rows,
+        ..
+    } = links;
     while let Some(mut d) = done.recv().await {
         let room = if *stop.borrow() {
             None
@@ -630,8 +694,9 @@ async fn completer(
         };
         let asked = room.is_some();
         d.request.lease_next = asked;
+        d.request.lease_max_rows = run_rows;
         let result = client.complete_task(d.request).await;
-        forget(&held, d.lease_id);
+        d.leases.iter().for_each(|&l| forget(&held, l));
         let got = matches!(&result, Ok(r) if r.get_ref().next.is_some());
         if asked && !got {
             // The slot kept for the next task is free again: the renderer may starve.
@@ -640,26 +705,31 @@ async fn completer(
         match result {
             Ok(r) => {
                 let r = r.into_inner();
-                if r.accepted {
+                {
                     let mut rep = report.lock().unwrap_or_else(|p| p.into_inner());
-                    rep.tasks_accepted += 1;
-                    rep.rows += d.rows;
+                    rep.tasks_accepted += u64::from(r.tasks_accepted);
+                    if r.accepted {
+                        rep.rows += d.rows;
+                    }
                 }
                 if let Some(next) = r.next {
+                    let run: Vec<v1::Task> = std::iter::once(next).chain(r.next_run).collect();
                     match room {
                         Some(room) if !*stop.borrow() => {
-                            lock(&held).insert(next.lease_id);
-                            room.send((next, Instant::now()));
+                            lock(&held).extend(run.iter().map(|t| t.lease_id));
+                            room.send((run, Instant::now()));
                         }
                         _ => {
-                            release(
-                                &mut client,
-                                id,
-                                next.lease_id,
-                                v1::ReleaseReason::Returned,
-                                "worker stopping",
-                            )
-                            .await?
+                            for t in run {
+                                release(
+                                    &mut client,
+                                    id,
+                                    t.lease_id,
+                                    v1::ReleaseReason::Returned,
+                                    "worker stopping",
+                                )
+                                .await?
+                            }
                         }
                     }
                 }
@@ -678,18 +748,22 @@ async fn completer(
     Ok(())
 }
 
+/// One LeaseTask call: its outcome and, with a task, the rest of its run.
 async fn lease(
     client: &mut Client,
     id: u64,
     wait: Duration,
-) -> Result<Option<Outcome>, WorkerError> {
+    max_rows: u32,
+) -> Result<Option<(Outcome, Vec<v1::Task>)>, WorkerError> {
     let resp = client
         .lease_task(v1::LeaseTaskRequest {
             worker_id: id,
             wait_ms: wait.as_millis() as u32,
+            max_rows,
         })
-        .await?;
-    Ok(resp.into_inner().outcome)
+        .await?
+        .into_inner();
+    Ok(resp.outcome.map(|o| (o, resp.run)))
 }
 
 async fn release(

@@ -25,6 +25,10 @@ struct Args {
         hide_env_values = true
     )]
     token: Option<String>,
+    /// Rows to lease and render together as one run of consecutive tasks (each task keeps
+    /// its own lease; the master shortens runs near a job's end); 1 = one task a round trip.
+    #[arg(long, env = "OCTOFARM_RUN_ROWS", value_name = "N", default_value_t = octofarm_worker::DEFAULT_RUN_ROWS, value_parser = clap::value_parser!(u32).range(1..))]
+    run_rows: u32,
     /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
     #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]
     ca: Option<std::path::PathBuf>,
@@ -56,6 +60,7 @@ fn main() -> ExitCode {
     let args = Args::parse();
     let mut config = octofarm_worker::WorkerConfig::new(&args.master);
     config.threads = args.threads;
+    config.run_rows = args.run_rows;
     config.access = octofarm_proto::auth::Access {
         token: args.token,
         ca: args.ca,
