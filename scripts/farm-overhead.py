@@ -1,8 +1,9 @@
 #!/usr/bin/env python3
 """The farm's overhead on this machine (issue 4): `octofarm render --workers 1` against
-`octofarm render --local --threads 1` (with the thesis' one-row tasks and with 32-row
-tasks), and `--workers 2` against `--workers 1` (effective utilisation), same scene, same run, interleaved so that load from other programs falls on
-every variant alike. Wall time and CPU time (user + system) of each whole command, median of
+`octofarm render --local --threads 1` (one-row tasks, leased in runs of 8 rows, the
+default; one task a round trip, `--run-rows 1`; 32-row tasks), and `--workers 2` against
+`--workers 1` (effective utilisation), same scene, same run, interleaved so that load from
+other programs falls on every variant alike. Wall time and CPU time (user + system) of each whole command, median of
 `--repeat` runs; the farm's images are checked byte-identical to the local one.
 
     scripts/farm-overhead.py [--scene scenes/spd/balls-4.nff] [--sizes 512x512,1024x1024]
@@ -25,6 +26,7 @@ BIN = os.path.join(ROOT, "target", "release", "octofarm")
 VARIANTS = {
     "local-1": ["--local", "--threads", "1"],
     "farm-1": ["--workers", "1"],
+    "farm-1-one": ["--workers", "1", "--run-rows", "1"],
     "farm-2": ["--workers", "2"],
     "farm-1-r32": ["--workers", "1", "--rows-per-task", "32"],
 }
@@ -54,7 +56,7 @@ def main():
             for _ in range(a.repeat):
                 for name, args in VARIANTS.items():
                     times[name].append(run(a.scene, size, args, os.path.join(tmp, name + ".png")))
-            for name in ("farm-1", "farm-2", "farm-1-r32"):
+            for name in ("farm-1", "farm-1-one", "farm-2", "farm-1-r32"):
                 if not filecmp.cmp(os.path.join(tmp, "local-1.png"),
                                    os.path.join(tmp, name + ".png"), shallow=False):
                     raise SystemExit(f"{name} image differs from the local one")
@@ -65,17 +67,19 @@ def main():
             tw, _ = med["farm-2"]
             print(f"{os.path.basename(a.scene)} {size}, median of {a.repeat}, images identical")
             best = {k: min(w for w, _ in v) for k, v in times.items()}
-            print(f"  fastest runs: local {best['local-1']:.3f} s, farm-1 {best['farm-1']:.3f} s "
-                  f"({100 * (best['farm-1'] / best['local-1'] - 1):+.1f} %), 32-row tasks "
-                  f"{best['farm-1-r32']:.3f} s ({100 * (best['farm-1-r32'] / best['local-1'] - 1):+.1f} %)")
+            print("  fastest runs: local {:.3f} s, ".format(best["local-1"]) + ", ".join(
+                f"{k} {best[k]:.3f} s ({100 * (best[k] / best['local-1'] - 1):+.1f} %)"
+                for k in ("farm-1", "farm-1-one", "farm-1-r32")))
             for k, (w, c) in med.items():
                 print(f"  {k:10} wall {w:6.3f} s   cpu {c:6.3f} s   "
                       f"(walls {' '.join(f'{x:.2f}' for x, _ in times[k])})")
-            print(f"  farm overhead, 1 worker vs local 1 thread: wall {100 * (fw / lw - 1):+.1f} %, "
+            print(f"  farm overhead, 1 worker (runs of 8 one-row tasks) vs local 1 thread: wall {100 * (fw / lw - 1):+.1f} %, "
                   f"cpu {100 * (fc / lc - 1):+.1f} %")
-            rw, rc = med["farm-1-r32"]
-            print(f"  the same with 32-row tasks (--rows-per-task 32): wall {100 * (rw / lw - 1):+.1f} %, "
-                  f"cpu {100 * (rc / lc - 1):+.1f} %")
+            for k, what in (("farm-1-one", "one task a round trip (--run-rows 1)"),
+                            ("farm-1-r32", "32-row tasks (--rows-per-task 32)")):
+                rw, rc = med[k]
+                print(f"  the same with {what}: wall {100 * (rw / lw - 1):+.1f} %, "
+                      f"cpu {100 * (rc / lc - 1):+.1f} %")
             print(f"  EU with 2 workers = T(1 worker) / (2 T(2 workers)) = {100 * fw / (2 * tw):.1f} %;"
                   f" against the local 1-thread time: {100 * lw / (2 * tw):.1f} %")
 

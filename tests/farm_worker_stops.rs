@@ -11,7 +11,12 @@ async fn a_stopping_worker_returns_its_leases() {
     // Proves: with a lease timeout far longer than the test's limit, a job whose first
     // worker stops mid-way still finishes promptly on a second worker, and no lease expired.
     let path = scene("spd/balls-2.nff");
-    let settings = sized(128, 400);
+    // 16 samples a pixel: ~1 s of rendering, so the job is far from done when the first
+    // worker stops (it holds at most a few runs of 8 rows).
+    let settings = octofarm_shared::RenderSettings {
+        spp: 16,
+        ..sized(128, 400)
+    };
     let master = Master::start(test_config(Duration::from_secs(3600))).await;
     let first = Worker::start(&master.url, "leaving", 1);
     let mut client = master.client().await;

@@ -77,7 +77,8 @@ async fn metrics_match_the_job_summary() {
     assert_eq!(m("octofarm_workers{state=\"live\"}"), 2.0);
     assert_eq!(m("octofarm_workers{state=\"lost\"}"), 0.0);
 
-    // RPC latency: one SubmitJob; a CompleteTask per accepted task at least.
+    // RPC latency: one SubmitJob; a CompleteTask per run of up to DEFAULT_RUN_ROWS
+    // one-row tasks at least.
     let submit = "method=\"octofarm.v1.JobService/SubmitJob\"";
     assert_eq!(
         m(&format!("octofarm_rpc_duration_seconds_count{{{submit}}}")),
@@ -87,9 +88,10 @@ async fn metrics_match_the_job_summary() {
     let count = m(&format!(
         "octofarm_rpc_duration_seconds_count{{{complete}}}"
     ));
+    let runs = tasks.div_ceil(octofarm_worker::DEFAULT_RUN_ROWS);
     assert!(
-        count >= f64::from(tasks),
-        "{count} CompleteTask calls < {tasks} tasks"
+        count >= f64::from(runs),
+        "{count} CompleteTask calls < {runs} runs of {tasks} tasks"
     );
     let buckets: Vec<f64> = text
         .lines()

@@ -74,6 +74,10 @@ pub struct MasterModel {
     /// per-message time, is one at a time).
     #[arg(long, default_value_t = 1)]
     pub master_cores: usize,
+    /// Rows a worker leases as one run of consecutive tasks, rendered and handed in
+    /// together (as `octofarm-worker --run-rows`; 1 = one task a message).
+    #[arg(long, default_value_t = octofarm_worker::DEFAULT_RUN_ROWS)]
+    pub run_rows: u32,
 }
 
 /// Master CPU per result message measured on this machine (`docs/scaling.md`, "Master
@@ -86,6 +90,7 @@ impl MasterModel {
             results: self.results.into(),
             master_service: Duration::from_secs_f64(self.master_us.max(0.0) * 1e-6),
             master_cores: self.master_cores.max(1),
+            run_rows: self.run_rows.max(1),
             ..cfg
         }
     }
@@ -258,11 +263,12 @@ fn sweep(s: &SweepArgs) -> Result<(), String> {
             ] {
                 let _ = writeln!(
                     md,
-                    "\n#### {stem} {w}x{h}, {net_name} (T(1) = {:.2} s; results {:?}, master {} us a message on {} core(s))\n",
+                    "\n#### {stem} {w}x{h}, {net_name} (T(1) = {:.2} s; results {:?}, master {} us a message on {} core(s), runs of up to {} rows)\n",
                     costs.total(),
                     s.model.results,
                     s.model.master_us,
-                    s.model.master_cores
+                    s.model.master_cores,
+                    s.model.run_rows
                 );
                 let _ = write!(md, "| policy |");
                 for n in &counts {
@@ -373,6 +379,8 @@ fn validate_cmd(v: &ValidateArgs) -> Result<(), String> {
         for task_overhead in [0.0, overhead] {
             let cfg = SimConfig {
                 task_overhead: Duration::from_secs_f64(task_overhead),
+                // The real workers' runs.
+                run_rows: octofarm_worker::DEFAULT_RUN_ROWS,
                 ..SimConfig::new(*n as u32, policy, Network::IDEAL)
             };
             let sim = simulate::simulate(&costs, &cfg);

@@ -15,7 +15,9 @@
 //!    worker's speed;
 //! 4. it keeps `prefetch` tasks queued (the real worker: 1): when a render starts and the
 //!    queue is short it sends a LeaseTask; when a render ends the result asks for the next
-//!    task itself (`lease_next`) if the queue is short;
+//!    task itself (`lease_next`) if the queue is short; each lease is a run of up to
+//!    `run_rows` rows (`Scheduler::lease_run`), rendered as one and handed in as one
+//!    message (`Scheduler::complete_run`), as the real worker does;
 //! 5. a result travels `latency`, then crosses the master's link, shared by every worker,
 //!    at `bandwidth` (one result at a time). Its size is what `octofarm-worker` sends for
 //!    the master's `--results` encoding ([`result_bytes`]): 12 bytes a pixel as floats, 3 as
@@ -35,8 +37,8 @@ pub mod plot;
 pub mod validate;
 
 use crate::farm_scheduler::{
-    Assignment, Completion, JobState, LeaseOutcome, ManualClock, Scheduler, SchedulerConfig,
-    Submission, TaskPolicy, TaskReport, WorkerId,
+    Assignment, Completion, JobState, ManualClock, Scheduler, SchedulerConfig, Submission,
+    TaskPolicy, TaskReport, WorkerId,
 };
 pub use costs::RowCosts;
 use octofarm_proto::v1::PixelEncoding;
@@ -60,10 +62,10 @@ pub const MESSAGE_BYTES: u64 = 200;
 /// Bytes on the wire for `a`'s pixels sent as `enc` (the master's `serve --results`):
 /// 12 a pixel as floats, 3 as 8-bit RGB, the cost file's measured row sizes as 8-bit LZ4
 /// (3 a pixel without them), plus [`MESSAGE_BYTES`].
-fn result_bytes(enc: PixelEncoding, costs: &RowCosts, a: &Assignment) -> u64 {
-    let px = a.pixels() as u64;
-    MESSAGE_BYTES
-        + match (enc, &costs.lz4_bytes) {
+fn result_bytes(enc: PixelEncoding, costs: &RowCosts, run: &[Assignment]) -> u64 {
+    let bytes = |a: &Assignment| {
+        let px = a.pixels() as u64;
+        match (enc, &costs.lz4_bytes) {
             (PixelEncoding::Unspecified, _) => px * BYTES_PER_PIXEL,
             (PixelEncoding::Rgb8Lz4, Some(rows)) => {
                 let frac = f64::from(a.x1 - a.x0) / f64::from(costs.width);
@@ -72,6 +74,8 @@ fn result_bytes(enc: PixelEncoding, costs: &RowCosts, a: &Assignment) -> u64 {
             }
             (PixelEncoding::Rgb8 | PixelEncoding::Rgb8Lz4, _) => px * 3,
         }
+    };
+    MESSAGE_BYTES + run.iter().map(bytes).sum::<u64>()
 }
 
 /// A network between the workers and the master.
@@ -127,6 +131,9 @@ pub struct SimConfig {
     /// Master cores serving messages in parallel (the scheduler lock is still one at a
     /// time).
     pub master_cores: usize,
+    /// Rows a worker leases as one run (`octofarm-worker --run-rows`; 1 = one task a
+    /// message).
+    pub run_rows: u32,
 }
 
 impl SimConfig {
@@ -143,6 +150,7 @@ impl SimConfig {
             results: PixelEncoding::Rgb8Lz4,
             master_service: Duration::ZERO,
             master_cores: 1,
+            run_rows: 1,
         }
     }
 }
@@ -168,15 +176,15 @@ pub struct SimResult {
 enum Event {
     /// A LeaseTask reaches the master (`served`: its service time is behind it).
     LeaseAtMaster(usize, bool),
-    /// A leased task reaches its worker.
-    TaskAtWorker(usize, Assignment),
+    /// A leased run (one task or consecutive ones) reaches its worker.
+    TaskAtWorker(usize, Vec<Assignment>),
     /// A worker finishes rendering its current task.
     RenderDone(usize),
     /// A result reaches the master (after the shared link; `served`: and after the
     /// master's service time).
     ResultAtMaster {
         worker: usize,
-        task: Assignment,
+        task: Vec<Assignment>,
         report: TaskReport,
         lease_next: bool,
         served: bool,
@@ -187,8 +195,8 @@ enum Event {
 struct SimWorker {
     id: WorkerId,
     speed: f64,
-    queue: VecDeque<(Assignment, Duration)>,
-    rendering: Option<(Assignment, TaskReport)>,
+    queue: VecDeque<(Vec<Assignment>, Duration)>,
+    rendering: Option<(Vec<Assignment>, TaskReport)>,
     /// Lease requests in flight (sent, no answer yet).
     asking: usize,
 }
@@ -230,10 +238,14 @@ impl Agenda {
     }
 }
 
-/// Render time of a task at speed 1: its rows' costs, a segment its share of its row.
-fn task_cost(costs: &RowCosts, a: &Assignment) -> f64 {
-    let frac = f64::from(a.x1 - a.x0) / f64::from(costs.width);
-    (a.y0..a.y1).map(|y| costs.rows[y as usize]).sum::<f64>() * frac
+/// Render time of a run at speed 1: its rows' costs, a segment its share of its row.
+fn task_cost(costs: &RowCosts, run: &[Assignment]) -> f64 {
+    run.iter()
+        .map(|a| {
+            let frac = f64::from(a.x1 - a.x0) / f64::from(costs.width);
+            (a.y0..a.y1).map(|y| costs.rows[y as usize]).sum::<f64>() * frac
+        })
+        .sum()
 }
 
 /// Start the worker's next queued task; prefetch if its queue runs short.
@@ -329,11 +341,17 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
             Event::LeaseAtMaster(i, false) if !service.is_zero() => {
                 agenda.push(serve(now), Event::LeaseAtMaster(i, true))
             }
-            Event::LeaseAtMaster(i, _) => match sched.lease(workers[i].id).expect("registered") {
-                LeaseOutcome::Task(a) => agenda.push(now + latency, Event::TaskAtWorker(i, a)),
-                // One job and no expiry: nothing more will come for this worker.
-                LeaseOutcome::NoTask => workers[i].asking -= 1,
-            },
+            Event::LeaseAtMaster(i, _) => {
+                let run = sched
+                    .lease_run(workers[i].id, cfg.run_rows)
+                    .expect("registered");
+                if run.is_empty() {
+                    // One job and no expiry: nothing more will come for this worker.
+                    workers[i].asking -= 1;
+                } else {
+                    agenda.push(now + latency, Event::TaskAtWorker(i, run));
+                }
+            }
             Event::TaskAtWorker(i, a) => {
                 let w = &mut workers[i];
                 w.asking -= 1;
@@ -388,31 +406,29 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
                 ..
             } => {
                 let id = workers[worker].id;
+                let leases: Vec<_> = task.iter().map(|a| a.lease_id).collect();
+                let px: usize = task.iter().map(Assignment::pixels).sum();
                 let c = sched
-                    .complete_timed(
-                        id,
-                        task.lease_id,
-                        &zeros[..task.pixels()],
-                        &counters,
-                        report,
-                    )
+                    .complete_run(id, &leases, &zeros[..px], &counters, report)
                     .expect("a valid result");
-                tasks += 1;
-                if matches!(
-                    c,
-                    Completion::Accepted {
-                        job_complete: true,
-                        ..
-                    }
-                ) {
+                tasks += task.len();
+                if c.iter().any(|c| {
+                    matches!(
+                        c,
+                        Completion::Accepted {
+                            job_complete: true,
+                            ..
+                        }
+                    )
+                }) {
                     break;
                 }
                 if lease_next {
-                    match sched.lease(id).expect("registered") {
-                        LeaseOutcome::Task(a) => {
-                            agenda.push(now + latency, Event::TaskAtWorker(worker, a))
-                        }
-                        LeaseOutcome::NoTask => workers[worker].asking -= 1,
+                    let run = sched.lease_run(id, cfg.run_rows).expect("registered");
+                    if run.is_empty() {
+                        workers[worker].asking -= 1;
+                    } else {
+                        agenda.push(now + latency, Event::TaskAtWorker(worker, run));
                     }
                 }
             }
@@ -436,6 +452,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::farm_scheduler::LeaseOutcome;
 
     fn flat(rows: u32, cost: f64) -> RowCosts {
         RowCosts {
@@ -466,6 +483,34 @@ mod tests {
                 );
                 assert_eq!(r.tasks, rows as usize);
             }
+        }
+    }
+
+    #[test]
+    fn runs_pay_one_round_trip_for_several_rows() {
+        // Proves: one worker, no prefetch, 1 ms latency each way: with runs of up to 4 rows
+        // a 16-row job pays 6 round trips instead of 16 (runs of 4, 4, 4, then shorter near
+        // the end, at most rows left / 2: 2, 1, 1; wall = 16 renders + 2 ms a message), and
+        // still completes one task per row.
+        let costs = flat(16, 0.010);
+        let net = Network {
+            latency: Duration::from_millis(1),
+            bandwidth_bps: f64::INFINITY,
+        };
+        for (run_rows, messages) in [(1, 16.0), (4, 6.0)] {
+            let cfg = SimConfig {
+                prefetch: 0,
+                run_rows,
+                ..SimConfig::new(1, TaskPolicy::Rows(1), net)
+            };
+            let r = simulate(&costs, &cfg);
+            let want = 16.0 * 0.010 + messages * 0.002;
+            assert!(
+                (r.wall.as_secs_f64() - want).abs() < 1e-6,
+                "runs of {run_rows}: {:?} vs {want}",
+                r.wall
+            );
+            assert_eq!(r.tasks, 16);
         }
     }
 
@@ -547,19 +592,23 @@ mod tests {
             panic!("a task")
         };
         assert_eq!(
-            result_bytes(PixelEncoding::Unspecified, &costs, &a),
+            result_bytes(PixelEncoding::Unspecified, &costs, std::slice::from_ref(&a)),
             MESSAGE_BYTES + 2 * 8 * 12
         );
         assert_eq!(
-            result_bytes(PixelEncoding::Rgb8, &costs, &a),
+            result_bytes(PixelEncoding::Rgb8, &costs, std::slice::from_ref(&a)),
             MESSAGE_BYTES + 2 * 8 * 3
         );
         assert_eq!(
-            result_bytes(PixelEncoding::Rgb8Lz4, &costs, &a),
+            result_bytes(PixelEncoding::Rgb8Lz4, &costs, std::slice::from_ref(&a)),
             MESSAGE_BYTES + 12
         );
         assert_eq!(
-            result_bytes(PixelEncoding::Rgb8Lz4, &flat(3, 0.01), &a),
+            result_bytes(
+                PixelEncoding::Rgb8Lz4,
+                &flat(3, 0.01),
+                std::slice::from_ref(&a)
+            ),
             MESSAGE_BYTES + 2 * 8 * 3
         );
     }
