@@ -163,10 +163,14 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
             return Step::GaveUp;
         }
         self.steps_left -= 1;
-        match exits.count_ones() {
-            1 => c.exits_face += 1,
-            2 => c.exits_edge += 1,
-            _ => c.exits_corner += 1,
+        // Classified by bit tricks: `count_ones` is a ~15-instruction
+        // software popcount on the baseline x86-64 target.
+        if exits & (exits - 1) == 0 {
+            c.exits_face += 1;
+        } else if exits == 7 {
+            c.exits_corner += 1;
+        } else {
+            c.exits_edge += 1;
         }
         self.leaf = search.next(tree, self.leaf, exits, [PX, PY, PZ], q, c);
         self.t = t_exit;
@@ -207,7 +211,9 @@ fn exit<const PX: bool, const PY: bool, const PZ: bool>(
         (t_exit, nearest) = (t2, 2);
     }
     // 2. Never behind the walk (a rounding error can put the ray a hair outside).
-    let t_exit = t_exit.max(t);
+    //    Neither is NaN (`t_exit` starts at +inf and only takes values that
+    //    won a `<`), so a plain select is `f64::max` without its NaN fix-up.
+    let t_exit = if t > t_exit { t } else { t_exit };
     let p = [
         prep.origin[0] + prep.dir[0] * t_exit,
         prep.origin[1] + prep.dir[1] * t_exit,
