@@ -28,7 +28,7 @@ const CUBE_MARGIN: f64 = 1e-3;
 /// below the smallest voxel of any tree we build (2^-20 = 1e-6 of the cube).
 const TOLERANCE: f64 = 1e-9;
 
-/// One octree node (48 bytes).
+/// One octree node (72 bytes).
 #[derive(Debug, Clone, Copy)]
 pub struct Node {
     /// Empty leaf inside a larger empty box: its index in
@@ -38,6 +38,10 @@ pub struct Node {
     pub min: DVec3,
     /// Side length (voxels are cubes).
     pub size: f64,
+    /// Centre, `min + size / 2` computed once at the build: the descent's
+    /// split planes, so a descent step is a load and three compares instead
+    /// of a dependent add and multiply first.
+    pub mid: DVec3,
     /// Index of the first of 8 contiguous children, or [`NONE`] for a leaf.
     pub child: u32,
     /// Leaf: first index into [`Tree::objects`].
@@ -56,7 +60,7 @@ impl Node {
     /// Centre point.
     #[inline]
     pub fn center(&self) -> DVec3 {
-        self.min + DVec3::splat(self.size * 0.5)
+        self.mid
     }
 
     /// Upper corner.
@@ -239,6 +243,7 @@ impl Tree {
             nodes: vec![Node {
                 min,
                 size: side,
+                mid: min + DVec3::splat(side * 0.5),
                 child: NONE,
                 start: 0,
                 len: 0,
@@ -320,6 +325,7 @@ impl Tree {
                             tree.nodes.push(Node {
                                 min: lo,
                                 size: half,
+                                mid: lo + DVec3::splat(half * 0.5),
                                 child: NONE,
                                 start: 0,
                                 len: 0,
