@@ -1,7 +1,9 @@
 //! The general polygon (NFF `p n ...` and `pp n ...` with n > 3, concave ones
 //! included): plane hit, then the thesis' crossing-count (Jordan curve) test in
-//! the projection that drops the normal's largest axis. Triangles are routed
-//! to the faster [`Triangle`]. Must not shade.
+//! the projection that drops the normal's largest axis; polygons of many
+//! vertices keep their edges in V bands ([`Bands`]) so the count loops over
+//! one band's edges, with the full loop's answer. Triangles are routed to the
+//! faster [`Triangle`]. Must not shade.
 
 use super::{Aabb, Ray, Shape, Triangle};
 use glam::{DVec2, DVec3};
@@ -25,6 +27,104 @@ pub struct Polygon {
     projected: Vec<DVec2>,
     /// Bounds of `projected`, grown (see [`window`]).
     window: Window,
+    /// Edges by V band, for polygons of [`BAND_MIN_VERTICES`] or more.
+    bands: Option<Bands>,
+}
+
+/// Fewest vertices for which a polygon gets [`Bands`] (smaller ones loop
+/// over all their edges, which costs less than the band lookup).
+pub const BAND_MIN_VERTICES: usize = 12;
+
+/// A polygon's edges sorted into equal bands of the projected V range, so
+/// the crossing test loops only over the edges of the hit point's band.
+///
+/// Exact: an edge changes the count only when one end is at or above the
+/// point and the other below (`a.v - p.v >= 0` is `a.v >= p.v` for finite
+/// floats, no difference of unequal floats rounding to zero), i.e. when
+/// `min_v < p.v <= max_v`. The band of a V is `band(v)`, a composition of
+/// monotone roundings (subtract, multiply by a positive scale, truncate,
+/// clamp), so such a point's band lies in `band(min_v)..=band(max_v)`, and
+/// the edge is listed in every one of those bands. Each listed edge is
+/// evaluated with the same operands as in the full loop, and the count's
+/// parity does not depend on the order: the answer is the full loop's.
+#[derive(Debug, Clone, PartialEq)]
+struct Bands {
+    /// V at the start of band 0 (the least projected V).
+    v0: f64,
+    /// Bands per unit of V.
+    scale: f64,
+    /// `edges[start[k]..start[k + 1]]` are band `k`'s edges.
+    start: Vec<u32>,
+    /// Edge `i` runs from vertex `i - 1` (cyclically) to vertex `i`.
+    edges: Vec<u32>,
+}
+
+impl Bands {
+    /// Bands for `projected`, or `None` below [`BAND_MIN_VERTICES`] or for a
+    /// zero V range.
+    fn new(projected: &[DVec2]) -> Option<Bands> {
+        let n = projected.len();
+        if n < BAND_MIN_VERTICES {
+            return None;
+        }
+        let (lo, hi) = projected
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), q| {
+                (lo.min(q.y), hi.max(q.y))
+            });
+        let count = n / 2;
+        let scale = count as f64 / (hi - lo);
+        if !(hi > lo) || !scale.is_finite() {
+            return None;
+        }
+        let mut b = Bands {
+            v0: lo,
+            scale,
+            start: vec![0; count + 1],
+            edges: Vec::new(),
+        };
+        let span = |i: usize| {
+            let (a, c) = (projected[(i + n - 1) % n].y, projected[i].y);
+            (b.band(a.min(c)), b.band(a.max(c)))
+        };
+        let mut per: Vec<Vec<u32>> = vec![Vec::new(); count];
+        for i in 0..n {
+            let (k0, k1) = span(i);
+            for list in &mut per[k0..=k1] {
+                list.push(i as u32);
+            }
+        }
+        for (k, list) in per.into_iter().enumerate() {
+            b.edges.extend(list);
+            b.start[k + 1] = b.edges.len() as u32;
+        }
+        Some(b)
+    }
+
+    /// The band holding `v` (clamped to the bands; monotone in `v`).
+    #[inline]
+    fn band(&self, v: f64) -> usize {
+        let y = (v - self.v0) * self.scale;
+        let last = self.start.len() - 2;
+        if y > 0.0 { (y as usize).min(last) } else { 0 }
+    }
+
+    /// [`contains`], looping over the band of `p` only.
+    #[inline]
+    fn contains(&self, projected: &[DVec2], p: DVec2) -> bool {
+        let n = projected.len();
+        let k = self.band(p.y);
+        let mut inside = false;
+        for &i in &self.edges[self.start[k] as usize..self.start[k + 1] as usize] {
+            let i = i as usize;
+            let a = projected[if i == 0 { n - 1 } else { i - 1 }] - p;
+            let b = projected[i] - p;
+            if crosses(a, b) {
+                inside = !inside;
+            }
+        }
+        inside
+    }
 }
 
 /// The projected vertices' bounds grown by a margin: `[u_min, u_max,
@@ -88,6 +188,7 @@ impl Polygon {
             .map(|v| DVec2::new(v[axes.0], v[axes.1]))
             .collect();
         let window = window(&projected);
+        let bands = Bands::new(&projected);
         let vertex_normals = vertex_normals.map(|ns| {
             ns.into_iter()
                 .map(|m| m.try_normalize().unwrap_or(normal))
@@ -106,6 +207,7 @@ impl Polygon {
             axes,
             projected,
             window,
+            bands,
         }))
     }
 
@@ -118,6 +220,7 @@ impl Polygon {
             .map(|v| DVec2::new(v[self.axes.0], v[self.axes.1]))
             .collect();
         let window = window(&projected);
+        let bands = Bands::new(&projected);
         let magnitude = vertices
             .iter()
             .map(|v| v.abs().max_element())
@@ -127,6 +230,7 @@ impl Polygon {
             d,
             projected,
             window,
+            bands,
             magnitude,
             ..self.clone()
         })
@@ -142,15 +246,19 @@ impl Polygon {
     /// Nearest hit in `(tmin, tmax)`.
     #[inline]
     pub fn intersect(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<f64> {
-        intersect_polygon(
+        let (t, p) = plane_hit(
             (self.normal, self.d),
             self.axes,
-            &self.projected,
             &self.window,
             ray,
             tmin,
             tmax,
-        )
+        )?;
+        match &self.bands {
+            Some(b) => b.contains(&self.projected, p),
+            None => contains(&self.projected, p),
+        }
+        .then_some(t)
     }
 
     /// The two axes the projection keeps.
@@ -204,6 +312,21 @@ pub fn intersect_polygon(
     tmin: f64,
     tmax: f64,
 ) -> Option<f64> {
+    let (t, p) = plane_hit((normal, d), axes, window, ray, tmin, tmax)?;
+    contains(projected, p).then_some(t)
+}
+
+/// The plane hit of [`intersect_polygon`] and its projected point, when the
+/// hit is inside `(tmin, tmax)` and inside the window.
+#[inline(always)]
+fn plane_hit(
+    (normal, d): (DVec3, f64),
+    axes: (usize, usize),
+    window: &Window,
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+) -> Option<(f64, DVec2)> {
     // 1. The plane: t = -(N.O + D) / (N.Dir); parallel rays miss.
     let denom = normal.dot(ray.dir);
     if denom == 0.0 {
@@ -220,7 +343,20 @@ pub fn intersect_polygon(
     if u < window[0] || u > window[1] || v < window[2] || v > window[3] {
         return None;
     }
-    contains(projected, DVec2::new(u, v)).then_some(t)
+    Some((t, DVec2::new(u, v)))
+}
+
+/// Whether edge `a` -> `b` (translated so the point is the origin) crosses
+/// the +U axis, with the thesis' sign holder: a vertex on the axis counts as
+/// above it.
+#[inline(always)]
+fn crosses(a: DVec2, b: DVec2) -> bool {
+    if (a.y >= 0.0) == (b.y >= 0.0) {
+        return false;
+    }
+    // 3. The edge crosses the U axis; where? Only the +U half counts.
+    let u = a.x - a.y * (b.x - a.x) / (b.y - a.y);
+    u > 0.0 || (u == 0.0 && a.x != b.x)
 }
 
 /// Crossing-count test: translate so `p` is the origin and count the edges
@@ -245,6 +381,7 @@ fn contains(projected: &[DVec2], p: DVec2) -> bool {
         a = b;
         a_above = b_above;
     }
+    // (`crosses` is this loop body for one edge, used by `Bands`.)
     inside
 }
 
@@ -309,6 +446,48 @@ mod tests {
         assert_eq!(q.normal, DVec3::Z);
         let cw = poly(&[[0.0, 0.0], [0.0, 1.0], [1.0, 1.0], [1.0, 0.0]]);
         assert_eq!(cw.normal, -DVec3::Z);
+    }
+
+    #[test]
+    fn bands_answer_as_the_full_loop() {
+        // A gear-like star (concave, 48 vertices), points on a fine grid
+        // that hits vertex heights and edges exactly, and random ones.
+        let n = 48;
+        let v: Vec<[f64; 2]> = (0..n)
+            .map(|i| {
+                let a = i as f64 * std::f64::consts::TAU / n as f64;
+                let r = if i % 4 < 2 { 1.0 } else { 0.8 };
+                [r * a.cos(), r * a.sin()]
+            })
+            .collect();
+        let g = poly(&v);
+        let b = g.bands.as_ref().expect("bands");
+        let mut points: Vec<DVec2> = Vec::new();
+        for i in -60..=60 {
+            for j in -60..=60 {
+                points.push(DVec2::new(i as f64 / 50.0, j as f64 / 50.0));
+            }
+        }
+        points.extend(g.projected.iter().copied());
+        let mut s = 12345u64;
+        for _ in 0..20000 {
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let x = (s >> 11) as f64 / (1u64 << 53) as f64 * 2.4 - 1.2;
+            s = s
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            let y = (s >> 11) as f64 / (1u64 << 53) as f64 * 2.4 - 1.2;
+            points.push(DVec2::new(x, y));
+        }
+        let mut inside = 0;
+        for p in points {
+            let full = contains(&g.projected, p);
+            assert_eq!(b.contains(&g.projected, p), full, "at {p:?}");
+            inside += full as u32;
+        }
+        assert!(inside > 1000);
     }
 
     #[test]
