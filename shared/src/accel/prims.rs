@@ -8,7 +8,7 @@
 
 use crate::counters::Counters;
 use crate::geometry::{
-    Cone, Ray, Shape, Shear, SurfaceHit, Window, intersect_polygon, intersect_sheared,
+    Cone, Ray, Shape, Shear, SurfaceHit, Window, intersect_quad, intersect_sheared,
     intersect_sphere, window,
 };
 use crate::scene::Object;
@@ -173,16 +173,7 @@ impl Prims {
             QUAD => {
                 c.tests_polygon += 1;
                 let q = &self.quads[i];
-                intersect_polygon(
-                    (q.normal, q.d),
-                    q.axes,
-                    &q.projected,
-                    &q.window,
-                    &pr.ray,
-                    tmin,
-                    tmax,
-                )
-                .map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
+                test_quad(q, &pr.ray, tmin, tmax).map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
             }
             CONE => {
                 c.tests_cone += 1;
@@ -193,6 +184,22 @@ impl Prims {
             _ => test_other(&objects[j as usize], &pr.ray, tmin, tmax, c),
         }
     }
+}
+
+/// A compact quad's test, out of line: inlined, its unrolled crossing test
+/// cost the sphere and triangle leaf loops registers (+0.5-0.7 % instructions
+/// on balls-4 and tetra-6).
+#[inline(never)]
+fn test_quad(q: &PackedQuad, ray: &Ray, tmin: f64, tmax: f64) -> Option<f64> {
+    intersect_quad(
+        (q.normal, q.d),
+        q.axes,
+        &q.projected,
+        &q.window,
+        ray,
+        tmin,
+        tmax,
+    )
 }
 
 /// A shape without a compact copy (cones, polygons of 5+ vertices).

@@ -12,7 +12,7 @@ mod triangle;
 
 pub use aabb::Aabb;
 pub use cone::Cone;
-pub use polygon::{Polygon, Window, intersect_polygon, window};
+pub use polygon::{Polygon, Window, intersect_polygon, intersect_quad, window};
 pub use ray::{Ray, offset_origin};
 pub use shape::{Shape, ShapeKind, SurfaceHit};
 pub use sphere::{Sphere, intersect_sphere};

@@ -316,6 +316,25 @@ pub fn intersect_polygon(
     contains(projected, p).then_some(t)
 }
 
+/// [`intersect_polygon`] for four vertices with the crossing loop unrolled
+/// (the same edges in the same order, each through [`crosses`]: the same
+/// answer), inlined into the accelerators' leaf loops.
+#[inline(always)]
+pub fn intersect_quad(
+    plane: (DVec3, f64),
+    axes: (usize, usize),
+    q: &[DVec2; 4],
+    window: &Window,
+    ray: &Ray,
+    tmin: f64,
+    tmax: f64,
+) -> Option<f64> {
+    let (t, p) = plane_hit(plane, axes, window, ray, tmin, tmax)?;
+    let (v0, v1, v2, v3) = (q[0] - p, q[1] - p, q[2] - p, q[3] - p);
+    let inside = crosses(v3, v0) ^ crosses(v0, v1) ^ crosses(v1, v2) ^ crosses(v2, v3);
+    inside.then_some(t)
+}
+
 /// The plane hit of [`intersect_polygon`] and its projected point, when the
 /// hit is inside `(tmin, tmax)` and inside the window.
 #[inline(always)]
