@@ -72,17 +72,26 @@ pub struct Prims {
 pub struct PreparedRay {
     /// The ray.
     pub ray: Ray,
-    /// Its watertight-triangle shear.
+    /// Its watertight-triangle shear (a placeholder when `triangles` was
+    /// false: no triangle is tested then).
     pub shear: Shear,
 }
 
 impl PreparedRay {
-    /// Prepare `ray`.
+    /// Prepare `ray`; the shear (three divisions) only when the scene has
+    /// `triangles`.
     #[inline]
-    pub fn new(ray: &Ray) -> PreparedRay {
+    pub fn new(ray: &Ray, triangles: bool) -> PreparedRay {
         PreparedRay {
             ray: *ray,
-            shear: Shear::new(ray.dir),
+            shear: if triangles {
+                Shear::new(ray.dir)
+            } else {
+                Shear {
+                    k: [0, 1, 2],
+                    s: [0.0; 3],
+                }
+            },
         }
     }
 }
@@ -128,6 +137,12 @@ impl Prims {
             p.refs.push(r);
         }
         p
+    }
+
+    /// True when the scene has triangles (rays need their shear).
+    #[inline]
+    pub fn has_triangles(&self) -> bool {
+        !self.triangles.is_empty()
     }
 
     /// Bytes held.
@@ -262,7 +277,7 @@ mod tests {
                 DVec3::new(0.01 * a.sin(), 0.02, -0.1),
                 DVec3::new(0.3 * a.cos(), 0.25 * a.sin(), 1.0),
             );
-            let pr = PreparedRay::new(&ray);
+            let pr = PreparedRay::new(&ray, true);
             for (j, o) in objects.iter().enumerate() {
                 assert_eq!(
                     p.test(&objects, j as u32, &pr, 0.0, f64::INFINITY, &mut c),

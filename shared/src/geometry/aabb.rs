@@ -60,6 +60,15 @@ impl Aabb {
     /// without `0 * inf` NaNs: such an axis constrains only when the origin is
     /// outside the slab.
     pub fn clip(&self, ray: &Ray, tmin: f64, tmax: f64) -> Option<(f64, f64)> {
+        let inv = ray.dir.to_array().map(|d| 1.0 / d);
+        self.clip_inv(ray, inv, tmin, tmax)
+    }
+
+    /// [`Aabb::clip`] with the reciprocal direction `inv` (`1 / d` per
+    /// component; unread where `d` is zero) computed by the caller, who
+    /// needs it too.
+    #[inline]
+    pub fn clip_inv(&self, ray: &Ray, inv: [f64; 3], tmin: f64, tmax: f64) -> Option<(f64, f64)> {
         let mut t0 = tmin;
         let mut t1 = tmax;
         for a in 0..3 {
@@ -71,8 +80,7 @@ impl Aabb {
                 }
                 continue;
             }
-            let inv = 1.0 / d;
-            let (mut near, mut far) = ((self.min[a] - o) * inv, (self.max[a] - o) * inv);
+            let (mut near, mut far) = ((self.min[a] - o) * inv[a], (self.max[a] - o) * inv[a]);
             if near > far {
                 std::mem::swap(&mut near, &mut far);
             }

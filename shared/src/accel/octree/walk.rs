@@ -94,12 +94,12 @@ enum Step {
 impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
     /// Start inside the cube at `t0`: the first leaf, from the root.
     #[inline(always)]
-    fn new(tree: &Tree, ray: &Ray, t0: f64, t1: f64, c: &mut Counters) -> Self {
+    fn new(tree: &Tree, ray: &Ray, inv: [f64; 3], t0: f64, t1: f64, c: &mut Counters) -> Self {
         let d = ray.dir.to_array();
         let prep = Prepared {
             origin: ray.origin.to_array(),
             dir: d,
-            inv: d.map(|x| if x != 0.0 { 1.0 / x } else { f64::NAN }),
+            inv,
             moving: d.map(|x| x != 0.0),
         };
         c.tree_searches_start += 1;
@@ -251,6 +251,16 @@ fn exit<const PX: bool, const PY: bool, const PZ: bool>(
     (t_exit, 1 << nearest | e0 | e1 | e2, DVec3::new(q0, q1, q2))
 }
 
+/// The reciprocal direction, once per ray for the cube clip and the walk:
+/// `1 / d`, NaN for a zero component (which the clip does not read, and
+/// which never wins the walk's `<` scan).
+#[inline(always)]
+fn reciprocal(ray: &Ray) -> [f64; 3] {
+    ray.dir
+        .to_array()
+        .map(|x| if x != 0.0 { 1.0 / x } else { f64::NAN })
+}
+
 /// True when `q` is in the closed box.
 #[inline]
 pub fn inside(b: &crate::geometry::Aabb, q: DVec3) -> bool {
@@ -282,9 +292,12 @@ pub fn nearest<N: NextLeaf>(
     c: &mut Counters,
 ) -> Option<Hit> {
     // Rays that miss the cube hit nothing.
-    let (t0, t1) = tree.root.clip(ray, tmin, tmax)?;
+    let inv = reciprocal(ray);
+    let (t0, t1) = tree.root.clip_inv(ray, inv, tmin, tmax)?;
     let range = (tmin, tmax, t0, t1);
-    match by_octant!(ray.dir, nearest_in, N, tree, search, objects, ray, range, c) {
+    match by_octant!(
+        ray.dir, nearest_in, N, tree, search, objects, ray, inv, range, c
+    ) {
         Some(best) => best,
         None => {
             c.octree_fallbacks += 1;
@@ -301,15 +314,16 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     search: &N,
     objects: &[Object],
     ray: &Ray,
+    inv: [f64; 3],
     (tmin, tmax, t0, t1): (f64, f64, f64, f64),
     c: &mut Counters,
 ) -> Option<Option<Hit>> {
     // A hit this close to a leaf's exit may still be beaten (or tied by a
     // lower index) in the next leaf: go on until the walk is past it.
     let slack = tree.tol;
-    let pr = PreparedRay::new(ray);
+    let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
-        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, t0, t1, c);
+        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, t0, t1, c);
         let mut best: Option<Hit> = None;
         // Objects are tested up to just past the best `t`, so an equal `t`
         // of a lower index is still seen.
@@ -369,11 +383,14 @@ pub fn any<N: NextLeaf>(
     tmax: f64,
     c: &mut Counters,
 ) -> bool {
-    let Some((t0, t1)) = tree.root.clip(ray, tmin, tmax) else {
+    let inv = reciprocal(ray);
+    let Some((t0, t1)) = tree.root.clip_inv(ray, inv, tmin, tmax) else {
         return false;
     };
     let range = (tmin, tmax, t0, t1);
-    match by_octant!(ray.dir, any_in, N, tree, search, objects, ray, range, c) {
+    match by_octant!(
+        ray.dir, any_in, N, tree, search, objects, ray, inv, range, c
+    ) {
         Some(hit) => hit,
         None => {
             c.octree_fallbacks += 1;
@@ -389,12 +406,13 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     search: &N,
     objects: &[Object],
     ray: &Ray,
+    inv: [f64; 3],
     (tmin, tmax, t0, t1): (f64, f64, f64, f64),
     c: &mut Counters,
 ) -> Option<bool> {
-    let pr = PreparedRay::new(ray);
+    let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
-        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, t0, t1, c);
+        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, t0, t1, c);
         loop {
             c.voxel_visits += 1;
             let node = &tree.nodes[w.leaf as usize];
