@@ -74,7 +74,8 @@ impl Bands {
             });
         let count = n / 2;
         let scale = count as f64 / (hi - lo);
-        if !(hi > lo) || !scale.is_finite() {
+        // (A zero V range gives an infinite scale, a NaN coordinate a NaN one.)
+        if !scale.is_finite() || scale <= 0.0 {
             return None;
         }
         let mut b = Bands {
