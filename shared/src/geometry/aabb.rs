@@ -71,7 +71,9 @@ impl Aabb {
     pub fn clip_inv(&self, ray: &Ray, inv: [f64; 3], tmin: f64, tmax: f64) -> Option<(f64, f64)> {
         let mut t0 = tmin;
         let mut t1 = tmax;
-        for (a, &inv) in inv.iter().enumerate() {
+        // Indexed, not `enumerate`d: the iterator cost ~11 instructions a ray.
+        #[allow(clippy::needless_range_loop)]
+        for a in 0..3 {
             let o = ray.origin[a];
             let d = ray.dir[a];
             if d == 0.0 {
@@ -80,7 +82,7 @@ impl Aabb {
                 }
                 continue;
             }
-            let (mut near, mut far) = ((self.min[a] - o) * inv, (self.max[a] - o) * inv);
+            let (mut near, mut far) = ((self.min[a] - o) * inv[a], (self.max[a] - o) * inv[a]);
             if near > far {
                 std::mem::swap(&mut near, &mut far);
             }
