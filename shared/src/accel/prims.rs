@@ -8,7 +8,7 @@
 
 use crate::counters::Counters;
 use crate::geometry::{
-    Cone, Ray, Shape, Shear, SurfaceHit, Window, intersect_polygon, intersect_sheared,
+    Cone, Ray, Shape, Shear, SurfaceHit, Window, intersect_quad, intersect_sheared,
     intersect_sphere, window,
 };
 use crate::scene::Object;
@@ -72,17 +72,26 @@ pub struct Prims {
 pub struct PreparedRay {
     /// The ray.
     pub ray: Ray,
-    /// Its watertight-triangle shear.
+    /// Its watertight-triangle shear (a placeholder when `triangles` was
+    /// false: no triangle is tested then).
     pub shear: Shear,
 }
 
 impl PreparedRay {
-    /// Prepare `ray`.
+    /// Prepare `ray`; the shear (three divisions) only when the scene has
+    /// `triangles`.
     #[inline]
-    pub fn new(ray: &Ray) -> PreparedRay {
+    pub fn new(ray: &Ray, triangles: bool) -> PreparedRay {
         PreparedRay {
             ray: *ray,
-            shear: Shear::new(ray.dir),
+            shear: if triangles {
+                Shear::new(ray.dir)
+            } else {
+                Shear {
+                    k: [0, 1, 2],
+                    s: [0.0; 3],
+                }
+            },
         }
     }
 }
@@ -130,6 +139,12 @@ impl Prims {
         p
     }
 
+    /// True when the scene has triangles (rays need their shear).
+    #[inline]
+    pub fn has_triangles(&self) -> bool {
+        !self.triangles.is_empty()
+    }
+
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
         self.refs.len() * 4
@@ -173,16 +188,7 @@ impl Prims {
             QUAD => {
                 c.tests_polygon += 1;
                 let q = &self.quads[i];
-                intersect_polygon(
-                    (q.normal, q.d),
-                    q.axes,
-                    &q.projected,
-                    &q.window,
-                    &pr.ray,
-                    tmin,
-                    tmax,
-                )
-                .map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
+                test_quad(q, &pr.ray, tmin, tmax).map(|t| SurfaceHit { t, u: 0.0, v: 0.0 })
             }
             CONE => {
                 c.tests_cone += 1;
@@ -193,6 +199,22 @@ impl Prims {
             _ => test_other(&objects[j as usize], &pr.ray, tmin, tmax, c),
         }
     }
+}
+
+/// A compact quad's test, out of line: inlined, its unrolled crossing test
+/// cost the sphere and triangle leaf loops registers (+0.5-0.7 % instructions
+/// on balls-4 and tetra-6).
+#[inline(never)]
+fn test_quad(q: &PackedQuad, ray: &Ray, tmin: f64, tmax: f64) -> Option<f64> {
+    intersect_quad(
+        (q.normal, q.d),
+        q.axes,
+        &q.projected,
+        &q.window,
+        ray,
+        tmin,
+        tmax,
+    )
 }
 
 /// A shape without a compact copy (cones, polygons of 5+ vertices).
@@ -255,7 +277,7 @@ mod tests {
                 DVec3::new(0.01 * a.sin(), 0.02, -0.1),
                 DVec3::new(0.3 * a.cos(), 0.25 * a.sin(), 1.0),
             );
-            let pr = PreparedRay::new(&ray);
+            let pr = PreparedRay::new(&ray, true);
             for (j, o) in objects.iter().enumerate() {
                 assert_eq!(
                     p.test(&objects, j as u32, &pr, 0.0, f64::INFINITY, &mut c),
