@@ -277,7 +277,8 @@ async fn forged_runs_are_refused_whole_and_honest_runs_go_in() {
     // the honest run, packed, is accepted task by task and leases the next run; the image
     // is then byte-identical to the local render.
     let path = scene("spd/balls-2.nff");
-    let settings = sized(16, 32);
+    // 256 rows, one other worker: runs of up to 256 / 16 = 16 rows.
+    let settings = sized(16, 256);
     let master = Master::start(test_config(Duration::from_secs(10))).await;
     let mut client = master.client().await;
     let job = submit(&mut client, &path, &settings).await;

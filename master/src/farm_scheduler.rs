@@ -542,6 +542,15 @@ struct Worker {
     registered_at: Duration,
 }
 
+/// A run is at most 1/`RUN_SHARE` of the rows left per other live worker
+/// ([`Scheduler::lease_run`]). Simulated (`octofarm simulate sweep`, LAN, rows:1, runs of up to
+/// 8 rows): with 2 (runs as long as half a share), table6-500sph at 2048 x 2048 fell from
+/// 91.7 % EU at 64 workers (one task a message) to 33.2 %: 32 workers entering its band of
+/// 49 ms rows with 8-row runs; with 16, no point of the balls-4 and table6 sweeps (512 and
+/// 2048, 1-1024 workers) is below one task a message, and the small farms gain (table6 512,
+/// one worker, 89.1 -> 97.8 %: fewer messages on a one-core master).
+const RUN_SHARE: u32 = 16;
+
 /// The scheduler. Every method takes the time from its clock; none blocks.
 pub struct Scheduler {
     config: SchedulerConfig,
@@ -768,8 +777,10 @@ impl Scheduler {
     /// Lease a run: the next task as [`Scheduler::lease`], then, while the run stays within
     /// `max_rows` rows, further tasks of the same job whose rows follow it directly (each
     /// with its own lease). Runs are made only of whole-row tasks cut fresh from the job
-    /// (a requeued task goes alone), and at most `max(1, rows left / (2 x live workers))`
-    /// rows long, so a job's last rows still spread over the workers. Empty: nothing now.
+    /// (a requeued task goes alone), and, with other live workers, at most `max(1, rows
+    /// left / (RUN_SHARE x other live workers))` rows long, so a job's last rows, and a band
+    /// of expensive rows on a wide farm, still spread over the workers (a lone worker leaves
+    /// nobody short). Empty: nothing now.
     pub fn lease_run(
         &mut self,
         worker: WorkerId,
@@ -778,7 +789,8 @@ impl Scheduler {
         let LeaseOutcome::Task(first) = self.lease(worker)? else {
             return Ok(Vec::new());
         };
-        let live = self.live_workers().max(1);
+        // The other live workers, whom a long run could leave without work.
+        let others = self.live_workers().saturating_sub(1);
         let mut run = vec![first];
         loop {
             let last = run.last().expect("the run has its first task");
@@ -792,7 +804,10 @@ impl Scheduler {
             };
             // The rows left when the run began (those cut for it included).
             let left = job.sub.height - job.cut_y + rows;
-            let cap = max_rows.min((left / (2 * live)).max(1));
+            let cap = match others {
+                0 => max_rows,
+                n => max_rows.min((left / (RUN_SHARE * n)).max(1)),
+            };
             let follows = job.pending.is_empty()
                 && job.cut_x == 0
                 && job.cut_y == last.y1
@@ -1613,7 +1628,7 @@ mod tests {
     fn a_run_is_consecutive_one_row_tasks_with_their_own_leases() {
         let (mut s, _) = farm();
         let w = s.register("w");
-        let job = s.submit(submission(40)).unwrap();
+        let job = s.submit(submission(200)).unwrap();
         let run = s.lease_run(w, 8).unwrap();
         assert_eq!(
             rows_of(&run),
@@ -1645,17 +1660,29 @@ mod tests {
         let (mut s, clock) = farm();
         let a = s.register("a");
         let b = s.register("b");
-        s.submit(submission(20)).unwrap();
-        // 20 rows, 2 workers: at most 20 / 4 = 5 rows a run.
+        s.submit(submission(200)).unwrap();
+        // 200 rows, one other worker: at most 200 / 16 = 12 rows a run, so 8.
         let ra = s.lease_run(a, 8).unwrap();
-        assert_eq!(rows_of(&ra).len(), 5);
-        // 15 left: 3.
+        assert_eq!(rows_of(&ra).len(), 8);
+        // 192 left: 8 again; near the end (under 32 rows left) they shrink to one row.
         let rb = s.lease_run(b, 8).unwrap();
-        assert_eq!(rows_of(&rb), vec![(5, 6), (6, 7), (7, 8)]);
-        // a's leases expire (b keeps heartbeating): the requeued rows go one at a time.
-        clock.advance(Duration::from_secs(4));
-        s.heartbeat(b, &ids(&rb)).unwrap();
-        clock.advance(Duration::from_secs(2));
+        assert_eq!(
+            rows_of(&rb),
+            (8..16).map(|y| (y, y + 1)).collect::<Vec<_>>()
+        );
+        let mut lens = Vec::new();
+        loop {
+            let r = s.lease_run(b, 8).unwrap();
+            if r.is_empty() {
+                break;
+            }
+            lens.push(r.len());
+            s.heartbeat(a, &ids(&ra)).unwrap();
+        }
+        assert!(lens.windows(2).all(|p| p[0] >= p[1]), "{lens:?}");
+        assert_eq!(lens.last(), Some(&1));
+        // a's leases expire (b's too, b never heartbeats): requeued rows go one at a time.
+        clock.advance(Duration::from_secs(6));
         let again = s.lease_run(b, 8).unwrap();
         assert_eq!(
             again.len(),
@@ -1663,18 +1690,16 @@ mod tests {
             "a requeued task is not extended: {:?}",
             rows_of(&again)
         );
-        assert!(again[0].y0 < 5);
         // max_rows 1 = one task, as `lease`.
         assert_eq!(s.lease_run(b, 1).unwrap().len(), 1);
-        // Row segments never make runs.
+        // Tasks of 3 rows: a run of 8 rows holds two of them.
         let (mut s, _) = farm();
         let w = s.register("w");
         s.submit(Submission {
             rows_per_task: Some(3),
-            ..submission(30)
+            ..submission(300)
         })
         .unwrap();
-        // Tasks of 3 rows: a run of 8 rows holds two of them.
         assert_eq!(rows_of(&s.lease_run(w, 8).unwrap()), vec![(0, 3), (3, 6)]);
     }
 
@@ -1683,7 +1708,7 @@ mod tests {
         let (mut s, _) = farm();
         let a = s.register("a");
         let b = s.register("b");
-        let job = s.submit(submission(40)).unwrap();
+        let job = s.submit(submission(256)).unwrap();
         let ra = s.lease_run(a, 4).unwrap();
         let rb = s.lease_run(b, 4).unwrap();
         let l = ids(&ra);
@@ -1732,7 +1757,7 @@ mod tests {
         let (mut s, clock) = farm();
         let a = s.register("a");
         let b = s.register("b");
-        let job = s.submit(submission(40)).unwrap();
+        let job = s.submit(submission(256)).unwrap();
         let ra = s.lease_run(a, 3).unwrap();
         // a's leases expire; b takes one of their rows again (requeued: alone) and hands
         // it in first.

@@ -18,11 +18,14 @@
 //! Owns: that loop, the scene/renderer caches. Must not touch: scheduling (the master
 //! decides) or rendering internals.
 
+pub mod runs;
+
 use octofarm_proto::convert::{counters_to_wire, encode_pixels};
 use octofarm_proto::v1::worker_service_client::WorkerServiceClient;
 use octofarm_proto::v1::{self, lease_task_response::Outcome};
 use octofarm_proto::{MAX_MESSAGE_BYTES, scene_hash};
 use octofarm_shared::{RenderSettings, Renderer, nff};
+use runs::RunSizer;
 use std::collections::{HashSet, VecDeque};
 use std::future::Future;
 use std::sync::{Arc, Mutex};
@@ -73,13 +76,15 @@ pub struct WorkerConfig {
     /// The master's token and the CA to trust (`--token`, `--ca`); default: none, plain TCP.
     pub access: octofarm_proto::auth::Access,
     /// Lease runs of up to this many rows (consecutive one-row tasks rendered as one band
-    /// and handed in together, see `LeaseTaskRequest.max_rows`); 1 = one task at a time.
+    /// and handed in together, see `LeaseTaskRequest.max_rows`), cut to what renders in
+    /// [`runs::RUN_TARGET`]; 1 = one task at a time.
     pub run_rows: u32,
 }
 
 /// Default [`WorkerConfig::run_rows`]: rows rendered together share caches (balls-4, one
 /// thread: 8 single rows +3.2 % time against one 8-row band, 4-row bands +0.5 %), and a
-/// run costs one round trip instead of eight. The master shortens runs near a job's end.
+/// run costs one round trip instead of eight. The master shortens runs near a job's end,
+/// the worker when rows are expensive ([`runs::run_length`]).
 pub const DEFAULT_RUN_ROWS: u32 = 8;
 
 impl WorkerConfig {
@@ -162,7 +167,7 @@ pub async fn run(
         stop,
         cache: Cache::default(),
         report: Arc::default(),
-        run_rows: config.run_rows.max(1),
+        runs: Arc::new(RunSizer::new(config.run_rows)),
     };
     let mut backoff = config.min_backoff;
     while !worker.stopping() {
@@ -224,8 +229,8 @@ struct Worker {
     stop: watch::Receiver<bool>,
     cache: Cache,
     report: Arc<Mutex<WorkerReport>>,
-    /// [`WorkerConfig::run_rows`].
-    run_rows: u32,
+    /// Run lengths to ask for ([`WorkerConfig::run_rows`], cut by row time).
+    runs: Arc<RunSizer>,
 }
 
 /// A rendered run waiting to be handed in.
@@ -298,7 +303,7 @@ impl Worker {
         let leaser = leaser(
             client.clone(),
             id,
-            self.run_rows,
+            self.runs.clone(),
             self.stop.clone(),
             task_tx.clone(),
             held.clone(),
@@ -308,7 +313,7 @@ impl Worker {
             held,
             revoked,
             starving,
-            run_rows: self.run_rows,
+            runs: self.runs.clone(),
         };
         let completer = completer(
             client.clone(),
@@ -423,6 +428,7 @@ impl Worker {
                 .iter()
                 .map(|t| u64::from(t.y1.saturating_sub(t.y0)))
                 .sum();
+            self.runs.record(took, rows);
             let _ = done.send(Done {
                 request: v1::CompleteTaskRequest {
                     worker_id: id,
@@ -602,8 +608,8 @@ struct Links {
     revoked: Held,
     /// Signalled when the renderer may run dry: the leaser should long-poll.
     starving: Arc<Notify>,
-    /// Rows to lease as one run ([`WorkerConfig::run_rows`]).
-    run_rows: u32,
+    /// Rows to lease as one run.
+    runs: Arc<RunSizer>,
 }
 
 /// Leases held (queued, rendering or being handed in), shared with the heartbeat task.
@@ -623,7 +629,7 @@ fn forget(held: &Held, lease_id: u64) {
 async fn leaser(
     mut client: Client,
     id: u64,
-    run_rows: u32,
+    runs: Arc<RunSizer>,
     mut stop: watch::Receiver<bool>,
     tasks: mpsc::Sender<Queued>,
     held: Held,
@@ -643,7 +649,7 @@ async fn leaser(
         };
         let Ok(room) = room else { return Ok(()) };
         let outcome = tokio::select! {
-            r = lease(&mut client, id, LEASE_WAIT, run_rows) => r?,
+            r = lease(&mut client, id, LEASE_WAIT, runs.rows()) => r?,
             _ = stop.wait_for(|s| *s) => return Ok(()),
         };
         match outcome {
@@ -683,7 +689,7 @@ async fn completer(
     let Links {
         held,
         starving,
-        run_rows,
+        runs,
         ..
     } = links;
     while let Some(mut d) = done.recv().await {
@@ -694,7 +700,7 @@ async fn completer(
         };
         let asked = room.is_some();
         d.request.lease_next = asked;
-        d.request.lease_max_rows = run_rows;
+        d.request.lease_max_rows = runs.rows();
         let result = client.complete_task(d.request).await;
         d.leases.iter().for_each(|&l| forget(&held, l));
         let got = matches!(&result, Ok(r) if r.get_ref().next.is_some());

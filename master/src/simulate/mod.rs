@@ -16,8 +16,10 @@
 //! 4. it keeps `prefetch` tasks queued (the real worker: 1): when a render starts and the
 //!    queue is short it sends a LeaseTask; when a render ends the result asks for the next
 //!    task itself (`lease_next`) if the queue is short; each lease is a run of up to
-//!    `run_rows` rows (`Scheduler::lease_run`), rendered as one and handed in as one
-//!    message (`Scheduler::complete_run`), as the real worker does;
+//!    `run_rows` rows (`Scheduler::lease_run`), cut to what the worker's rows so far say
+//!    renders in `octofarm_worker::runs::RUN_TARGET` (the same rule and estimate as the
+//!    real worker's, read when the request reaches the master), rendered as one and
+//!    handed in as one message (`Scheduler::complete_run`);
 //! 5. a result travels `latency`, then crosses the master's link, shared by every worker,
 //!    at `bandwidth` (one result at a time). Its size is what `octofarm-worker` sends for
 //!    the master's `--results` encoding ([`result_bytes`]): 12 bytes a pixel as floats, 3 as
@@ -43,6 +45,7 @@ use crate::farm_scheduler::{
 pub use costs::RowCosts;
 use octofarm_proto::v1::PixelEncoding;
 use octofarm_shared::{Counters, RenderSettings};
+use octofarm_worker::runs::RunSizer;
 use std::cmp::Reverse;
 use std::collections::{BinaryHeap, HashMap, VecDeque};
 use std::sync::Arc;
@@ -199,6 +202,15 @@ struct SimWorker {
     rendering: Option<(Vec<Assignment>, TaskReport)>,
     /// Lease requests in flight (sent, no answer yet).
     asking: usize,
+    /// Its render time a row, as the real worker estimates it.
+    runs: Option<RunSizer>,
+}
+
+impl SimWorker {
+    /// Rows to ask for in a run.
+    fn run_rows(&self) -> u32 {
+        self.runs.as_ref().map_or(1, RunSizer::rows)
+    }
 }
 
 /// Deterministic speeds in `1 ± spread` (splitmix64).
@@ -289,6 +301,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
         .map(|(i, speed)| SimWorker {
             id: sched.register(&format!("sim-{}", i + 1)),
             speed,
+            runs: Some(RunSizer::new(cfg.run_rows)),
             ..SimWorker::default()
         })
         .collect();
@@ -343,7 +356,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
             }
             Event::LeaseAtMaster(i, _) => {
                 let run = sched
-                    .lease_run(workers[i].id, cfg.run_rows)
+                    .lease_run(workers[i].id, workers[i].run_rows())
                     .expect("registered");
                 if run.is_empty() {
                     // One job and no expiry: nothing more will come for this worker.
@@ -363,6 +376,10 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
             Event::RenderDone(i) => {
                 let w = &mut workers[i];
                 let (task, report) = w.rendering.take().expect("a render in progress");
+                let rows: u32 = task.iter().map(|a| a.y1 - a.y0).sum();
+                if let Some(r) = &w.runs {
+                    r.record(report.render, u64::from(rows));
+                }
                 // Nothing renders now: hold one task to render plus `prefetch` queued.
                 let lease_next = w.queue.len() + w.asking < cfg.prefetch + 1;
                 if lease_next {
@@ -424,7 +441,9 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
                     break;
                 }
                 if lease_next {
-                    let run = sched.lease_run(id, cfg.run_rows).expect("registered");
+                    let run = sched
+                        .lease_run(id, workers[worker].run_rows())
+                        .expect("registered");
                     if run.is_empty() {
                         workers[worker].asking -= 1;
                     } else {
@@ -488,29 +507,29 @@ mod tests {
 
     #[test]
     fn runs_pay_one_round_trip_for_several_rows() {
-        // Proves: one worker, no prefetch, 1 ms latency each way: with runs of up to 4 rows
-        // a 16-row job pays 6 round trips instead of 16 (runs of 4, 4, 4, then shorter near
-        // the end, at most rows left / 2: 2, 1, 1; wall = 16 renders + 2 ms a message), and
-        // still completes one task per row.
-        let costs = flat(16, 0.010);
+        // Proves: one worker, no prefetch, 1 ms latency each way, rows of 2 ms (10 fit the
+        // 20 ms run target): with runs of up to 4 rows a 128-row job pays 33 round trips
+        // instead of 128 (1 row while the row time is unknown, then 4s: a lone worker's
+        // runs are not cut near the end; wall = 128 renders + 2 ms a message), and still
+        // completes one task per row. Rows of 30 ms (over the target) go one a run.
         let net = Network {
             latency: Duration::from_millis(1),
             bandwidth_bps: f64::INFINITY,
         };
-        for (run_rows, messages) in [(1, 16.0), (4, 6.0)] {
+        for (row, run_rows, messages) in [(0.002, 1, 128.0), (0.002, 4, 33.0), (0.030, 4, 128.0)] {
             let cfg = SimConfig {
                 prefetch: 0,
                 run_rows,
                 ..SimConfig::new(1, TaskPolicy::Rows(1), net)
             };
-            let r = simulate(&costs, &cfg);
-            let want = 16.0 * 0.010 + messages * 0.002;
+            let r = simulate(&flat(128, row), &cfg);
+            let want = 128.0 * row + messages * 0.002;
             assert!(
                 (r.wall.as_secs_f64() - want).abs() < 1e-6,
-                "runs of {run_rows}: {:?} vs {want}",
+                "rows of {row} s, runs of {run_rows}: {:?} vs {want}",
                 r.wall
             );
-            assert_eq!(r.tasks, 16);
+            assert_eq!(r.tasks, 128);
         }
     }
 
