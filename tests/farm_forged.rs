@@ -14,6 +14,38 @@ use tonic::Code;
 
 use common::complete_request as complete;
 
+/// A master with one job and two hand-played workers `a` and `b` (registered, nothing
+/// leased), and a local renderer of the job for honest pixels.
+struct Forger {
+    master: Master,
+    client: JobClient,
+    job: u64,
+    w: WorkerClient,
+    a: u64,
+    b: u64,
+    renderer: Renderer,
+}
+
+impl Forger {
+    async fn start(path: &std::path::Path, settings: &octofarm_shared::RenderSettings) -> Self {
+        let master = Master::start(test_config(Duration::from_secs(10))).await;
+        let mut client = master.client().await;
+        let job = submit(&mut client, path, settings).await;
+        let mut w = master.worker_client().await;
+        let (a, b) = (register(&mut w, "a").await, register(&mut w, "b").await);
+        let renderer = Renderer::new(nff::load(path).unwrap(), settings).unwrap();
+        Forger {
+            master,
+            client,
+            job,
+            w,
+            a,
+            b,
+            renderer,
+        }
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn forged_results_are_refused_and_the_image_is_unaffected() {
     // Proves: NaN, +inf, -inf and negative values, one pixel too many, another worker's
@@ -23,12 +55,15 @@ async fn forged_results_are_refused_and_the_image_is_unaffected() {
     // results, half of them packed, then finish a byte-identical image.
     let path = scene("spd/balls-2.nff");
     let settings = sized(24, 6);
-    let master = Master::start(test_config(Duration::from_secs(10))).await;
-    let mut client = master.client().await;
-    let job = submit(&mut client, &path, &settings).await;
-    let mut w = master.worker_client().await;
-    let (a, b) = (register(&mut w, "a").await, register(&mut w, "b").await);
-    let renderer = Renderer::new(nff::load(&path).unwrap(), &settings).unwrap();
+    let Forger {
+        master,
+        mut client,
+        job,
+        mut w,
+        a,
+        b,
+        renderer,
+    } = Forger::start(&path, &settings).await;
     let mut forged_tried = 0;
     loop {
         let resp = w
@@ -279,12 +314,15 @@ async fn forged_runs_are_refused_whole_and_honest_runs_go_in() {
     let path = scene("spd/balls-2.nff");
     // 256 rows, one other worker: runs of up to 256 / 16 = 16 rows.
     let settings = sized(16, 256);
-    let master = Master::start(test_config(Duration::from_secs(10))).await;
-    let mut client = master.client().await;
-    let job = submit(&mut client, &path, &settings).await;
-    let mut w = master.worker_client().await;
-    let (a, b) = (register(&mut w, "a").await, register(&mut w, "b").await);
-    let renderer = Renderer::new(nff::load(&path).unwrap(), &settings).unwrap();
+    let Forger {
+        master,
+        mut client,
+        job,
+        mut w,
+        a,
+        b,
+        renderer,
+    } = Forger::start(&path, &settings).await;
     let lease = |worker: u64, max_rows: u32| v1::LeaseTaskRequest {
         worker_id: worker,
         wait_ms: 0,

@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use octofarm_master::MasterConfig;
-use octofarm_master::farm_client::{self, JobClient};
+pub use octofarm_master::farm_client::{self, JobClient};
 use octofarm_master::farm_scheduler::SchedulerConfig;
 use octofarm_proto::v1;
 use octofarm_shared::{RenderSettings, Renderer, image_out, nff};

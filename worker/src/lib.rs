@@ -450,17 +450,7 @@ impl Worker {
         }
         // Stopping: give back whatever is still queued.
         while let Ok((run, _)) = tasks.try_recv() {
-            for t in run {
-                forget(&held, t.lease_id);
-                release(
-                    &mut client,
-                    id,
-                    t.lease_id,
-                    v1::ReleaseReason::Returned,
-                    "worker stopping",
-                )
-                .await?;
-            }
+            return_run(&mut client, id, &run, &held).await?;
         }
         Ok(())
     }
@@ -478,17 +468,7 @@ impl Worker {
         revoked: &Held,
     ) -> Result<Option<InFlight>, WorkerError> {
         if self.stopping() {
-            for t in &tasks {
-                forget(held, t.lease_id);
-                release(
-                    client,
-                    id,
-                    t.lease_id,
-                    v1::ReleaseReason::Returned,
-                    "worker stopping",
-                )
-                .await?;
-            }
+            return_run(client, id, &tasks, held).await?;
             return Ok(None);
         }
         let all_revoked = {
@@ -725,18 +705,7 @@ async fn completer(
                             lock(&held).extend(run.iter().map(|t| t.lease_id));
                             room.send((run, Instant::now()));
                         }
-                        _ => {
-                            for t in run {
-                                release(
-                                    &mut client,
-                                    id,
-                                    t.lease_id,
-                                    v1::ReleaseReason::Returned,
-                                    "worker stopping",
-                                )
-                                .await?
-                            }
-                        }
+                        _ => return_run(&mut client, id, &run, &held).await?,
                     }
                 }
             }
@@ -750,6 +719,28 @@ async fn completer(
                 ) => {}
             Err(s) => return Err(s.into()),
         }
+    }
+    Ok(())
+}
+
+/// Give a run's leases back unrendered because the worker is stopping (not held against
+/// it), and forget them.
+async fn return_run(
+    client: &mut Client,
+    id: u64,
+    run: &[v1::Task],
+    held: &Held,
+) -> Result<(), WorkerError> {
+    for t in run {
+        forget(held, t.lease_id);
+        release(
+            client,
+            id,
+            t.lease_id,
+            v1::ReleaseReason::Returned,
+            "worker stopping",
+        )
+        .await?;
     }
     Ok(())
 }
