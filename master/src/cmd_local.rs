@@ -31,9 +31,10 @@ pub struct RenderArgs {
     /// which removes most of the per-task overhead on one machine: docs/scaling.md).
     #[arg(long, value_name = "N", conflicts_with = "local", value_parser = clap::value_parser!(u32).range(1..))]
     pub rows_per_task: Option<u32>,
-    /// Rows a farm worker leases and renders together as one run of consecutive tasks
-    /// (tasks stay one scanline each, leased and requeued on their own); 1 = one task a
-    /// round trip, as the thesis.
+    /// Most rows a farm worker leases and renders together as one run of consecutive tasks
+    /// (tasks stay one scanline each, leased and requeued on their own; fewer when rows are
+    /// slow, so that a run renders in about 20 ms, and near the end of a job); 1 = one task
+    /// a round trip, as the thesis.
     #[arg(long, value_name = "N", conflicts_with = "local", default_value_t = octofarm_worker::DEFAULT_RUN_ROWS, value_parser = clap::value_parser!(u32).range(1..))]
     pub run_rows: u32,
     #[command(flatten)]

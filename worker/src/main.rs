@@ -25,8 +25,9 @@ struct Args {
         hide_env_values = true
     )]
     token: Option<String>,
-    /// Rows to lease and render together as one run of consecutive tasks (each task keeps
-    /// its own lease; the master shortens runs near a job's end); 1 = one task a round trip.
+    /// Most rows to lease and render together as one run of consecutive tasks (each task
+    /// keeps its own lease; fewer when rows are slow, so that a run renders in about 20 ms,
+    /// and the master shortens runs near a job's end); 1 = one task a round trip.
     #[arg(long, env = "OCTOFARM_RUN_ROWS", value_name = "N", default_value_t = octofarm_worker::DEFAULT_RUN_ROWS, value_parser = clap::value_parser!(u32).range(1..))]
     run_rows: u32,
     /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
