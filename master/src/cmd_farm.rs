@@ -247,36 +247,31 @@ pub fn run(cmd: &FarmCommand) -> Result<(), FarmError> {
     })
 }
 
-/// `octofarm render SCENE -o OUT.png [--workers N]`: a master on 127.0.0.1:0 and `workers`
-/// in-process workers (0 = one per core), one render thread each, over real gRPC; writes the
-/// PNG and prints the job summary on stdout.
+/// `octofarm render SCENE -o OUT.png [--workers N]`: a master on 127.0.0.1:0 and
+/// `farm.workers` in-process workers (0 = one per core) of `farm.threads_per_worker` render
+/// threads, over real gRPC; writes the PNG and prints the job summary on stdout.
 pub fn render_on_local_farm(
     scene: &Path,
     settings: &RenderSettings,
-    workers: usize,
-    rows_per_task: u32,
-    run_rows: u32,
+    farm: LocalFarm,
     out: &Path,
     quiet: bool,
 ) -> Result<(), FarmError> {
-    let workers = if workers == 0 {
-        std::thread::available_parallelism().map_or(1, |n| n.get())
-    } else {
-        workers
-    };
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let farm = LocalFarm {
-        workers,
-        threads_per_worker: 1,
-        rows_per_task,
-        run_rows,
+        workers: if farm.workers == 0 {
+            cores
+        } else {
+            farm.workers
+        },
+        ..farm
     };
     // The gRPC side (master, workers' RPCs, this client) gets the cores the render threads
     // leave, at least one thread: a runtime of one thread per core would put its threads
     // beside busy render threads, which then lose time slices and caches to them (a 1-worker
     // farm on 2 cores: the render thread ran 3-4 % slower with a 2-thread runtime).
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let rpc_threads = cores
-        .saturating_sub(workers * farm.threads_per_worker)
+        .saturating_sub(farm.workers * farm.threads_per_worker)
         .max(1);
     let bar = progress_bar(quiet);
     let (job, png) = block_on_with(

@@ -16,7 +16,7 @@ use tokio::sync::oneshot;
 /// A private farm's options.
 #[derive(Debug, Clone)]
 pub struct LocalFarm {
-    /// Workers to start.
+    /// Workers to start (`render_on_local_farm`: 0 = one per core).
     pub workers: usize,
     /// Render threads per worker.
     pub threads_per_worker: usize,

@@ -1171,7 +1171,6 @@ impl Scheduler {
         self.next_lease = self.next_lease.max(first);
     }
 
-    /// The job and the piece `(y0, y1, x0, x1)` a lease covers (for storing its result).
     /// Pixels a result for `lease_id` from `worker` must hold; `None` when the lease is
     /// unknown or not that worker's.
     pub fn lease_pixels(&self, worker: WorkerId, lease_id: LeaseId) -> Option<usize> {
@@ -1194,6 +1193,7 @@ impl Scheduler {
         (total as u64 <= crate::limits::MAX_JOB_PIXELS).then_some(total)
     }
 
+    /// The job and the piece `(y0, y1, x0, x1)` a lease covers (for storing its result).
     pub fn lease_piece(&self, lease_id: LeaseId) -> Option<(JobId, u32, u32, u32, u32)> {
         let l = self.leases.get(&lease_id)?;
         let t = self.jobs.get(&l.job)?.tasks.get(l.task)?;

@@ -609,15 +609,17 @@ impl WorkerService for Workers {
         };
         // Durable before acknowledged: accepted pieces are on disk before the worker hears.
         if let Some(store) = &self.0.store {
-            let mut at = 0;
+            // Cut the pixels into the pieces from the back, so a lone task's pixels move
+            // into its piece without a copy.
+            let mut pixels = pixels;
             let mut accepted = Vec::new();
-            for (c, piece) in completions.iter().zip(&pieces) {
+            for (c, piece) in completions.iter().zip(&pieces).rev() {
                 let Some((job, y0, y1, x0, x1)) = *piece else {
                     continue;
                 };
                 let n = (y1 - y0) as usize * (x1 - x0) as usize;
+                let pixels = pixels.split_off(pixels.len().saturating_sub(n));
                 if matches!(c, Completion::Accepted { .. }) {
-                    let pixels = pixels[at..at + n].to_vec();
                     accepted.push((
                         job,
                         Piece {
@@ -629,8 +631,9 @@ impl WorkerService for Workers {
                         },
                     ));
                 }
-                at += n;
             }
+            // In row order, as the run's tasks.
+            accepted.reverse();
             if !accepted.is_empty() {
                 let store = store.clone();
                 tokio::task::spawn_blocking(move || {

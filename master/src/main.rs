@@ -55,15 +55,13 @@ fn render_on_farm(a: &cmd_local::RenderArgs) -> Result<(), Box<dyn std::error::E
     }
     let settings = a.opts.to_settings();
     settings.validate()?;
-    cmd_farm::render_on_local_farm(
-        &a.scene,
-        &settings,
-        a.workers.unwrap_or(0),
-        a.rows_per_task.unwrap_or(0),
-        a.run_rows,
-        &a.out,
-        a.quiet,
-    )?;
+    let farm = octofarm_master::farm_local::LocalFarm {
+        workers: a.workers.unwrap_or(0),
+        threads_per_worker: 1,
+        rows_per_task: a.rows_per_task.unwrap_or(0),
+        run_rows: a.run_rows,
+    };
+    cmd_farm::render_on_local_farm(&a.scene, &settings, farm, &a.out, a.quiet)?;
     Ok(())
 }
 
