@@ -61,6 +61,9 @@ counters! {
     shadow_skipped_backfacing,
     /// Shadow rays that found an occluder.
     shadow_occluded,
+    /// Shadow rays whose light's last occluder at the same ray-tree level
+    /// blocked them again (the shadow cache: one object test, no walk).
+    shadow_cache_hits,
     /// Rays (of any kind but shadow) that hit something.
     hits,
     /// Ray-sphere intersection tests.

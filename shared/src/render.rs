@@ -311,9 +311,6 @@ impl Renderer {
             .step_by(TILE_ROWS as usize)
             .flat_map(|y| xs.clone().step_by(TILE_COLS as usize).map(move |x| (x, y)))
             .collect();
-        let tracer = Tracer::new(&self.scene, &self.accel, self.params)
-            .with_plan(&self.plan)
-            .with_oracle(self.oracle);
         let done: Vec<(Vec<[f32; 3]>, Counters)> = tiles
             .par_iter()
             .map(|&(x0, y0)| {
@@ -322,7 +319,14 @@ impl Renderer {
                 let mut c = Counters::default();
                 let mut scratch = Scratch::for_tile(x0, x1 - x0);
                 let mut px = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
+                // One tracer a tile: its shadow cache is this thread's.
+                let mut tracer = Tracer::new(&self.scene, &self.accel, self.params)
+                    .with_plan(&self.plan)
+                    .with_oracle(self.oracle);
                 for j in y0..y1 {
+                    // Each row starts with an empty cache, so the counters
+                    // do not depend on how the rows were split into tasks.
+                    tracer.forget_occluders();
                     for i in x0..x1 {
                         px.push(self.pixel(&tracer, i, j, &mut scratch, &mut c));
                     }

@@ -2,14 +2,21 @@
 //! shadow rays, mirror reflection weighted by Ks, refraction weighted by T
 //! (Snell's law, total internal reflection reflects instead), the ray tree cut
 //! at a maximum depth or where a ray's weight in the pixel falls below the
-//! cutoff. Owns the shading model; must not choose pixels or build accelerators.
+//! cutoff. Owns the shading model and the shadow cache; must not choose
+//! pixels or build accelerators.
 
-use crate::accel::Accel;
+use crate::accel::{Accel, test_object};
 use crate::counters::Counters;
 use crate::geometry::{Ray, offset_origin};
 use crate::plan::Plan;
 use crate::scene::Scene;
 use glam::DVec3;
+use std::cell::Cell;
+
+/// Ray-tree levels the shadow cache keeps apart (deeper levels share the last).
+const CACHE_LEVELS: usize = 16;
+/// An empty shadow-cache slot.
+const NO_OCCLUDER: u32 = u32::MAX;
 
 /// The shading parameters of a render.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -60,6 +67,14 @@ pub struct Tracer<'a> {
     /// Measurement only (0 = off): the contribution oracle's floor, see
     /// [`Tracer::with_oracle`].
     oracle_floor: f64,
+    /// The shadow cache (Haines and Greenberg's "last object" per light):
+    /// per light and ray-tree level, the opaque object that last blocked a
+    /// shadow ray, tested first by the next one. Shadow rays from nearby
+    /// points are usually blocked by the same object. Exact: a light is
+    /// blocked when any opaque object is hit before it, whichever is found
+    /// first. A tracer is one thread's, so the cache needs no lock; see
+    /// [`Tracer::forget_occluders`] for keeping counters split-independent.
+    occluders: Vec<Cell<u32>>,
 }
 
 impl<'a> Tracer<'a> {
@@ -72,7 +87,7 @@ impl<'a> Tracer<'a> {
             .map(|l| (l.position, l.color.unwrap_or(DVec3::splat(default))))
             .collect();
         let filter_shadows = scene.materials.iter().any(|m| m.t > 0.0);
-        Tracer {
+        let mut t = Tracer {
             scene,
             accel,
             lights,
@@ -81,7 +96,19 @@ impl<'a> Tracer<'a> {
             highlight_floor: &[],
             lights_left_out: 0,
             oracle_floor: 0.0,
-        }
+            occluders: Vec::new(),
+        };
+        t.forget_occluders();
+        t
+    }
+
+    /// Empty the shadow cache. The cache changes which objects are tested,
+    /// never a colour; a renderer that empties it at the start of every
+    /// image row of a tile gets the same counters for any split into rows.
+    pub fn forget_occluders(&mut self) {
+        self.occluders.clear();
+        self.occluders
+            .resize(self.lights.len() * CACHE_LEVELS, Cell::new(NO_OCCLUDER));
     }
 
     /// This tracer with what `plan` leaves out left out (lights keep the
@@ -168,7 +195,8 @@ impl<'a> Tracer<'a> {
             .copied()
             .unwrap_or(0.0);
         c.shadow_skipped_light_left_out += self.lights_left_out;
-        for &(light, intensity) in &self.lights {
+        let level = (depth as usize).clamp(1, CACHE_LEVELS) - 1;
+        for (k, &(light, intensity)) in self.lights.iter().enumerate() {
             let to_light = light - p;
             let dist = to_light.length();
             let l = to_light / dist;
@@ -182,7 +210,8 @@ impl<'a> Tracer<'a> {
                 origin: offset_origin(p, ng, l, magnitude),
                 dir: l,
             };
-            let pass = self.light_passing(&shadow, dist, c);
+            let cache = &self.occluders[k * CACHE_LEVELS + level];
+            let pass = self.light_passing(&shadow, dist, cache, c);
             if pass == 0.0 {
                 c.shadow_occluded += 1;
                 continue;
@@ -234,22 +263,36 @@ impl<'a> Tracer<'a> {
     /// Fraction of a light's intensity that arrives along shadow ray `ray`
     /// (light at distance `dist`): 0 behind an opaque object, the product of
     /// the T of every transmitting surface crossed otherwise (no bending:
-    /// Whitted's shadows are straight). Opaque-only scenes take the any-hit
-    /// early exit.
+    /// Whitted's shadows are straight). The light's cached last occluder
+    /// (`cache`, always opaque) is tested first; opaque-only scenes then
+    /// take the any-hit early exit.
     #[inline]
-    fn light_passing(&self, ray: &Ray, dist: f64, c: &mut Counters) -> f64 {
+    fn light_passing(&self, ray: &Ray, dist: f64, cache: &Cell<u32>, c: &mut Counters) -> f64 {
         let objects = &self.scene.objects;
+        let last = cache.get();
+        if last != NO_OCCLUDER && test_object(&objects[last as usize], ray, 0.0, dist, c).is_some() {
+            c.shadow_cache_hits += 1;
+            return 0.0;
+        }
         if !self.filter_shadows {
-            return if self.accel.occluded(objects, ray, 0.0, dist, c) {
-                0.0
-            } else {
-                1.0
+            return match self.accel.occluder(objects, ray, 0.0, dist, c) {
+                Some(j) => {
+                    cache.set(j);
+                    0.0
+                }
+                None => 1.0,
             };
         }
         let mut pass = 1.0;
         let mut from = 0.0;
         while let Some(hit) = self.accel.intersect(objects, ray, from, dist, c) {
-            pass *= self.scene.material_of(hit.object).t;
+            let t = self.scene.material_of(hit.object).t;
+            if t == 0.0 {
+                // An opaque object blocks the light whatever else is crossed.
+                cache.set(hit.object);
+                return 0.0;
+            }
+            pass *= t;
             if pass == 0.0 {
                 break;
             }

@@ -49,8 +49,21 @@ impl Brute {
         tmax: f64,
         c: &mut Counters,
     ) -> bool {
+        self.occluder(objects, ray, tmin, tmax, c).is_some()
+    }
+
+    /// The lowest-index object hit with `tmin < t < tmax`.
+    pub fn occluder(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> Option<u32> {
         objects
             .iter()
-            .any(|o| test_object(o, ray, tmin, tmax, c).is_some())
+            .position(|o| test_object(o, ray, tmin, tmax, c).is_some())
+            .map(|i| i as u32)
     }
 }

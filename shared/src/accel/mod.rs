@@ -153,9 +153,23 @@ impl Accel {
         tmax: f64,
         c: &mut Counters,
     ) -> bool {
+        self.occluder(objects, ray, tmin, tmax, c).is_some()
+    }
+
+    /// An object hit with `tmin < t < tmax`, the first one found (which one
+    /// depends on the accelerator; whether there is one does not).
+    #[inline]
+    pub fn occluder(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> Option<u32> {
         match self {
-            Accel::Brute(b) => b.occluded(objects, ray, tmin, tmax, c),
-            Accel::Octree(o) => o.occluded(objects, ray, tmin, tmax, c),
+            Accel::Brute(b) => b.occluder(objects, ray, tmin, tmax, c),
+            Accel::Octree(o) => o.occluder(objects, ray, tmin, tmax, c),
         }
     }
 }

@@ -117,6 +117,19 @@ impl Octree {
         tmax: f64,
         c: &mut Counters,
     ) -> bool {
+        self.occluder(objects, ray, tmin, tmax, c).is_some()
+    }
+
+    /// The first object the walk finds hit with `tmin < t < tmax`.
+    #[inline]
+    pub fn occluder(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> Option<u32> {
         match self.search {
             Search::Glassner => {
                 walk::any(&self.tree, &glassner::TopDown, objects, ray, tmin, tmax, c)

@@ -373,7 +373,8 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     })
 }
 
-/// True when anything is hit with `tmin < t < tmax` (stops at the first).
+/// The first object found hit with `tmin < t < tmax` (the walk stops at
+/// it; which one is found first depends on the walk, whether one is not).
 pub fn any<N: NextLeaf>(
     tree: &Tree,
     search: &N,
@@ -382,10 +383,10 @@ pub fn any<N: NextLeaf>(
     tmin: f64,
     tmax: f64,
     c: &mut Counters,
-) -> bool {
+) -> Option<u32> {
     let inv = reciprocal(ray);
     let Some((t0, t1)) = tree.root.clip_inv(ray, inv, tmin, tmax) else {
-        return false;
+        return None;
     };
     let range = (tmin, tmax, t0, t1);
     match by_octant!(
@@ -394,7 +395,7 @@ pub fn any<N: NextLeaf>(
         Some(hit) => hit,
         None => {
             c.octree_fallbacks += 1;
-            crate::accel::Brute.occluded(objects, ray, tmin, tmax, c)
+            crate::accel::Brute.occluder(objects, ray, tmin, tmax, c)
         }
     }
 }
@@ -409,7 +410,7 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     inv: [f64; 3],
     (tmin, tmax, t0, t1): (f64, f64, f64, f64),
     c: &mut Counters,
-) -> Option<bool> {
+) -> Option<Option<u32>> {
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
         let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, t0, t1, c);
@@ -422,7 +423,7 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                 let exit = w.exit_box(tree, &tree.empty_boxes[node.skip as usize]);
                 match w.jump(tree, exit, c) {
                     Step::Next => continue,
-                    Step::Done => return Some(false),
+                    Step::Done => return Some(None),
                     Step::GaveUp => return None,
                 }
             }
@@ -433,14 +434,14 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                     continue;
                 }
                 if tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some() {
-                    return Some(true);
+                    return Some(Some(j));
                 }
             }
             // 3. The next leaf.
             let exit = w.exit(tree, node);
             match w.advance(tree, search, exit, c) {
                 Step::Next => {}
-                Step::Done => return Some(false),
+                Step::Done => return Some(None),
                 Step::GaveUp => return None,
             }
         }
