@@ -76,8 +76,13 @@ counters! {
     tests_cone,
     /// Octree leaves visited by rays.
     voxel_visits,
-    /// Octree searches from the root that find a ray's first voxel (every octree walk).
+    /// Octree searches from the root that find a ray's first voxel (every
+    /// octree walk but those counted in `start_hints`).
     tree_searches_start,
+    /// Octree walks started without a search: the leaf an earlier walk of
+    /// the same shading point started or ended in surely holds the start
+    /// point (a shadow or mirror ray from a hit, the next pixel's eye ray).
+    start_hints,
     /// Octree searches descending from the root for the next voxel (Glassner's
     /// top-down search; threaded edge/corner exits without Map 3).
     tree_searches_root,

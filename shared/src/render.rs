@@ -319,14 +319,15 @@ impl Renderer {
                 let mut c = Counters::default();
                 let mut scratch = Scratch::for_tile(x0, x1 - x0);
                 let mut px = Vec::with_capacity(((x1 - x0) * (y1 - y0)) as usize);
-                // One tracer a tile: its shadow cache is this thread's.
+                // One tracer a tile: its shadow cache and hints are this thread's.
                 let mut tracer = Tracer::new(&self.scene, &self.accel, self.params)
                     .with_plan(&self.plan)
                     .with_oracle(self.oracle);
                 for j in y0..y1 {
-                    // Each row starts with an empty cache, so the counters
-                    // do not depend on how the rows were split into tasks.
-                    tracer.forget_occluders();
+                    // Each row starts with an empty shadow cache and no start
+                    // hint, so the counters do not depend on how the rows
+                    // were split into tasks.
+                    tracer.start_row();
                     for i in x0..x1 {
                         px.push(self.pixel(&tracer, i, j, &mut scratch, &mut c));
                     }

@@ -5,7 +5,7 @@
 //! cutoff. Owns the shading model and the shadow cache; must not choose
 //! pixels or build accelerators.
 
-use crate::accel::{Accel, test_object};
+use crate::accel::{Accel, NONE, test_object};
 use crate::counters::Counters;
 use crate::geometry::{Ray, offset_origin};
 use crate::plan::Plan;
@@ -75,6 +75,9 @@ pub struct Tracer<'a> {
     /// first. A tracer is one thread's, so the cache needs no lock; see
     /// [`Tracer::forget_occluders`] for keeping counters split-independent.
     occluders: Vec<Cell<u32>>,
+    /// The leaf the last eye ray's walk started in: the next eye ray's start
+    /// hint (see [`Accel::intersect_from`]; changes counters, never a hit).
+    eye_hint: Cell<u32>,
 }
 
 impl<'a> Tracer<'a> {
@@ -97,18 +100,21 @@ impl<'a> Tracer<'a> {
             lights_left_out: 0,
             oracle_floor: 0.0,
             occluders: Vec::new(),
+            eye_hint: Cell::new(NONE),
         };
-        t.forget_occluders();
+        t.start_row();
         t
     }
 
-    /// Empty the shadow cache. The cache changes which objects are tested,
-    /// never a colour; a renderer that empties it at the start of every
-    /// image row of a tile gets the same counters for any split into rows.
-    pub fn forget_occluders(&mut self) {
+    /// Forget the shadow cache and the eye rays' start hint. Both change
+    /// which objects are tested and how walks start, never a colour; a
+    /// renderer that calls this at the start of every image row of a tile
+    /// gets the same counters for any split into rows.
+    pub fn start_row(&mut self) {
         self.occluders.clear();
         self.occluders
             .resize(self.lights.len() * CACHE_LEVELS, Cell::new(NO_OCCLUDER));
+        self.eye_hint.set(NONE);
     }
 
     /// This tracer with what `plan` leaves out left out (lights keep the
@@ -140,7 +146,8 @@ impl<'a> Tracer<'a> {
     /// Trace secondary ray `r` of `weight` (its share of the pixel, the
     /// factor `k` included) from a level-`depth` node, and return its
     /// contribution `k * colour` (the oracle may drop it: see
-    /// [`Tracer::with_oracle`]); `count` counts the ray by its kind.
+    /// [`Tracer::with_oracle`]); `count` counts the ray by its kind, `hint`
+    /// is the walk's start hint (the leaf the hit it leaves was found in).
     #[inline]
     fn secondary(
         &self,
@@ -148,15 +155,16 @@ impl<'a> Tracer<'a> {
         depth: u32,
         (weight, k): (f64, f64),
         count: fn(&mut Counters),
+        hint: u32,
         c: &mut Counters,
     ) -> DVec3 {
         if self.oracle_floor <= 0.0 {
             count(c);
-            return self.trace(r, 0.0, depth + 1, weight, c) * k;
+            return self.trace_from(r, 0.0, depth + 1, weight, hint, c) * k;
         }
         let before = c.clone();
         count(c);
-        let col = self.trace(r, 0.0, depth + 1, weight, c) * k;
+        let col = self.trace_from(r, 0.0, depth + 1, weight, hint, c) * k;
         // `weight` already holds `k`; the pixel sees `weight / k * col`.
         if (col * (weight / k)).max_element() < self.oracle_floor {
             *c = before;
@@ -167,12 +175,32 @@ impl<'a> Tracer<'a> {
     }
 
     /// Colour seen along `ray` beyond `tmin`; `depth` is this ray's level in
-    /// the tree (1 = eye ray), `weight` its share of the pixel.
+    /// the tree (1 = eye ray), `weight` its share of the pixel. Eye rays
+    /// start their walk from the last eye ray's start leaf when it holds them.
     pub fn trace(&self, ray: &Ray, tmin: f64, depth: u32, weight: f64, c: &mut Counters) -> DVec3 {
+        self.trace_from(ray, tmin, depth, weight, self.eye_hint.get(), c)
+    }
+
+    /// [`Tracer::trace`] with the walk's start hint `hint` (a leaf, or `NONE`).
+    fn trace_from(
+        &self,
+        ray: &Ray,
+        tmin: f64,
+        depth: u32,
+        weight: f64,
+        hint: u32,
+        c: &mut Counters,
+    ) -> DVec3 {
         let objects = &self.scene.objects;
-        let Some(hit) = self.accel.intersect(objects, ray, tmin, f64::INFINITY, c) else {
+        let (found, leaves) = self.accel.intersect_from(objects, ray, (tmin, f64::INFINITY), hint, c);
+        if depth == 1 && leaves.start != NONE {
+            self.eye_hint.set(leaves.start);
+        }
+        let Some(hit) = found else {
             return self.scene.background;
         };
+        // Shadow and secondary rays leave the hit: they start where it was found.
+        let here = leaves.end;
         c.hits += 1;
         let obj = &objects[hit.object as usize];
         let m = &self.scene.materials[obj.material as usize];
@@ -211,7 +239,7 @@ impl<'a> Tracer<'a> {
                 dir: l,
             };
             let cache = &self.occluders[k * CACHE_LEVELS + level];
-            let pass = self.light_passing(&shadow, dist, cache, c);
+            let pass = self.light_passing(&shadow, dist, (cache, here), c);
             if pass == 0.0 {
                 c.shadow_occluded += 1;
                 continue;
@@ -241,7 +269,7 @@ impl<'a> Tracer<'a> {
                 dir,
             };
             let count: fn(&mut Counters) = |c| c.rays_reflected += 1;
-            color += self.secondary(&r, depth, (weight * m.ks, m.ks), count, c);
+            color += self.secondary(&r, depth, (weight * m.ks, m.ks), count, here, c);
         }
 
         // 4. Refraction, weighted by T; total internal reflection reflects instead.
@@ -255,7 +283,7 @@ impl<'a> Tracer<'a> {
                 origin: offset_origin(p, ng, dir, magnitude),
                 dir,
             };
-            color += self.secondary(&r, depth, (weight * m.t, m.t), count, c);
+            color += self.secondary(&r, depth, (weight * m.t, m.t), count, here, c);
         }
         color
     }
@@ -265,9 +293,16 @@ impl<'a> Tracer<'a> {
     /// the T of every transmitting surface crossed otherwise (no bending:
     /// Whitted's shadows are straight). The light's cached last occluder
     /// (`cache`, always opaque) is tested first; opaque-only scenes then
-    /// take the any-hit early exit.
+    /// take the any-hit early exit. Walks start from leaf `hint` when it
+    /// holds the ray's origin.
     #[inline]
-    fn light_passing(&self, ray: &Ray, dist: f64, cache: &Cell<u32>, c: &mut Counters) -> f64 {
+    fn light_passing(
+        &self,
+        ray: &Ray,
+        dist: f64,
+        (cache, hint): (&Cell<u32>, u32),
+        c: &mut Counters,
+    ) -> f64 {
         let objects = &self.scene.objects;
         let last = cache.get();
         if last != NO_OCCLUDER && test_object(&objects[last as usize], ray, 0.0, dist, c).is_some() {
@@ -275,7 +310,7 @@ impl<'a> Tracer<'a> {
             return 0.0;
         }
         if !self.filter_shadows {
-            return match self.accel.occluder(objects, ray, 0.0, dist, c) {
+            return match self.accel.occluder(objects, ray, (0.0, dist), hint, c) {
                 Some(j) => {
                     cache.set(j);
                     0.0
@@ -285,7 +320,11 @@ impl<'a> Tracer<'a> {
         }
         let mut pass = 1.0;
         let mut from = 0.0;
-        while let Some(hit) = self.accel.intersect(objects, ray, from, dist, c) {
+        let mut hint = hint;
+        loop {
+            let (found, leaves) = self.accel.intersect_from(objects, ray, (from, dist), hint, c);
+            let Some(hit) = found else { break };
+            hint = leaves.end;
             let t = self.scene.material_of(hit.object).t;
             if t == 0.0 {
                 // An opaque object blocks the light whatever else is crossed.

@@ -1,12 +1,13 @@
 //! Differential tests: every octree walk (Glassner's top-down search, the
 //! threaded octree with maps 1, 12 and 123) returns exactly what brute force
 //! returns (same object, bit-identical distance, ties to the lowest index;
-//! `occluded` agrees) on every shipped scene and on seeded random scenes,
-//! for primary, secondary, shadow, axis-parallel and voxel-corner rays; and
-//! whole images are byte-identical across accelerators.
+//! `occluded` agrees, whatever start hint a walk is given) on every shipped
+//! scene and on seeded random scenes, for primary, secondary, shadow,
+//! axis-parallel and voxel-corner rays; and whole images are byte-identical
+//! across accelerators.
 
 use glam::DVec3;
-use octofarm_shared::accel::{Accel, AccelKind, Maps, OctreeParams};
+use octofarm_shared::accel::{Accel, AccelKind, Maps, NONE, OctreeParams};
 use octofarm_shared::counters::Counters;
 use octofarm_shared::geometry::{Cone, Polygon, Ray, Shape, Sphere};
 use octofarm_shared::scene::{Object, Scene};
@@ -131,8 +132,61 @@ fn check(label: &str, scene: &Scene, accels: &[(String, Accel)], q: &Queries) {
                 "{label}: {name} occluded #{i} differs from brute: ray {r:?} tmax {tmax}"
             );
         }
+        check_hints(label, name, a, objs, q, (&want, &want_sh));
         assert_eq!(c.octree_fallbacks, 0, "{label}: {name} gave up a walk");
     }
+}
+
+/// Start hints never change an answer: every query again with the leaf the
+/// previous query's walk ended in, with its own walk's start leaf (which
+/// surely holds its start point), and with a random node index (inner nodes
+/// and indices past the end included) as the hint.
+fn check_hints(
+    label: &str,
+    name: &str,
+    a: &Accel,
+    objs: &[Object],
+    q: &Queries,
+    (want, want_sh): (&[Option<(u32, u64, u64, u64)>], &[bool]),
+) {
+    let nodes = match a {
+        Accel::Octree(o) => o.tree().nodes.len(),
+        Accel::Brute(_) => return,
+    };
+    let mut rng = Rng(7);
+    let mut c = Counters::default();
+    let mut prev = NONE;
+    for (i, (r, tmin)) in q.nearest.iter().enumerate() {
+        let range = (*tmin, f64::INFINITY);
+        let (h, leaves) = a.intersect_from(objs, r, range, prev, &mut c);
+        let random = rng.below(nodes + 2) as u32;
+        for (hint, h) in [
+            (prev, h),
+            (leaves.start, a.intersect_from(objs, r, range, leaves.start, &mut c).0),
+            (random, a.intersect_from(objs, r, range, random, &mut c).0),
+        ] {
+            assert_eq!(
+                key(h),
+                want[i],
+                "{label}: {name} nearest #{i} with start hint {hint} differs from brute"
+            );
+        }
+        if leaves.end != NONE {
+            prev = leaves.end;
+        }
+    }
+    for (i, (r, tmax)) in q.shadow.iter().enumerate() {
+        let random = rng.below(nodes + 2) as u32;
+        for hint in [prev, random] {
+            let got = a.occluder(objs, r, (0.0, *tmax), hint, &mut c).is_some();
+            assert_eq!(
+                got, want_sh[i],
+                "{label}: {name} occluder #{i} with start hint {hint} differs from brute"
+            );
+        }
+    }
+    assert!(c.start_hints > 0, "{label}: {name} never used a start hint");
+    assert_eq!(c.octree_fallbacks, 0, "{label}: {name} gave up a hinted walk");
 }
 
 /// Rays of every kind for `scene`: primary through `pixels` pixels, secondary

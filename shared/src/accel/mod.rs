@@ -9,7 +9,7 @@ pub mod octree;
 pub mod prims;
 
 pub use brute::Brute;
-pub use octree::{Maps, Octree, OctreeParams};
+pub use octree::{Leaves, Maps, NONE, Octree, OctreeParams};
 
 use crate::counters::Counters;
 use crate::geometry::{Ray, ShapeKind, SurfaceHit};
@@ -143,6 +143,25 @@ impl Accel {
         }
     }
 
+    /// [`Accel::intersect`] for a ray that starts near where an earlier walk
+    /// was: an octree tries leaf `hint` (a [`Leaves`] of that walk, or
+    /// [`NONE`]) first as its start leaf, and says where this walk started
+    /// and ended. The hit is the same whatever the hint.
+    #[inline]
+    pub fn intersect_from(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        range: (f64, f64),
+        hint: u32,
+        c: &mut Counters,
+    ) -> (Option<Hit>, Leaves) {
+        match self {
+            Accel::Brute(b) => (b.intersect(objects, ray, range.0, range.1, c), Leaves::NONE),
+            Accel::Octree(o) => o.intersect_from(objects, ray, range, hint, c),
+        }
+    }
+
     /// True when anything is hit with `tmin < t < tmax` (stops at the first).
     #[inline]
     pub fn occluded(
@@ -153,23 +172,24 @@ impl Accel {
         tmax: f64,
         c: &mut Counters,
     ) -> bool {
-        self.occluder(objects, ray, tmin, tmax, c).is_some()
+        self.occluder(objects, ray, (tmin, tmax), NONE, c).is_some()
     }
 
     /// An object hit with `tmin < t < tmax`, the first one found (which one
-    /// depends on the accelerator; whether there is one does not).
+    /// depends on the accelerator; whether there is one does not); an octree
+    /// tries leaf `hint` first as its start leaf (see [`Accel::intersect_from`]).
     #[inline]
     pub fn occluder(
         &self,
         objects: &[Object],
         ray: &Ray,
-        tmin: f64,
-        tmax: f64,
+        range: (f64, f64),
+        hint: u32,
         c: &mut Counters,
     ) -> Option<u32> {
         match self {
-            Accel::Brute(b) => b.occluder(objects, ray, tmin, tmax, c),
-            Accel::Octree(o) => o.occluder(objects, ray, tmin, tmax, c),
+            Accel::Brute(b) => b.occluder(objects, ray, range.0, range.1, c),
+            Accel::Octree(o) => o.occluder(objects, ray, range, hint, c),
         }
     }
 }

@@ -499,6 +499,33 @@ impl Tree {
         &self.objects[node.start as usize..(node.start + node.len) as usize]
     }
 
+    /// True when [`Tree::descend`] from the root would certainly end in
+    /// `leaf` for `q`. On each axis `q` must be strictly above the leaf's
+    /// lower face (which is, bit for bit, the split plane of the ancestor
+    /// whose upper half the leaf is in, and the descent's `>` puts points on
+    /// it below) and more than `tol` under its upper face (an ancestor's
+    /// split plane to within rounding, far less than `tol`); a face on the
+    /// cube's own face bounds nothing (the descent never compares against
+    /// it, and eye rays from outside start exactly on it). Any other node
+    /// index (an inner node, or none at all) is refused. Points it refuses
+    /// are searched from the root, so a walk's start leaf is the same
+    /// either way.
+    #[inline]
+    pub fn surely_holds(&self, leaf: u32, q: DVec3) -> bool {
+        let Some(n) = self.nodes.get(leaf as usize).filter(|n| n.is_leaf()) else {
+            return false;
+        };
+        let (q, min) = (q.to_array(), n.min.to_array());
+        let (cube_min, cube_max) = (self.root.min.to_array(), self.root.max.to_array());
+        let mut ok = true;
+        for a in 0..3 {
+            let top = min[a] + n.size - self.tol;
+            ok &= q[a] > min[a] || min[a] <= cube_min[a];
+            ok &= q[a] < top || top >= cube_max[a] - 2.0 * self.tol;
+        }
+        ok
+    }
+
     /// Descend from `from` to the leaf holding `q` (child
     /// `(x>cx) + 2(y>cy) + 4(z>cz)` at each level), counting levels.
     #[inline]

@@ -24,7 +24,8 @@ pub mod params;
 mod threaded;
 mod walk;
 
-pub use build::{BuildStats, Tree};
+pub use build::{BuildStats, NONE, Tree};
+pub use walk::Leaves;
 pub use params::{Maps, OctreeParams};
 
 use super::Hit;
@@ -81,7 +82,7 @@ impl Octree {
         }
     }
 
-    /// Nearest hit with `tmin < t < tmax`; ties keep the lowest object index.
+    /// Nearest hit with `tmin < t < tmax`: exactly the brute-force answer.
     #[inline]
     pub fn intersect(
         &self,
@@ -91,19 +92,29 @@ impl Octree {
         tmax: f64,
         c: &mut Counters,
     ) -> Option<Hit> {
+        self.intersect_from(objects, ray, (tmin, tmax), NONE, c).0
+    }
+
+    /// [`Octree::intersect`], trying leaf `hint` first as the start leaf
+    /// (see [`walk::Leaves`]); also returns where the walk started and ended.
+    #[inline]
+    pub fn intersect_from(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        range: (f64, f64),
+        hint: u32,
+        c: &mut Counters,
+    ) -> (Option<Hit>, Leaves) {
+        let tree = &self.tree;
         match self.search {
             Search::Glassner => {
-                walk::nearest(&self.tree, &glassner::TopDown, objects, ray, tmin, tmax, c)
+                walk::nearest(tree, &glassner::TopDown, objects, ray, range, hint, c)
             }
-            Search::Threaded(maps) => walk::nearest(
-                &self.tree,
-                &threaded::Surround { maps },
-                objects,
-                ray,
-                tmin,
-                tmax,
-                c,
-            ),
+            Search::Threaded(maps) => {
+                let search = threaded::Surround { maps };
+                walk::nearest(tree, &search, objects, ray, range, hint, c)
+            }
         }
     }
 
@@ -117,32 +128,27 @@ impl Octree {
         tmax: f64,
         c: &mut Counters,
     ) -> bool {
-        self.occluder(objects, ray, tmin, tmax, c).is_some()
+        self.occluder(objects, ray, (tmin, tmax), NONE, c).is_some()
     }
 
-    /// The first object the walk finds hit with `tmin < t < tmax`.
+    /// The first object the walk finds hit with `tmin < t < tmax`, trying
+    /// leaf `hint` first as the start leaf.
     #[inline]
     pub fn occluder(
         &self,
         objects: &[Object],
         ray: &Ray,
-        tmin: f64,
-        tmax: f64,
+        range: (f64, f64),
+        hint: u32,
         c: &mut Counters,
     ) -> Option<u32> {
+        let tree = &self.tree;
         match self.search {
-            Search::Glassner => {
-                walk::any(&self.tree, &glassner::TopDown, objects, ray, tmin, tmax, c)
+            Search::Glassner => walk::any(tree, &glassner::TopDown, objects, ray, range, hint, c),
+            Search::Threaded(maps) => {
+                let search = threaded::Surround { maps };
+                walk::any(tree, &search, objects, ray, range, hint, c)
             }
-            Search::Threaded(maps) => walk::any(
-                &self.tree,
-                &threaded::Surround { maps },
-                objects,
-                ray,
-                tmin,
-                tmax,
-                c,
-            ),
         }
     }
 

@@ -92,9 +92,18 @@ enum Step {
 }
 
 impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
-    /// Start inside the cube at `t0`: the first leaf, from the root.
+    /// Start inside the cube at `t0`: the first leaf, `hint` when it
+    /// certainly holds the start point (see [`Tree::surely_holds`]: then the
+    /// search from the root would find it too), else from the root.
     #[inline(always)]
-    fn new(tree: &Tree, ray: &Ray, inv: [f64; 3], t0: f64, t1: f64, c: &mut Counters) -> Self {
+    fn new(
+        tree: &Tree,
+        ray: &Ray,
+        inv: [f64; 3],
+        (t0, t1): (f64, f64),
+        hint: u32,
+        c: &mut Counters,
+    ) -> Self {
         let d = ray.dir.to_array();
         let prep = Prepared {
             origin: ray.origin.to_array(),
@@ -102,12 +111,19 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
             inv,
             moving: d.map(|x| x != 0.0),
         };
-        c.tree_searches_start += 1;
+        let p = ray.at(t0);
+        let leaf = if hint != NONE && tree.surely_holds(hint, p) {
+            c.start_hints += 1;
+            hint
+        } else {
+            c.tree_searches_start += 1;
+            tree.descend(0, p, &mut c.descent_steps)
+        };
         Walker {
             prep,
             t: t0,
             t1,
-            leaf: tree.descend(0, ray.at(t0), &mut c.descent_steps),
+            leaf,
             steps_left: STEP_FACTOR * 3 * (2u64 << tree.stats().depth) + 64,
         }
     }
@@ -281,27 +297,50 @@ fn next_up(t: f64) -> f64 {
     }
 }
 
-/// Nearest hit with `tmin < t < tmax`: exactly the brute-force answer.
+/// The leaves a walk started and ended in (each [`NONE`] when there was no
+/// walk): fed back as the start hint of the next walk from near there.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Leaves {
+    /// The first leaf.
+    pub start: u32,
+    /// The leaf the walk stopped in (where a hit was found).
+    pub end: u32,
+}
+
+impl Leaves {
+    /// No walk.
+    pub const NONE: Leaves = Leaves {
+        start: NONE,
+        end: NONE,
+    };
+}
+
+/// Nearest hit with `tmin < t < tmax`: exactly the brute-force answer
+/// (whatever `hint`, a leaf to try first as the start leaf).
+#[allow(clippy::too_many_arguments)]
 pub fn nearest<N: NextLeaf>(
     tree: &Tree,
     search: &N,
     objects: &[Object],
     ray: &Ray,
-    tmin: f64,
-    tmax: f64,
+    (tmin, tmax): (f64, f64),
+    hint: u32,
     c: &mut Counters,
-) -> Option<Hit> {
+) -> (Option<Hit>, Leaves) {
     // Rays that miss the cube hit nothing.
     let inv = reciprocal(ray);
-    let (t0, t1) = tree.root.clip_inv(ray, inv, tmin, tmax)?;
+    let Some((t0, t1)) = tree.root.clip_inv(ray, inv, tmin, tmax) else {
+        return (None, Leaves::NONE);
+    };
     let range = (tmin, tmax, t0, t1);
     match by_octant!(
-        ray.dir, nearest_in, N, tree, search, objects, ray, inv, range, c
+        ray.dir, nearest_in, N, tree, search, objects, ray, inv, range, hint, c
     ) {
-        Some(best) => best,
+        Some(found) => found,
         None => {
             c.octree_fallbacks += 1;
-            crate::accel::Brute.intersect(objects, ray, tmin, tmax, c)
+            let hit = crate::accel::Brute.intersect(objects, ray, tmin, tmax, c);
+            (hit, Leaves::NONE)
         }
     }
 }
@@ -316,14 +355,16 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     ray: &Ray,
     inv: [f64; 3],
     (tmin, tmax, t0, t1): (f64, f64, f64, f64),
+    hint: u32,
     c: &mut Counters,
-) -> Option<Option<Hit>> {
+) -> Option<(Option<Hit>, Leaves)> {
     // A hit this close to a leaf's exit may still be beaten (or tied by a
     // lower index) in the next leaf: go on until the walk is past it.
     let slack = tree.tol;
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
-        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, t0, t1, c);
+        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), hint, c);
+        let start = w.leaf;
         let mut best: Option<Hit> = None;
         // Objects are tested up to just past the best `t`, so an equal `t`
         // of a lower index is still seen.
@@ -361,12 +402,12 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
             if let Some(b) = best
                 && b.t + slack <= exit.0
             {
-                return Some(best);
+                return Some((best, Leaves { start, end: w.leaf }));
             }
             // 3. The next leaf.
             match w.advance(tree, search, exit, c) {
                 Step::Next => {}
-                Step::Done => return Some(best),
+                Step::Done => return Some((best, Leaves { start, end: w.leaf })),
                 Step::GaveUp => return None,
             }
         }
@@ -375,13 +416,15 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
 
 /// The first object found hit with `tmin < t < tmax` (the walk stops at
 /// it; which one is found first depends on the walk, whether one is not).
+/// `hint`: a leaf to try first as the start leaf.
+#[allow(clippy::too_many_arguments)]
 pub fn any<N: NextLeaf>(
     tree: &Tree,
     search: &N,
     objects: &[Object],
     ray: &Ray,
-    tmin: f64,
-    tmax: f64,
+    (tmin, tmax): (f64, f64),
+    hint: u32,
     c: &mut Counters,
 ) -> Option<u32> {
     let inv = reciprocal(ray);
@@ -390,7 +433,7 @@ pub fn any<N: NextLeaf>(
     };
     let range = (tmin, tmax, t0, t1);
     match by_octant!(
-        ray.dir, any_in, N, tree, search, objects, ray, inv, range, c
+        ray.dir, any_in, N, tree, search, objects, ray, inv, range, hint, c
     ) {
         Some(hit) => hit,
         None => {
@@ -409,11 +452,12 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     ray: &Ray,
     inv: [f64; 3],
     (tmin, tmax, t0, t1): (f64, f64, f64, f64),
+    hint: u32,
     c: &mut Counters,
 ) -> Option<Option<u32>> {
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
-        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, t0, t1, c);
+        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), hint, c);
         loop {
             c.voxel_visits += 1;
             let node = &tree.nodes[w.leaf as usize];
