@@ -94,8 +94,9 @@ def report(out, old=None):
       "reached when that neighbour is subdivided, plus root searches for edge/corner exits "
       "without Map 3); *hops* = surround pointers followed; *edge/corner* = exits through "
       "an edge or corner; *mailbox* = tests saved because the ray had already tested the "
-      "object in an earlier voxel. The first voxel of each ray is found from the root in every "
-      "walk and is not counted as a tree search (`tree_searches_start`).")
+      "object in an earlier voxel. The first voxel of each ray is found from the root "
+      "(`tree_searches_start`) unless the leaf its shading point's walk was in surely holds it "
+      "(`start_hints`); neither is counted as a tree search.")
     p()
     p("## 1. Full renders, 512x512")
     p()

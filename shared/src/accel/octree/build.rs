@@ -516,12 +516,21 @@ impl Tree {
             return false;
         };
         let (q, min) = (q.to_array(), n.min.to_array());
+        let top = n.size - self.tol;
+        let mut inside = true;
+        for a in 0..3 {
+            inside &= q[a] > min[a] && q[a] < min[a] + top;
+        }
+        if inside {
+            return true;
+        }
+        // Outside on some axis: fine only where that face is the cube's.
         let (cube_min, cube_max) = (self.root.min.to_array(), self.root.max.to_array());
         let mut ok = true;
         for a in 0..3 {
-            let top = min[a] + n.size - self.tol;
+            let hi = min[a] + top;
             ok &= q[a] > min[a] || min[a] <= cube_min[a];
-            ok &= q[a] < top || top >= cube_max[a] - 2.0 * self.tol;
+            ok &= q[a] < hi || hi >= cube_max[a] - 2.0 * self.tol;
         }
         ok
     }
