@@ -185,7 +185,11 @@ fn check_hints(
             );
         }
     }
-    assert!(c.start_hints > 0, "{label}: {name} never used a start hint");
+    if name.starts_with("threaded") {
+        assert!(c.start_hints > 0, "{label}: {name} never used a start hint");
+    } else {
+        assert_eq!(c.start_hints, 0, "{label}: {name} used a start hint");
+    }
     assert_eq!(c.octree_fallbacks, 0, "{label}: {name} gave up a hinted walk");
 }
 

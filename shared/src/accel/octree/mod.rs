@@ -97,6 +97,8 @@ impl Octree {
 
     /// [`Octree::intersect`], trying leaf `hint` first as the start leaf
     /// (see [`walk::Leaves`]); also returns where the walk started and ended.
+    /// Glassner's search ignores hints: the thesis' baseline finds every
+    /// ray's first voxel from the root, as his paper does.
     #[inline]
     pub fn intersect_from(
         &self,
@@ -109,7 +111,7 @@ impl Octree {
         let tree = &self.tree;
         match self.search {
             Search::Glassner => {
-                walk::nearest(tree, &glassner::TopDown, objects, ray, range, hint, c)
+                walk::nearest(tree, &glassner::TopDown, objects, ray, range, NONE, c)
             }
             Search::Threaded(maps) => {
                 let search = threaded::Surround { maps };
@@ -132,7 +134,7 @@ impl Octree {
     }
 
     /// The first object the walk finds hit with `tmin < t < tmax`, trying
-    /// leaf `hint` first as the start leaf.
+    /// leaf `hint` first as the start leaf (not with Glassner's search).
     #[inline]
     pub fn occluder(
         &self,
@@ -144,7 +146,7 @@ impl Octree {
     ) -> Option<u32> {
         let tree = &self.tree;
         match self.search {
-            Search::Glassner => walk::any(tree, &glassner::TopDown, objects, ray, range, hint, c),
+            Search::Glassner => walk::any(tree, &glassner::TopDown, objects, ray, range, NONE, c),
             Search::Threaded(maps) => {
                 let search = threaded::Surround { maps };
                 walk::any(tree, &search, objects, ray, range, hint, c)
