@@ -1,7 +1,11 @@
 //! The primary-ray benchmark (`octofarm bench`): cast one eye ray per pixel,
 //! no shading, and report throughput, hits and a checksum comparable with
-//! `../shared/tools/embree-bench`. Owns timing; must not shade.
+//! `../shared/tools/embree-bench`. Pixels are cast as 2x2 quads
+//! ([`Accel::intersect4`]: the octree walks each quad as a packet; the hits
+//! are exactly the single rays'), odd edges one ray at a time. Owns timing;
+//! must not shade.
 
+use crate::accel::Hit;
 use crate::counters::Counters;
 use crate::render::Renderer;
 use rayon::prelude::*;
@@ -42,30 +46,15 @@ pub struct BenchResult {
 /// Cast every primary ray `repeat` times in the current rayon pool.
 pub fn bench_primary(r: &Renderer, repeat: usize) -> BenchResult {
     let (w, h) = (r.width(), r.height());
-    let objects = &r.scene().objects;
-    let cam = r.camera();
     let mut times = Vec::new();
     let mut last = (0u64, 0f64, Counters::default());
     for _ in 0..repeat.max(1) {
         let started = Instant::now();
-        // Rows are summed in order, so the checksum is the same for any thread count.
-        let per_row: Vec<(u64, f64, Counters)> = (0..h)
+        // Rows are summed in order, each in pixel order, so the checksum is
+        // the same for any thread count (and as with one ray at a time).
+        let per_row: Vec<(u64, f64, Counters)> = (0..h.div_ceil(2))
             .into_par_iter()
-            .map(|j| {
-                let mut c = Counters::default();
-                let (mut hits, mut sum) = (0u64, 0f64);
-                for i in 0..w {
-                    let ray = cam.pixel_ray(i, j);
-                    if let Some(hit) =
-                        r.accel()
-                            .intersect(objects, &ray, cam.hither, f64::INFINITY, &mut c)
-                    {
-                        hits += 1;
-                        sum += hit.t;
-                    }
-                }
-                (hits, sum, c)
-            })
+            .flat_map_iter(|pair| row_pair(r, 2 * pair))
             .collect();
         times.push(started.elapsed().as_secs_f64());
         let mut total = (0u64, 0f64, Counters::default());
@@ -97,4 +86,50 @@ pub fn bench_primary(r: &Renderer, repeat: usize) -> BenchResult {
         mrays_per_s: rays as f64 / best / 1e6,
         counters: last.2,
     }
+}
+
+/// Rows `j` and `j + 1` (when there is one): hits, sum of hit distances in
+/// pixel order, and counters (all in the first row's entry).
+fn row_pair(r: &Renderer, j: u32) -> Vec<(u64, f64, Counters)> {
+    let (w, h) = (r.width(), r.height());
+    let objects = &r.scene().objects;
+    let cam = r.camera();
+    let rows = if j + 1 < h { 2 } else { 1 };
+    let mut out = vec![(0u64, 0f64, Counters::default()); rows];
+    let mut c = Counters::default();
+    let mut add = |row: usize, hit: Option<Hit>| {
+        if let Some(hit) = hit {
+            out[row].0 += 1;
+            out[row].1 += hit.t;
+        }
+    };
+    let single = |i: u32, j: u32, c: &mut Counters| {
+        let ray = cam.pixel_ray(i, j);
+        r.accel().intersect(objects, &ray, cam.hither, f64::INFINITY, c)
+    };
+    let mut i = 0;
+    if rows == 2 {
+        while i + 1 < w {
+            let rays = [
+                cam.pixel_ray(i, j),
+                cam.pixel_ray(i + 1, j),
+                cam.pixel_ray(i, j + 1),
+                cam.pixel_ray(i + 1, j + 1),
+            ];
+            let [a, b, d, e] = r.accel().intersect4(objects, &rays, cam.hither, f64::INFINITY, &mut c);
+            add(0, a);
+            add(0, b);
+            add(1, d);
+            add(1, e);
+            i += 2;
+        }
+    }
+    for row in 0..rows {
+        for i in i..w {
+            let hit = single(i, j + row as u32, &mut c);
+            add(row, hit);
+        }
+    }
+    out[0].2 = c;
+    out
 }

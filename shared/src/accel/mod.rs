@@ -162,6 +162,24 @@ impl Accel {
         }
     }
 
+    /// Nearest hits of four rays (a 2x2 quad of primary rays): exactly
+    /// [`Accel::intersect`] of each; the octree walks them as a packet.
+    pub fn intersect4(
+        &self,
+        objects: &[Object],
+        rays: &[Ray; 4],
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> [Option<Hit>; 4] {
+        match self {
+            Accel::Brute(b) => {
+                std::array::from_fn(|k| b.intersect(objects, &rays[k], tmin, tmax, c))
+            }
+            Accel::Octree(o) => o.intersect4(objects, rays, tmin, tmax, c),
+        }
+    }
+
     /// True when anything is hit with `tmin < t < tmax` (stops at the first).
     #[inline]
     pub fn occluded(

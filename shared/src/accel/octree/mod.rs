@@ -11,6 +11,7 @@
 //! | [`walk`] | the voxel walk both searches share: clip, exit point, leaf tests, candidates |
 //! | [`glassner`] | next voxel by descending from the root |
 //! | [`threaded`] | next voxel by surround pointers (Map 3 hops for edges and corners) |
+//! | [`packet`] | 2x2 packets of nearest-hit rays walked together while they share a leaf |
 //! | [`mailbox`] | per-thread "already tested by this ray" stamps |
 //!
 //! Owns octree storage and traversal; must not shade, change geometry, or
@@ -22,6 +23,7 @@ pub mod mailbox;
 pub mod overlap;
 pub mod params;
 mod threaded;
+mod packet;
 mod walk;
 
 pub use build::{BuildStats, NONE, Tree};
@@ -117,6 +119,32 @@ impl Octree {
                 let search = threaded::Surround { maps };
                 walk::nearest(tree, &search, objects, ray, range, hint, c)
             }
+        }
+    }
+
+    /// Nearest hits of four rays (a 2x2 quad of primary rays), walked as a
+    /// packet while they share leaves: exactly [`Octree::intersect`] of each.
+    pub fn intersect4(
+        &self,
+        objects: &[Object],
+        rays: &[Ray; 4],
+        tmin: f64,
+        tmax: f64,
+        c: &mut Counters,
+    ) -> [Option<Hit>; 4] {
+        match self.search {
+            Search::Glassner => {
+                packet::nearest4(&self.tree, &glassner::TopDown, objects, rays, tmin, tmax, c)
+            }
+            Search::Threaded(maps) => packet::nearest4(
+                &self.tree,
+                &threaded::Surround { maps },
+                objects,
+                rays,
+                tmin,
+                tmax,
+                c,
+            ),
         }
     }
 

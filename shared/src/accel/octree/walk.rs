@@ -73,16 +73,16 @@ macro_rules! by_octant {
 /// A walk in progress through the cube up to `t1`, for a direction whose
 /// components are positive where `PX`, `PY`, `PZ` say: the current leaf and
 /// the distance at which the ray entered it.
-struct Walker<const PX: bool, const PY: bool, const PZ: bool> {
+pub(super) struct Walker<const PX: bool, const PY: bool, const PZ: bool> {
     prep: Prepared,
     t: f64,
     t1: f64,
-    leaf: u32,
+    pub(super) leaf: u32,
     steps_left: u64,
 }
 
 /// What [`Walker::advance`] found.
-enum Step {
+pub(super) enum Step {
     /// The ray went on into a next leaf.
     Next,
     /// The ray left the cube (or passed `t1`).
@@ -96,7 +96,7 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
     /// certainly holds the start point (see [`Tree::surely_holds`]: then the
     /// search from the root would find it too), else from the root.
     #[inline(always)]
-    fn new(
+    pub(super) fn new(
         tree: &Tree,
         ray: &Ray,
         inv: [f64; 3],
@@ -130,7 +130,7 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
 
     /// The current leaf's exit: distance, exit axes, the point past it.
     #[inline(always)]
-    fn exit(&self, tree: &Tree, node: &Node) -> (f64, u32, DVec3) {
+    pub(super) fn exit(&self, tree: &Tree, node: &Node) -> (f64, u32, DVec3) {
         exit::<PX, PY, PZ>(
             tree,
             node.min.to_array(),
@@ -165,7 +165,7 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
 
     /// Go on past the current leaf's exit (from [`Walker::exit`]).
     #[inline(always)]
-    fn advance<N: NextLeaf>(
+    pub(super) fn advance<N: NextLeaf>(
         &mut self,
         tree: &Tree,
         search: &N,
@@ -271,7 +271,7 @@ fn exit<const PX: bool, const PY: bool, const PZ: bool>(
 /// `1 / d`, NaN for a zero component (which the clip does not read, and
 /// which never wins the walk's `<` scan).
 #[inline(always)]
-fn reciprocal(ray: &Ray) -> [f64; 3] {
+pub(super) fn reciprocal(ray: &Ray) -> [f64; 3] {
     ray.dir
         .to_array()
         .map(|x| if x != 0.0 { 1.0 / x } else { f64::NAN })
@@ -358,60 +358,110 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     hint: u32,
     c: &mut Counters,
 ) -> Option<(Option<Hit>, Leaves)> {
-    // A hit this close to a leaf's exit may still be beaten (or tied by a
-    // lower index) in the next leaf: go on until the walk is past it.
-    let slack = tree.tol;
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
         let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), hint, c);
         let start = w.leaf;
-        let mut best: Option<Hit> = None;
-        // Objects are tested up to just past the best `t`, so an equal `t`
-        // of a lower index is still seen.
-        let mut far = tmax;
-        loop {
-            c.voxel_visits += 1;
-            let node = &tree.nodes[w.leaf as usize];
-            // 1. The leaf's objects not yet tested by this ray. (Empty boxes
-            //    are not crossed here: for nearest-hit rays, which mostly stop
-            //    in a few leaves, the extra branch and the searches from the
-            //    root cost more wall time than the hops they save, though
-            //    fewer instructions; see docs/benchmarks.md.)
-            for &j in tree.leaf_objects(node) {
-                if mb.seen(j) {
-                    c.mailbox_skips += 1;
-                    continue;
-                }
-                if let Some(s) = tree.prims.test(objects, j, &pr, tmin, far, c) {
-                    let better = match best {
-                        None => true,
-                        Some(b) => s.t < b.t || (s.t == b.t && j < b.object),
-                    };
-                    if better {
-                        best = Some(Hit {
-                            t: s.t,
-                            object: j,
-                            surface: s,
-                        });
-                        far = next_up(s.t).min(tmax);
-                    }
-                }
-            }
-            // 2. Done when the best hit is before this leaf's exit.
-            let exit = w.exit(tree, node);
-            if let Some(b) = best
-                && b.t + slack <= exit.0
-            {
-                return Some((best, Leaves { start, end: w.leaf }));
-            }
-            // 3. The next leaf.
-            match w.advance(tree, search, exit, c) {
-                Step::Next => {}
-                Step::Done => return Some((best, Leaves { start, end: w.leaf })),
-                Step::GaveUp => return None,
+        let mut st = Nearest::new(tmax);
+        let found = walk_alone(tree, search, objects, &pr, (tmin, tmax), &mut w, &mut st, mb, c);
+        found.then_some((st.best, Leaves { start, end: w.leaf }))
+    })
+}
+
+/// A nearest-hit search's state: the best hit so far and the distance up to
+/// which objects are tested (just past the best `t`, so an equal `t` of a
+/// lower index is still seen).
+pub(super) struct Nearest {
+    pub(super) best: Option<Hit>,
+    far: f64,
+}
+
+impl Nearest {
+    /// No hit yet; objects tested up to `tmax`.
+    #[inline(always)]
+    pub(super) const fn new(tmax: f64) -> Self {
+        Nearest { best: None, far: tmax }
+    }
+
+    /// Test object `j` (not yet tested by this ray) and keep it when it is
+    /// nearer, or as near with a lower index.
+    #[inline(always)]
+    pub(super) fn consider(
+        &mut self,
+        tree: &Tree,
+        objects: &[Object],
+        j: u32,
+        pr: &PreparedRay,
+        (tmin, tmax): (f64, f64),
+        c: &mut Counters,
+    ) {
+        if let Some(s) = tree.prims.test(objects, j, pr, tmin, self.far, c) {
+            let better = match self.best {
+                None => true,
+                Some(b) => s.t < b.t || (s.t == b.t && j < b.object),
+            };
+            if better {
+                self.best = Some(Hit {
+                    t: s.t,
+                    object: j,
+                    surface: s,
+                });
+                self.far = next_up(s.t).min(tmax);
             }
         }
-    })
+    }
+
+    /// True when the best hit is before a leaf's exit at `t_exit` (by more
+    /// than the tree's tolerance: a hit this close to the exit may still be
+    /// beaten, or tied by a lower index, in the next leaf).
+    #[inline(always)]
+    pub(super) fn settled(&self, tree: &Tree, t_exit: f64) -> bool {
+        matches!(self.best, Some(b) if b.t + tree.tol <= t_exit)
+    }
+}
+
+/// The single-ray nearest-hit walk from the walker's current leaf to the
+/// end: true when it finished (the answer in `st`), false when it gave up.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+pub(super) fn walk_alone<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    pr: &PreparedRay,
+    range: (f64, f64),
+    w: &mut Walker<PX, PY, PZ>,
+    st: &mut Nearest,
+    mb: &mut mailbox::Mailbox,
+    c: &mut Counters,
+) -> bool {
+    loop {
+        c.voxel_visits += 1;
+        let node = &tree.nodes[w.leaf as usize];
+        // 1. The leaf's objects not yet tested by this ray. (Empty boxes are
+        //    not crossed here: for nearest-hit rays, which mostly stop in a
+        //    few leaves, the extra branch and the searches from the root cost
+        //    more wall time than the hops they save, though fewer
+        //    instructions; see docs/benchmarks.md.)
+        for &j in tree.leaf_objects(node) {
+            if mb.seen(j) {
+                c.mailbox_skips += 1;
+                continue;
+            }
+            st.consider(tree, objects, j, pr, range, c);
+        }
+        // 2. Done when the best hit is before this leaf's exit.
+        let exit = w.exit(tree, node);
+        if st.settled(tree, exit.0) {
+            return true;
+        }
+        // 3. The next leaf.
+        match w.advance(tree, search, exit, c) {
+            Step::Next => {}
+            Step::Done => return true,
+            Step::GaveUp => return false,
+        }
+    }
 }
 
 /// The first object found hit with `tmin < t < tmax` (the walk stops at

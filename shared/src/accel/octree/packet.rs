@@ -1,0 +1,216 @@
+//! Coherent 2x2 packets of nearest-hit rays (primary rays of a pixel quad:
+//! same eye, nearly the same direction). The rays walk together while they
+//! are in the same leaf: the leaf's object list is read and mailboxed once
+//! for all of them (while in lockstep they have tested exactly the same
+//! objects), each ray tests the objects, computes its own exit, its own
+//! termination (`best.t + tol <= exit`) and its own next leaf with the
+//! single-ray code; when all go on into the same leaf the packet hops once.
+//! When they part, each ray goes on alone from its current leaf with the
+//! single-ray walk and a fresh mailbox stamp (it may test an object again:
+//! the same hit, never better than itself under the tie rule).
+//!
+//! Exactness: every ray visits exactly the leaves its single-ray walk visits
+//! (the next leaf comes from the same code on the same values) and keeps its
+//! own best hit, so its answer is the single-ray walk's, hence brute force's.
+//! Rays of different direction octants are walked one by one. Owns the
+//! packet walk; must not shade or build.
+
+use super::build::{NONE, Tree};
+use super::mailbox;
+use super::walk::{NextLeaf, Nearest, Step, Walker, nearest, reciprocal, walk_alone};
+use crate::accel::Hit;
+use crate::accel::prims::PreparedRay;
+use crate::counters::Counters;
+use crate::geometry::Ray;
+use crate::scene::Object;
+
+/// Nearest hits of four rays with `tmin < t < tmax`: exactly what
+/// [`nearest`] returns for each.
+pub fn nearest4<N: NextLeaf>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    rays: &[Ray; 4],
+    tmin: f64,
+    tmax: f64,
+    c: &mut Counters,
+) -> [Option<Hit>; 4] {
+    let octant = |r: &Ray| (r.dir.x > 0.0, r.dir.y > 0.0, r.dir.z > 0.0);
+    let o = octant(&rays[0]);
+    if rays.iter().any(|r| octant(r) != o) {
+        return std::array::from_fn(|k| nearest(tree, search, objects, &rays[k], (tmin, tmax), NONE, c).0);
+    }
+    let args = (tree, search, objects, rays, (tmin, tmax), c);
+    match o {
+        (false, false, false) => nearest4_in::<N, false, false, false>(args),
+        (true, false, false) => nearest4_in::<N, true, false, false>(args),
+        (false, true, false) => nearest4_in::<N, false, true, false>(args),
+        (true, true, false) => nearest4_in::<N, true, true, false>(args),
+        (false, false, true) => nearest4_in::<N, false, false, true>(args),
+        (true, false, true) => nearest4_in::<N, true, false, true>(args),
+        (false, true, true) => nearest4_in::<N, false, true, true>(args),
+        (true, true, true) => nearest4_in::<N, true, true, true>(args),
+    }
+}
+
+/// The four rays of a packet, by field (a lane is one ray: its walk, its
+/// prepared form, its search state). Kept apart and built by array literals:
+/// a ~260-byte lane struct was moved through `memcpy` calls.
+struct Lanes<const PX: bool, const PY: bool, const PZ: bool> {
+    /// The walks; `None` for a ray that missed the cube or is finished.
+    w: [Option<Walker<PX, PY, PZ>>; 4],
+    pr: [PreparedRay; 4],
+    st: [Nearest; 4],
+}
+
+/// A packet query: the tree, the search, the objects, the rays, `(tmin, tmax)`.
+type Packet<'a, N> = (
+    &'a Tree,
+    &'a N,
+    &'a [Object],
+    &'a [Ray; 4],
+    (f64, f64),
+    &'a mut Counters,
+);
+
+/// [`nearest4`] for four rays of one direction octant.
+#[inline(never)]
+fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
+    (tree, search, objects, rays, range, c): Packet<'_, N>,
+) -> [Option<Hit>; 4] {
+    // 1. Each ray clipped to the cube and started in its first leaf.
+    let tri = tree.prims.has_triangles();
+    let mut start = |ray: &Ray| {
+        let inv = reciprocal(ray);
+        let (t0, t1) = tree.root.clip_inv(ray, inv, range.0, range.1)?;
+        Some(Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), NONE, c))
+    };
+    let mut l = Lanes {
+        w: [start(&rays[0]), start(&rays[1]), start(&rays[2]), start(&rays[3])],
+        pr: [
+            PreparedRay::new(&rays[0], tri),
+            PreparedRay::new(&rays[1], tri),
+            PreparedRay::new(&rays[2], tri),
+            PreparedRay::new(&rays[3], tri),
+        ],
+        st: [const { Nearest::new(f64::INFINITY) }; 4],
+    };
+    for st in &mut l.st {
+        *st = Nearest::new(range.1);
+    }
+    let mut gave_up = [false; 4];
+    // 2. Together while every ray still walking is in the same leaf; then
+    //    the first ray left goes on alone with the packet's mailbox (its
+    //    stamps are exactly the objects it tested), the others with fresh ones.
+    let first = l.w.iter().flatten().map(|w| w.leaf).next();
+    if let Some(leaf) = first {
+        let together = l.w.iter().flatten().all(|w| w.leaf == leaf);
+        mailbox::with(objects.len(), |mb| {
+            if together {
+                lockstep(tree, search, objects, leaf, &mut l, range, &mut gave_up, mb, c);
+            }
+            if let Some(k) = (0..4).find(|&k| l.w[k].is_some()) {
+                gave_up[k] = !finish(tree, search, objects, &mut l, k, range, mb, c);
+            }
+        });
+    }
+    // 3. The others alone, each with a fresh mailbox stamp.
+    for k in 0..4 {
+        if l.w[k].is_some() {
+            gave_up[k] = !mailbox::with(objects.len(), |mb| {
+                finish(tree, search, objects, &mut l, k, range, mb, c)
+            });
+        }
+    }
+    let mut out = [l.st[0].best, l.st[1].best, l.st[2].best, l.st[3].best];
+    for k in 0..4 {
+        if gave_up[k] {
+            c.octree_fallbacks += 1;
+            out[k] = crate::accel::Brute.intersect(objects, &rays[k], range.0, range.1, c);
+        }
+    }
+    out
+}
+
+/// Lane `k`'s walk alone from its current leaf to the end (the lane is
+/// emptied); false when it gave up.
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn finish<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    l: &mut Lanes<PX, PY, PZ>,
+    k: usize,
+    range: (f64, f64),
+    mb: &mut mailbox::Mailbox,
+    c: &mut Counters,
+) -> bool {
+    let Some(w) = &mut l.w[k] else { return true };
+    let done = walk_alone(tree, search, objects, &l.pr[k], range, w, &mut l.st[k], mb, c);
+    l.w[k] = None;
+    done
+}
+
+/// The packet's walk from `leaf`, where every lane is: lanes that finish
+/// are emptied (marked in `gave_up` when they gave up); returns when at most
+/// one is left or the rest part (each lane then at its own next leaf).
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    mut leaf: u32,
+    l: &mut Lanes<PX, PY, PZ>,
+    range: (f64, f64),
+    gave_up: &mut [bool; 4],
+    mb: &mut mailbox::Mailbox,
+    c: &mut Counters,
+) {
+    let mut live = l.w.iter().flatten().count();
+    loop {
+        let node = &tree.nodes[leaf as usize];
+        // 1. The leaf's objects not yet tested by the packet, for each ray.
+        for &j in tree.leaf_objects(node) {
+            if mb.seen(j) {
+                c.mailbox_skips += live as u64;
+                continue;
+            }
+            for k in 0..4 {
+                if l.w[k].is_some() {
+                    l.st[k].consider(tree, objects, j, &l.pr[k], range, c);
+                }
+            }
+        }
+        // 2. Each ray's exit: finished, or its next leaf.
+        let mut next = NONE;
+        let mut parted = false;
+        for k in 0..4 {
+            let Some(w) = &mut l.w[k] else { continue };
+            c.voxel_visits += 1;
+            let exit = w.exit(tree, node);
+            let step = if l.st[k].settled(tree, exit.0) {
+                Step::Done
+            } else {
+                w.advance(tree, search, exit, c)
+            };
+            match step {
+                Step::Next => {
+                    parted |= next != NONE && next != w.leaf;
+                    next = w.leaf;
+                    continue;
+                }
+                Step::Done => {}
+                Step::GaveUp => gave_up[k] = true,
+            }
+            l.w[k] = None;
+            live -= 1;
+        }
+        // 3. One hop for all, unless they part (or one or none is left).
+        if live < 2 || parted {
+            return;
+        }
+        leaf = next;
+    }
+}
