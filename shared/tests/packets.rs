@@ -116,6 +116,11 @@ fn pixel_quads_agree_with_brute_force_and_single_rays() {
         let (quads, hither) = pixel_quads(&scene, 48);
         check(name, &scene, &quads, hither);
     }
+    // tetra-6 has nodes whose `min + size` rounds past the cube's face
+    // (`Tree::in_root` false): the lanes' face hops keep the cube test there.
+    let scene = load("spd/tetra-6.nff");
+    let (quads, hither) = pixel_quads(&scene, 32);
+    check("spd/tetra-6.nff", &scene, &quads, hither);
 }
 
 #[test]

@@ -193,6 +193,12 @@ pub struct Tree {
     /// empty leaf (see [`Tree::grow_empty_boxes`]); the walks cross one in a
     /// single step.
     pub empty_boxes: Vec<EmptyBox>,
+    /// Per node: true when its closed box, as [`Node::holds`] computes it,
+    /// is inside [`Tree::root`], so a point it holds is in the cube and the
+    /// walk may skip its cube test (checked compare by compare at the build:
+    /// no rounding argument needed; an upper child's `min + size` can round
+    /// an ulp past the cube's face, as in tetra-6 and teapot-12).
+    pub in_root: Vec<bool>,
     stats: BuildStats,
 }
 
@@ -261,6 +267,7 @@ impl Tree {
             object_count: scene.objects.len(),
             prims: Prims::new(&scene.objects),
             empty_boxes: Vec::new(),
+            in_root: Vec::new(),
             stats: BuildStats {
                 params: *params,
                 maps,
@@ -361,6 +368,7 @@ impl Tree {
         tree.grow_empty_boxes();
         let min_len = side / f64::powi(2.0, tree.stats.depth as i32);
         tree.step = min_len * 0.5;
+        tree.in_root = tree.nodes.iter().map(|n| tree.root_contains(n)).collect();
         let s = &mut tree.stats;
         s.nodes = tree.nodes.len();
         s.min_len = min_len;
@@ -368,6 +376,7 @@ impl Tree {
         s.memory_bytes = tree.nodes.len() * std::mem::size_of::<Node>()
             + tree.objects.len() * 4
             + tree.surround.len() * std::mem::size_of::<[u32; 6]>()
+            + tree.in_root.len()
             + tree.empty_boxes.len() * std::mem::size_of::<EmptyBox>();
         s.build_time = started.elapsed();
         tree
@@ -533,6 +542,15 @@ impl Tree {
             ok &= q[a] < hi || hi >= cube_max[a] - 2.0 * self.tol;
         }
         ok
+    }
+
+    /// True when every point `n.holds` is in the closed cube: per axis
+    /// `root.min <= n.min` and `n.min + n.size <= root.max`, the very sums
+    /// [`Node::holds`] compares against.
+    fn root_contains(&self, n: &Node) -> bool {
+        let (lo, hi) = (self.root.min.to_array(), self.root.max.to_array());
+        let min = n.min.to_array();
+        (0..3).all(|a| lo[a] <= min[a] && min[a] + n.size <= hi[a])
     }
 
     /// Descend from `from` to the leaf holding `q` (child

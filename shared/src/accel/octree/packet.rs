@@ -193,7 +193,7 @@ fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
             let step = if l.st[k].settled(tree, exit.0) {
                 Step::Done
             } else {
-                w.advance(tree, search, exit, c)
+                w.advance_lane(tree, search, exit, c)
             };
             match step {
                 Step::Next => {

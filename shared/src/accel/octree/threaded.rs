@@ -8,7 +8,7 @@
 
 use super::build::{NONE, Tree, face};
 use super::params::Maps;
-use super::walk::NextLeaf;
+use super::walk::{NextLeaf, inside};
 use crate::counters::Counters;
 use glam::DVec3;
 
@@ -21,6 +21,70 @@ pub struct Surround {
 impl NextLeaf for Surround {
     #[inline(always)]
     fn next(
+        &self,
+        tree: &Tree,
+        leaf: u32,
+        exits: u32,
+        positive: [bool; 3],
+        q: DVec3,
+        c: &mut Counters,
+    ) -> u32 {
+        self.search(tree, leaf, exits, positive, q, c)
+    }
+
+    #[inline(always)]
+    fn next_in_cube(
+        &self,
+        tree: &Tree,
+        leaf: u32,
+        exits: u32,
+        positive: [bool; 3],
+        q: DVec3,
+        c: &mut Counters,
+    ) -> Option<u32> {
+        // 1. A face exit: the hop of `search`'s step 1; a node inside the
+        //    cube (`in_root`, checked at the build) that holds the point puts
+        //    it in the cube: no cube test.
+        if exits & (exits - 1) == 0 {
+            let qa = q.to_array();
+            let a = exits.trailing_zeros() as usize;
+            let node = &tree.nodes[leaf as usize];
+            let lo = node.min.to_array()[a];
+            let beyond = !(qa[a] >= lo && qa[a] <= lo + node.size);
+            let n = if beyond {
+                tree.surround[leaf as usize][face(a, positive[a])]
+            } else {
+                leaf
+            };
+            if n != NONE && tree.nodes[n as usize].holds(qa) && tree.in_root[n as usize] {
+                c.pointer_hops += beyond as u64;
+                return Some(leaf_from(tree, n, q, c));
+            }
+        }
+        // 2. Anything else: the cube test, then the full search.
+        if !inside(&tree.root, q) {
+            return None;
+        }
+        Some(self.search(tree, leaf, exits, positive, q, c))
+    }
+}
+
+/// The leaf holding `q` from node `n`, which holds it: `n` itself, or a
+/// descent from it when it is split.
+#[inline(always)]
+fn leaf_from(tree: &Tree, n: u32, q: DVec3, c: &mut Counters) -> u32 {
+    if !tree.nodes[n as usize].is_leaf() {
+        c.tree_searches_neighbour += 1;
+        return tree.descend(n, q, &mut c.descent_steps);
+    }
+    n
+}
+
+impl Surround {
+    /// The leaf holding `q`, which is in the cube, by pointer hops from
+    /// `leaf` (see [`NextLeaf::next`]).
+    #[inline(always)]
+    fn search(
         &self,
         tree: &Tree,
         leaf: u32,
@@ -73,10 +137,6 @@ impl NextLeaf for Surround {
             return tree.descend(0, q, &mut c.descent_steps);
         }
         // 5. A split neighbour: descend from it.
-        if !tree.nodes[n as usize].is_leaf() {
-            c.tree_searches_neighbour += 1;
-            return tree.descend(n, q, &mut c.descent_steps);
-        }
-        n
+        leaf_from(tree, n, q, c)
     }
 }

@@ -39,6 +39,28 @@ pub trait NextLeaf {
         q: DVec3,
         c: &mut Counters,
     ) -> u32;
+
+    /// [`NextLeaf::next`] with the cube test first: `None` when `q` is
+    /// outside the cube (nothing counted then). A search may skip the cube
+    /// test when it finds a node inside the cube that holds `q` (the
+    /// threaded search, for face hops: `Tree::in_root`). The packet walk's
+    /// lanes use it; the single-ray walk keeps its cube test in
+    /// [`Walker::advance`], where it costs less.
+    #[inline(always)]
+    fn next_in_cube(
+        &self,
+        tree: &Tree,
+        leaf: u32,
+        exits: u32,
+        positive: [bool; 3],
+        q: DVec3,
+        c: &mut Counters,
+    ) -> Option<u32> {
+        if !inside(&tree.root, q) {
+            return None;
+        }
+        Some(self.next(tree, leaf, exits, positive, q, c))
+    }
 }
 
 /// A ray prepared for plane tests: components as arrays (a runtime
@@ -179,18 +201,52 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
             return Step::GaveUp;
         }
         self.steps_left -= 1;
-        // Classified by bit tricks: `count_ones` is a ~15-instruction
-        // software popcount on the baseline x86-64 target.
-        if exits & (exits - 1) == 0 {
-            c.exits_face += 1;
-        } else if exits == 7 {
-            c.exits_corner += 1;
-        } else {
-            c.exits_edge += 1;
-        }
+        count_exit(exits, c);
         self.leaf = search.next(tree, self.leaf, exits, [PX, PY, PZ], q, c);
         self.t = t_exit;
         Step::Next
+    }
+
+    /// [`Walker::advance`] for a packet's lane: the cube test left to the
+    /// search ([`NextLeaf::next_in_cube`]), which skips it for most face
+    /// hops. Same leaves, same counters, except one more counted step in a
+    /// walk that gives up (never seen: the tests assert no fallbacks).
+    #[inline(always)]
+    pub(super) fn advance_lane<N: NextLeaf>(
+        &mut self,
+        tree: &Tree,
+        search: &N,
+        (t_exit, exits, q): (f64, u32, DVec3),
+        c: &mut Counters,
+    ) -> Step {
+        if t_exit >= self.t1 {
+            return Step::Done;
+        }
+        let Some(next) = search.next_in_cube(tree, self.leaf, exits, [PX, PY, PZ], q, c) else {
+            return Step::Done;
+        };
+        if self.steps_left == 0 {
+            return Step::GaveUp;
+        }
+        self.steps_left -= 1;
+        count_exit(exits, c);
+        self.leaf = next;
+        self.t = t_exit;
+        Step::Next
+    }
+}
+
+/// Count an exit as a face, edge or corner exit, by bit tricks:
+/// `count_ones` is a ~15-instruction software popcount on the baseline
+/// x86-64 target.
+#[inline(always)]
+fn count_exit(exits: u32, c: &mut Counters) {
+    if exits & (exits - 1) == 0 {
+        c.exits_face += 1;
+    } else if exits == 7 {
+        c.exits_corner += 1;
+    } else {
+        c.exits_edge += 1;
     }
 }
 
