@@ -105,7 +105,8 @@ fn row_pair(r: &Renderer, j: u32) -> Vec<(u64, f64, Counters)> {
     };
     let single = |i: u32, j: u32, c: &mut Counters| {
         let ray = cam.pixel_ray(i, j);
-        r.accel().intersect(objects, &ray, cam.hither, f64::INFINITY, c)
+        r.accel()
+            .intersect(objects, &ray, cam.hither, f64::INFINITY, c)
     };
     let mut i = 0;
     if rows == 2 {
@@ -116,7 +117,9 @@ fn row_pair(r: &Renderer, j: u32) -> Vec<(u64, f64, Counters)> {
                 cam.pixel_ray(i, j + 1),
                 cam.pixel_ray(i + 1, j + 1),
             ];
-            let [a, b, d, e] = r.accel().intersect4(objects, &rays, cam.hither, f64::INFINITY, &mut c);
+            let [a, b, d, e] =
+                r.accel()
+                    .intersect4(objects, &rays, cam.hither, f64::INFINITY, &mut c);
             add(0, a);
             add(0, b);
             add(1, d);

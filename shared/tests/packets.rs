@@ -53,7 +53,10 @@ fn check(label: &str, scene: &Scene, quads: &[[Ray; 4]], tmin: f64) {
             for k in 0..4 {
                 let want = key(brute.intersect(objs, &quad[k], tmin, f64::INFINITY, &mut c));
                 let single = key(a.intersect(objs, &quad[k], tmin, f64::INFINITY, &mut c));
-                assert_eq!(single, want, "{label}: {name} single ray differs from brute");
+                assert_eq!(
+                    single, want,
+                    "{label}: {name} single ray differs from brute"
+                );
                 assert_eq!(
                     key(got[k]),
                     want,

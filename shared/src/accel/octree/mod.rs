@@ -21,14 +21,14 @@ pub mod build;
 mod glassner;
 pub mod mailbox;
 pub mod overlap;
+mod packet;
 pub mod params;
 mod threaded;
-mod packet;
 mod walk;
 
 pub use build::{BuildStats, NONE, Tree};
-pub use walk::Leaves;
 pub use params::{Maps, OctreeParams};
+pub use walk::Leaves;
 
 use super::Hit;
 use crate::counters::Counters;

@@ -17,7 +17,7 @@
 
 use super::build::{NONE, Tree};
 use super::mailbox;
-use super::walk::{NextLeaf, Nearest, Step, Walker, nearest, reciprocal, walk_alone};
+use super::walk::{Nearest, NextLeaf, Step, Walker, nearest, reciprocal, walk_alone};
 use crate::accel::Hit;
 use crate::accel::prims::PreparedRay;
 use crate::counters::Counters;
@@ -38,7 +38,9 @@ pub fn nearest4<N: NextLeaf>(
     let octant = |r: &Ray| (r.dir.x > 0.0, r.dir.y > 0.0, r.dir.z > 0.0);
     let o = octant(&rays[0]);
     if rays.iter().any(|r| octant(r) != o) {
-        return std::array::from_fn(|k| nearest(tree, search, objects, &rays[k], (tmin, tmax), NONE, c).0);
+        return std::array::from_fn(|k| {
+            nearest(tree, search, objects, &rays[k], (tmin, tmax), NONE, c).0
+        });
     }
     let args = (tree, search, objects, rays, (tmin, tmax), c);
     match o {
@@ -74,6 +76,8 @@ type Packet<'a, N> = (
 );
 
 /// [`nearest4`] for four rays of one direction octant.
+// Lanes are indexed by `k` in several arrays at once.
+#[allow(clippy::needless_range_loop)]
 #[inline(never)]
 fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     (tree, search, objects, rays, range, c): Packet<'_, N>,
@@ -86,7 +90,12 @@ fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         Some(Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), NONE, c))
     };
     let mut l = Lanes {
-        w: [start(&rays[0]), start(&rays[1]), start(&rays[2]), start(&rays[3])],
+        w: [
+            start(&rays[0]),
+            start(&rays[1]),
+            start(&rays[2]),
+            start(&rays[3]),
+        ],
         pr: [
             PreparedRay::new(&rays[0], tri),
             PreparedRay::new(&rays[1], tri),
@@ -107,7 +116,17 @@ fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         let together = l.w.iter().flatten().all(|w| w.leaf == leaf);
         mailbox::with(objects.len(), |mb| {
             if together {
-                lockstep(tree, search, objects, leaf, &mut l, range, &mut gave_up, mb, c);
+                lockstep(
+                    tree,
+                    search,
+                    objects,
+                    leaf,
+                    &mut l,
+                    range,
+                    &mut gave_up,
+                    mb,
+                    c,
+                );
             }
             if let Some(k) = (0..4).find(|&k| l.w[k].is_some()) {
                 gave_up[k] = !finish(tree, search, objects, &mut l, k, range, mb, c);
@@ -147,7 +166,17 @@ fn finish<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     c: &mut Counters,
 ) -> bool {
     let Some(w) = &mut l.w[k] else { return true };
-    let done = walk_alone(tree, search, objects, &l.pr[k], range, w, &mut l.st[k], mb, c);
+    let done = walk_alone(
+        tree,
+        search,
+        objects,
+        &l.pr[k],
+        range,
+        w,
+        &mut l.st[k],
+        mb,
+        c,
+    );
     l.w[k] = None;
     done
 }
@@ -155,7 +184,7 @@ fn finish<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
 /// The packet's walk from `leaf`, where every lane is: lanes that finish
 /// are emptied (marked in `gave_up` when they gave up); returns when at most
 /// one is left or the rest part (each lane then at its own next leaf).
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 #[inline(always)]
 fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     tree: &Tree,

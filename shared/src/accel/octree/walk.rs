@@ -419,7 +419,17 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), hint, c);
         let start = w.leaf;
         let mut st = Nearest::new(tmax);
-        let found = walk_alone(tree, search, objects, &pr, (tmin, tmax), &mut w, &mut st, mb, c);
+        let found = walk_alone(
+            tree,
+            search,
+            objects,
+            &pr,
+            (tmin, tmax),
+            &mut w,
+            &mut st,
+            mb,
+            c,
+        );
         found.then_some((st.best, Leaves { start, end: w.leaf }))
     })
 }
@@ -436,7 +446,10 @@ impl Nearest {
     /// No hit yet; objects tested up to `tmax`.
     #[inline(always)]
     pub(super) const fn new(tmax: f64) -> Self {
-        Nearest { best: None, far: tmax }
+        Nearest {
+            best: None,
+            far: tmax,
+        }
     }
 
     /// Test object `j` (not yet tested by this ray) and keep it when it is
