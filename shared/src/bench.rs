@@ -5,7 +5,7 @@
 //! are exactly the single rays'), odd edges one ray at a time. Owns timing;
 //! must not shade.
 
-use crate::accel::Hit;
+use crate::accel::{Hit, NONE};
 use crate::counters::Counters;
 use crate::render::Renderer;
 use rayon::prelude::*;
@@ -103,10 +103,17 @@ fn row_pair(r: &Renderer, j: u32) -> Vec<(u64, f64, Counters)> {
             out[row].1 += hit.t;
         }
     };
-    let single = |i: u32, j: u32, c: &mut Counters| {
+    // Every walk tries the last eye ray's start leaf first (as the
+    // renderer's eye rays do; the hits are the same).
+    let range = (cam.hither, f64::INFINITY);
+    let mut hint = NONE;
+    let single = |i: u32, j: u32, hint: &mut u32, c: &mut Counters| {
         let ray = cam.pixel_ray(i, j);
-        r.accel()
-            .intersect(objects, &ray, cam.hither, f64::INFINITY, c)
+        let (hit, leaves) = r.accel().intersect_from(objects, &ray, range, *hint, c);
+        if leaves.start != NONE {
+            *hint = leaves.start;
+        }
+        hit
     };
     let mut i = 0;
     if rows == 2 {
@@ -117,9 +124,9 @@ fn row_pair(r: &Renderer, j: u32) -> Vec<(u64, f64, Counters)> {
                 cam.pixel_ray(i, j + 1),
                 cam.pixel_ray(i + 1, j + 1),
             ];
-            let [a, b, d, e] =
-                r.accel()
-                    .intersect4(objects, &rays, cam.hither, f64::INFINITY, &mut c);
+            let [a, b, d, e] = r
+                .accel()
+                .intersect4_from(objects, &rays, range, &mut hint, &mut c);
             add(0, a);
             add(0, b);
             add(1, d);
@@ -129,7 +136,7 @@ fn row_pair(r: &Renderer, j: u32) -> Vec<(u64, f64, Counters)> {
     }
     for row in 0..rows {
         for i in i..w {
-            let hit = single(i, j + row as u32, &mut c);
+            let hit = single(i, j + row as u32, &mut hint, &mut c);
             add(row, hit);
         }
     }

@@ -192,7 +192,9 @@ impl<'a> Tracer<'a> {
         c: &mut Counters,
     ) -> DVec3 {
         let objects = &self.scene.objects;
-        let (found, leaves) = self.accel.intersect_from(objects, ray, (tmin, f64::INFINITY), hint, c);
+        let (found, leaves) =
+            self.accel
+                .intersect_from(objects, ray, (tmin, f64::INFINITY), hint, c);
         if depth == 1 && leaves.start != NONE {
             self.eye_hint.set(leaves.start);
         }
@@ -305,7 +307,8 @@ impl<'a> Tracer<'a> {
     ) -> f64 {
         let objects = &self.scene.objects;
         let last = cache.get();
-        if last != NO_OCCLUDER && test_object(&objects[last as usize], ray, 0.0, dist, c).is_some() {
+        if last != NO_OCCLUDER && test_object(&objects[last as usize], ray, 0.0, dist, c).is_some()
+        {
             c.shadow_cache_hits += 1;
             return 0.0;
         }
@@ -322,7 +325,9 @@ impl<'a> Tracer<'a> {
         let mut from = 0.0;
         let mut hint = hint;
         loop {
-            let (found, leaves) = self.accel.intersect_from(objects, ray, (from, dist), hint, c);
+            let (found, leaves) = self
+                .accel
+                .intersect_from(objects, ray, (from, dist), hint, c);
             let Some(hit) = found else { break };
             hint = leaves.end;
             let t = self.scene.material_of(hit.object).t;

@@ -162,7 +162,10 @@ fn check_hints(
         let random = rng.below(nodes + 2) as u32;
         for (hint, h) in [
             (prev, h),
-            (leaves.start, a.intersect_from(objs, r, range, leaves.start, &mut c).0),
+            (
+                leaves.start,
+                a.intersect_from(objs, r, range, leaves.start, &mut c).0,
+            ),
             (random, a.intersect_from(objs, r, range, random, &mut c).0),
         ] {
             assert_eq!(
@@ -190,7 +193,10 @@ fn check_hints(
     } else {
         assert_eq!(c.start_hints, 0, "{label}: {name} used a start hint");
     }
-    assert_eq!(c.octree_fallbacks, 0, "{label}: {name} gave up a hinted walk");
+    assert_eq!(
+        c.octree_fallbacks, 0,
+        "{label}: {name} gave up a hinted walk"
+    );
 }
 
 /// Rays of every kind for `scene`: primary through `pixels` pixels, secondary

@@ -5,7 +5,7 @@
 //! for quads with rays that miss the cube, and for every octree search.
 
 use glam::DVec3;
-use octofarm_shared::accel::{Accel, AccelKind, Hit, Maps, OctreeParams};
+use octofarm_shared::accel::{Accel, AccelKind, Hit, Maps, NONE, OctreeParams};
 use octofarm_shared::counters::Counters;
 use octofarm_shared::geometry::Ray;
 use octofarm_shared::scene::Scene;
@@ -48,9 +48,17 @@ fn check(label: &str, scene: &Scene, quads: &[[Ray; 4]], tmin: f64) {
     let mut c = Counters::default();
     for (name, a) in octrees(scene) {
         let mut cp = Counters::default();
+        // Quads in a row chain their start hints, as the benchmark's do.
+        let mut hint = NONE;
         for (n, quad) in quads.iter().enumerate() {
             let got = a.intersect4(objs, quad, tmin, f64::INFINITY, &mut cp);
+            let hinted = a.intersect4_from(objs, quad, (tmin, f64::INFINITY), &mut hint, &mut cp);
             for k in 0..4 {
+                assert_eq!(
+                    key(hinted[k]),
+                    key(got[k]),
+                    "{label}: {name} packet #{n} ray {k} differs with start hint"
+                );
                 let want = key(brute.intersect(objs, &quad[k], tmin, f64::INFINITY, &mut c));
                 let single = key(a.intersect(objs, &quad[k], tmin, f64::INFINITY, &mut c));
                 assert_eq!(
@@ -66,6 +74,12 @@ fn check(label: &str, scene: &Scene, quads: &[[Ray; 4]], tmin: f64) {
             }
         }
         assert_eq!(cp.octree_fallbacks, 0, "{label}: {name} gave up a walk");
+        if name.starts_with("threaded") && !quads.is_empty() {
+            assert!(
+                cp.start_hints > 0,
+                "{label}: {name} never took a start hint"
+            );
+        }
     }
 }
 

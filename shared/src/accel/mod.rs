@@ -172,11 +172,26 @@ impl Accel {
         tmax: f64,
         c: &mut Counters,
     ) -> [Option<Hit>; 4] {
+        self.intersect4_from(objects, rays, (tmin, tmax), &mut NONE.clone(), c)
+    }
+
+    /// [`Accel::intersect4`] for the next quad of a row: each ray tries the
+    /// previous ray's start leaf first (the first ray `*hint`, a
+    /// [`Leaves::start`] or [`NONE`]), and `*hint` becomes the last start
+    /// leaf. The hits are the same whatever the hint.
+    pub fn intersect4_from(
+        &self,
+        objects: &[Object],
+        rays: &[Ray; 4],
+        range: (f64, f64),
+        hint: &mut u32,
+        c: &mut Counters,
+    ) -> [Option<Hit>; 4] {
         match self {
             Accel::Brute(b) => {
-                std::array::from_fn(|k| b.intersect(objects, &rays[k], tmin, tmax, c))
+                std::array::from_fn(|k| b.intersect(objects, &rays[k], range.0, range.1, c))
             }
-            Accel::Octree(o) => o.intersect4(objects, rays, tmin, tmax, c),
+            Accel::Octree(o) => o.intersect4(objects, rays, range, hint, c),
         }
     }
 

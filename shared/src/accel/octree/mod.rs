@@ -124,27 +124,27 @@ impl Octree {
 
     /// Nearest hits of four rays (a 2x2 quad of primary rays), walked as a
     /// packet while they share leaves: exactly [`Octree::intersect`] of each.
+    /// Each ray tries the previous one's start leaf first (the first ray
+    /// `*hint`), and `*hint` becomes the last start leaf; Glassner's search
+    /// takes no hint.
     pub fn intersect4(
         &self,
         objects: &[Object],
         rays: &[Ray; 4],
-        tmin: f64,
-        tmax: f64,
+        range: (f64, f64),
+        hint: &mut u32,
         c: &mut Counters,
     ) -> [Option<Hit>; 4] {
+        let tree = &self.tree;
         match self.search {
             Search::Glassner => {
-                packet::nearest4(&self.tree, &glassner::TopDown, objects, rays, tmin, tmax, c)
+                let none = &mut NONE.clone();
+                packet::nearest4(tree, &glassner::TopDown, objects, rays, range, none, c)
             }
-            Search::Threaded(maps) => packet::nearest4(
-                &self.tree,
-                &threaded::Surround { maps },
-                objects,
-                rays,
-                tmin,
-                tmax,
-                c,
-            ),
+            Search::Threaded(maps) => {
+                let search = threaded::Surround { maps };
+                packet::nearest4(tree, &search, objects, rays, range, hint, c)
+            }
         }
     }
 

@@ -25,24 +25,31 @@ use crate::geometry::Ray;
 use crate::scene::Object;
 
 /// Nearest hits of four rays with `tmin < t < tmax`: exactly what
-/// [`nearest`] returns for each.
+/// [`nearest`] returns for each. Each ray tries the previous one's start
+/// leaf as its start hint (the first tries `*hint`: see
+/// [`super::walk::Leaves`]); `*hint` becomes the last start leaf.
+#[allow(clippy::too_many_arguments)]
 pub fn nearest4<N: NextLeaf>(
     tree: &Tree,
     search: &N,
     objects: &[Object],
     rays: &[Ray; 4],
-    tmin: f64,
-    tmax: f64,
+    (tmin, tmax): (f64, f64),
+    hint: &mut u32,
     c: &mut Counters,
 ) -> [Option<Hit>; 4] {
     let octant = |r: &Ray| (r.dir.x > 0.0, r.dir.y > 0.0, r.dir.z > 0.0);
     let o = octant(&rays[0]);
     if rays.iter().any(|r| octant(r) != o) {
         return std::array::from_fn(|k| {
-            nearest(tree, search, objects, &rays[k], (tmin, tmax), NONE, c).0
+            let (hit, leaves) = nearest(tree, search, objects, &rays[k], (tmin, tmax), *hint, c);
+            if leaves.start != NONE {
+                *hint = leaves.start;
+            }
+            hit
         });
     }
-    let args = (tree, search, objects, rays, (tmin, tmax), c);
+    let args = (tree, search, objects, rays, (tmin, tmax), hint, c);
     match o {
         (false, false, false) => nearest4_in::<N, false, false, false>(args),
         (true, false, false) => nearest4_in::<N, true, false, false>(args),
@@ -65,13 +72,15 @@ struct Lanes<const PX: bool, const PY: bool, const PZ: bool> {
     st: [Nearest; 4],
 }
 
-/// A packet query: the tree, the search, the objects, the rays, `(tmin, tmax)`.
+/// A packet query: the tree, the search, the objects, the rays, `(tmin,
+/// tmax)`, the start hint.
 type Packet<'a, N> = (
     &'a Tree,
     &'a N,
     &'a [Object],
     &'a [Ray; 4],
     (f64, f64),
+    &'a mut u32,
     &'a mut Counters,
 );
 
@@ -80,14 +89,16 @@ type Packet<'a, N> = (
 #[allow(clippy::needless_range_loop)]
 #[inline(never)]
 fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
-    (tree, search, objects, rays, range, c): Packet<'_, N>,
+    (tree, search, objects, rays, range, hint, c): Packet<'_, N>,
 ) -> [Option<Hit>; 4] {
     // 1. Each ray clipped to the cube and started in its first leaf.
     let tri = tree.prims.has_triangles();
     let mut start = |ray: &Ray| {
         let inv = reciprocal(ray);
         let (t0, t1) = tree.root.clip_inv(ray, inv, range.0, range.1)?;
-        Some(Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), NONE, c))
+        let w = Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), *hint, c);
+        *hint = w.leaf;
+        Some(w)
     };
     let mut l = Lanes {
         w: [
