@@ -73,8 +73,11 @@ fn accelerators(scene: &Scene, params: OctreeParams) -> Vec<(String, Accel)> {
     out
 }
 
+/// A nearest-hit answer, comparable bit for bit: object, t, u, v.
+type Key = Option<(u32, u64, u64, u64)>;
+
 /// What a nearest-hit query returned, comparable bit for bit.
-fn key(h: Option<octofarm_shared::accel::Hit>) -> Option<(u32, u64, u64, u64)> {
+fn key(h: Option<octofarm_shared::accel::Hit>) -> Key {
     h.map(|h| {
         (
             h.object,
@@ -147,7 +150,7 @@ fn check_hints(
     a: &Accel,
     objs: &[Object],
     q: &Queries,
-    (want, want_sh): (&[Option<(u32, u64, u64, u64)>], &[bool]),
+    (want, want_sh): (&[Key], &[bool]),
 ) {
     let nodes = match a {
         Accel::Octree(o) => o.tree().nodes.len(),

@@ -403,6 +403,7 @@ pub fn nearest<N: NextLeaf>(
 
 /// [`nearest`] for one direction octant, inside the cube from `t0` to `t1`;
 /// `None` when the walk gave up.
+#[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     tree: &Tree,
@@ -547,9 +548,7 @@ pub fn any<N: NextLeaf>(
     c: &mut Counters,
 ) -> Option<u32> {
     let inv = reciprocal(ray);
-    let Some((t0, t1)) = tree.root.clip_inv(ray, inv, tmin, tmax) else {
-        return None;
-    };
+    let (t0, t1) = tree.root.clip_inv(ray, inv, tmin, tmax)?;
     let range = (tmin, tmax, t0, t1);
     match by_octant!(
         ray.dir, any_in, N, tree, search, objects, ray, inv, range, hint, c
@@ -563,6 +562,7 @@ pub fn any<N: NextLeaf>(
 }
 
 /// [`any`] for one direction octant; `None` when the walk gave up.
+#[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     tree: &Tree,
