@@ -95,16 +95,17 @@ def main():
                "and each row's figures come from the same run, alternating programs scene by scene. "
                f"Embree: Debian `libembree-dev` (3.13) through `../shared/tools/embree-bench`; POV-Ray: {pov_version}.\n")
     out.append("## Primary rays, 512x512, one thread\n")
-    out.append("`octofarm bench SCENE --accel threaded --threads 1` (threaded octree, maps 1+2+3, f64, exact: the brute-force hit for every ray) "
+    out.append("`octofarm bench SCENE --accel threaded --threads 1` (threaded octree, maps 1+2+3, f64, exact: the brute-force hit for every ray; "
+               "pixels cast as 2x2 packets walked together while they share leaves) "
                "against `embree-bench SCENE --threads 1 --no-shadow` (BVH, quality high; single rays `rtcIntersect1`, packets `rtcIntersectN` at the widest native width; "
                "cones as 64 triangles, polygons triangulated). Goal: at least 0.5x Embree's single-ray throughput on balls-4, teapot-12, tetra-6, gears-4.\n")
-    out.append("| scene | octofarm Mrays/s | Embree 1-ray Mrays/s | Embree packet Mrays/s | octofarm / Embree 1-ray | goal 0.5x | hits (octofarm / Embree) |")
-    out.append("|---|---:|---:|---:|---:|---|---:|")
+    out.append("| scene | octofarm Mrays/s (2x2 packets) | Embree 1-ray Mrays/s | Embree packet Mrays/s | octofarm / Embree 1-ray | goal 0.5x | octofarm / Embree packet | hits (octofarm / Embree) |")
+    out.append("|---|---:|---:|---:|---:|---|---:|---:|")
     goal_scenes = {"balls-4", "teapot-12", "tetra-6", "gears-4"}
     for r in rows:
         ratio = r["ours"] / r["single"]
         goal = ("met" if ratio >= 0.5 else "not met") if r["scene"] in goal_scenes else "-"
-        out.append(f"| {r['scene']} | {r['ours']:.2f} | {r['single']:.2f} | {r['packet']:.2f} (x{r['packet_w']}) | {ratio:.2f}x | {goal} | {r['ours_hits']:,} / {r['emb_hits']:,} |")
+        out.append(f"| {r['scene']} | {r['ours']:.2f} | {r['single']:.2f} | {r['packet']:.2f} (x{r['packet_w']}) | {ratio:.2f}x | {goal} | {r['ours'] / r['packet']:.2f}x | {r['ours_hits']:,} / {r['emb_hits']:,} |")
     out.append("\n## Full renders, 512x512, one thread, ray-tree depth 5, cutoff 1/255\n")
     out.append("`octofarm render SCENE --local --threads 1 --max-depth 5 --cutoff 0.0039` (render seconds, parse and build excluded) against "
                "`povray +ISCENE.pov +W512 +H512 +WT1 -A` (its reported trace time; POV-Ray's defaults max_trace_level 5 and adc_bailout 1/255). "
