@@ -73,7 +73,7 @@ pub struct Tracer<'a> {
     /// points are usually blocked by the same object. Exact: a light is
     /// blocked when any opaque object is hit before it, whichever is found
     /// first. A tracer is one thread's, so the cache needs no lock; see
-    /// [`Tracer::forget_occluders`] for keeping counters split-independent.
+    /// [`Tracer::start_row`] for keeping counters split-independent.
     occluders: Vec<Cell<u32>>,
     /// The leaf the last eye ray's walk started in: the next eye ray's start
     /// hint (see [`Accel::intersect_from`]; changes counters, never a hit).
