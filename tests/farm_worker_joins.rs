@@ -9,7 +9,12 @@ use std::time::Duration;
 async fn a_worker_joining_mid_job_gets_work() {
     // Proves: tasks are pulled, so a late worker takes rows of the running job.
     let path = scene("spd/balls-2.nff");
-    let settings = sized(160, 480);
+    // 16 samples a pixel: ~1 s of rendering on one worker, so the job is far
+    // from done when the late worker joins (at 1 spp it could finish first).
+    let settings = octofarm_shared::RenderSettings {
+        spp: 16,
+        ..sized(160, 480)
+    };
     let master = Master::start(test_config(Duration::from_secs(10))).await;
     let first = Worker::start(&master.url, "early", 1);
     let mut client = master.client().await;

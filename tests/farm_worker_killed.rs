@@ -11,7 +11,11 @@ async fn a_killed_worker_s_rows_are_rendered_elsewhere() {
     // Proves: SIGKILL of the real `octofarm-worker` binary while it holds leases does not
     // stop the job: the leases expire, another worker takes them, the image is identical.
     let path = scene("spd/balls-2.nff");
-    let settings = sized(128, 600);
+    // 16 samples a pixel, so the job is far from done when the worker is killed.
+    let settings = octofarm_shared::RenderSettings {
+        spp: 16,
+        ..sized(128, 600)
+    };
     let master = Master::start(test_config(Duration::from_millis(600))).await;
     let mut child = Command::new(worker_binary())
         .args([
