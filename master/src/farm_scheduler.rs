@@ -505,6 +505,10 @@ struct Job {
     timings: Vec<TaskTiming>,
     pixels: Vec<[f32; 3]>,
     rows_done: u32,
+    /// Rows of `rows_done` accepted but not yet on disk (a durable master
+    /// stores them after `complete_run`): views leave them out, so no client
+    /// ever sees a row that a crash could still lose.
+    rows_unstored: u32,
     counters: Counters,
     shares: BTreeMap<WorkerId, Share>,
     failures: HashMap<WorkerId, u32>,
@@ -618,6 +622,7 @@ impl Scheduler {
                 error: None,
                 pixels,
                 rows_done: 0,
+                rows_unstored: 0,
                 counters: Counters::default(),
                 shares: BTreeMap::new(),
                 failures: HashMap::new(),
@@ -1193,6 +1198,18 @@ impl Scheduler {
         (total as u64 <= crate::limits::MAX_JOB_PIXELS).then_some(total)
     }
 
+    /// `rows` accepted rows of `job` are being stored (`held`) or are now on
+    /// disk (`!held`): until then [`Scheduler::job`] does not count them.
+    pub fn hold_unstored(&mut self, job: JobId, rows: u32, held: bool) {
+        if let Some(j) = self.jobs.get_mut(&job) {
+            j.rows_unstored = if held {
+                j.rows_unstored + rows
+            } else {
+                j.rows_unstored.saturating_sub(rows)
+            };
+        }
+    }
+
     /// The job and the piece `(y0, y1, x0, x1)` a lease covers (for storing its result).
     pub fn lease_piece(&self, lease_id: LeaseId) -> Option<(JobId, u32, u32, u32, u32)> {
         let l = self.leases.get(&lease_id)?;
@@ -1454,7 +1471,7 @@ impl Scheduler {
             width: job.sub.width,
             height: job.sub.height,
             state: job.state,
-            rows_done: job.rows_done,
+            rows_done: job.rows_done - job.rows_unstored.min(job.rows_done),
             rows_per_task: match job.policy {
                 TaskPolicy::Rows(n) => n,
                 _ => 0,
@@ -1653,6 +1670,31 @@ mod tests {
         assert_eq!(s.rows(job, 3, 4), row(3.0, 1));
         // The next run follows on.
         assert_eq!(s.lease_run(w, 8).unwrap()[0].y0, 8);
+    }
+
+    #[test]
+    fn rows_being_stored_are_not_shown_until_they_are_on_disk() {
+        // Proves: a durable master's accepted rows stay out of the job view
+        // while they are being stored, and count once stored.
+        let (mut s, _) = farm();
+        let w = s.register("w");
+        let job = s.submit(submission(200)).unwrap();
+        let run = s.lease_run(w, 8).unwrap();
+        let px: Vec<[f32; 3]> = (0..8).flat_map(|y| row(y as f32, 1)).collect();
+        s.complete_run(
+            w,
+            &ids(&run),
+            &px,
+            &Counters::default(),
+            TaskReport::default(),
+        )
+        .unwrap();
+        s.hold_unstored(job, 8, true);
+        assert_eq!(s.job(job).unwrap().rows_done, 0, "shown before stored");
+        s.hold_unstored(job, 5, false);
+        assert_eq!(s.job(job).unwrap().rows_done, 5);
+        s.hold_unstored(job, 3, false);
+        assert_eq!(s.job(job).unwrap().rows_done, 8);
     }
 
     #[test]

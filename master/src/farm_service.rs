@@ -601,11 +601,31 @@ impl WorkerService for Workers {
             },
             worker_wait: Duration::from_micros(req.worker_wait_us),
         };
-        let (completions, pieces) = {
+        // Rows a durable master accepts are held out of every job view until they
+        // are on disk (a watcher must never see a row a crash could still lose).
+        let unstored = |c: &[Completion]| -> Vec<(JobId, u32)> {
+            c.iter()
+                .filter_map(|c| match *c {
+                    Completion::Accepted { job_id, y0, y1, .. } if y1 > y0 => {
+                        Some((job_id, y1 - y0))
+                    }
+                    _ => None,
+                })
+                .collect()
+        };
+        let (completions, pieces, held) = {
             let mut s = self.0.sched();
             let pieces: Vec<_> = leases.iter().map(|&l| s.lease_piece(l)).collect();
             let c = s.complete_run(req.worker_id, &leases, &pixels, &counters, report)?;
-            (c, pieces)
+            let held = if self.0.store.is_some() {
+                unstored(&c)
+            } else {
+                Vec::new()
+            };
+            for &(job, rows) in &held {
+                s.hold_unstored(job, rows, true);
+            }
+            (c, pieces, held)
         };
         // Durable before acknowledged: accepted pieces are on disk before the worker hears.
         if let Some(store) = &self.0.store {
@@ -634,7 +654,9 @@ impl WorkerService for Workers {
             }
             // In row order, as the run's tasks.
             accepted.reverse();
-            if !accepted.is_empty() {
+            let stored = if accepted.is_empty() {
+                Ok(Ok(()))
+            } else {
                 let store = store.clone();
                 tokio::task::spawn_blocking(move || {
                     accepted
@@ -642,9 +664,16 @@ impl WorkerService for Workers {
                         .try_for_each(|(job, piece)| store.append_piece(*job, piece))
                 })
                 .await
+            };
+            {
+                let mut s = self.0.sched();
+                for &(job, rows) in &held {
+                    s.hold_unstored(job, rows, false);
+                }
+            }
+            stored
                 .map_err(|e| Status::internal(e.to_string()))?
                 .map_err(|e| Status::internal(format!("storing the result failed: {e}")))?;
-            }
         }
         let mut reply = v1::CompleteTaskResponse::default();
         for c in completions {
