@@ -1,5 +1,7 @@
 //! The voxel walk both octree searches share: clip the ray to the cube, find
-//! the first leaf, and per leaf: test its objects (mailboxed), compute the
+//! the first leaf (the caller's hint leaf when it surely holds the start
+//! point, see [`Leaves`], else a search from the root), and per leaf: test
+//! its objects (mailboxed), compute the
 //! exit point from the three candidate planes, classify the exit (face, edge,
 //! corner), step past it by Min_len / 2 along the exit normal(s), and ask the
 //! search ([`NextLeaf`]) for the leaf holding that point.
