@@ -172,7 +172,8 @@ impl Accel {
         tmax: f64,
         c: &mut Counters,
     ) -> [Option<Hit>; 4] {
-        self.intersect4_from(objects, rays, (tmin, tmax), &mut NONE.clone(), c)
+        let mut no_hint = NONE;
+        self.intersect4_from(objects, rays, (tmin, tmax), &mut no_hint, c)
     }
 
     /// [`Accel::intersect4`] for the next quad of a row: each ray tries the

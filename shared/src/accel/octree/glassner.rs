@@ -11,6 +11,10 @@ use glam::DVec3;
 pub struct TopDown;
 
 impl NextLeaf for TopDown {
+    /// The thesis' baseline finds every ray's first voxel from the root, as
+    /// Glassner's paper does.
+    const TAKES_HINTS: bool = false;
+
     #[inline]
     fn next(
         &self,

@@ -98,9 +98,8 @@ impl Octree {
     }
 
     /// [`Octree::intersect`], trying leaf `hint` first as the start leaf
-    /// (see [`walk::Leaves`]); also returns where the walk started and ended.
-    /// Glassner's search ignores hints: the thesis' baseline finds every
-    /// ray's first voxel from the root, as his paper does.
+    /// (see [`walk::Leaves`]; Glassner's search takes none); also returns
+    /// where the walk started and ended.
     #[inline]
     pub fn intersect_from(
         &self,
@@ -113,7 +112,7 @@ impl Octree {
         let tree = &self.tree;
         match self.search {
             Search::Glassner => {
-                walk::nearest(tree, &glassner::TopDown, objects, ray, range, NONE, c)
+                walk::nearest(tree, &glassner::TopDown, objects, ray, range, hint, c)
             }
             Search::Threaded(maps) => {
                 let search = threaded::Surround { maps };
@@ -138,8 +137,7 @@ impl Octree {
         let tree = &self.tree;
         match self.search {
             Search::Glassner => {
-                let none = &mut NONE.clone();
-                packet::nearest4(tree, &glassner::TopDown, objects, rays, range, none, c)
+                packet::nearest4(tree, &glassner::TopDown, objects, rays, range, hint, c)
             }
             Search::Threaded(maps) => {
                 let search = threaded::Surround { maps };
@@ -174,7 +172,7 @@ impl Octree {
     ) -> Option<u32> {
         let tree = &self.tree;
         match self.search {
-            Search::Glassner => walk::any(tree, &glassner::TopDown, objects, ray, range, NONE, c),
+            Search::Glassner => walk::any(tree, &glassner::TopDown, objects, ray, range, hint, c),
             Search::Threaded(maps) => {
                 let search = threaded::Surround { maps };
                 walk::any(tree, &search, objects, ray, range, hint, c)

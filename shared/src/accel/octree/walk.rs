@@ -29,6 +29,10 @@ const STEP_FACTOR: u64 = 4;
 
 /// Where the walk goes after a leaf.
 pub trait NextLeaf {
+    /// Whether a walk with this search may start in a hint leaf (see
+    /// [`Tree::surely_holds`]) instead of searching from the root.
+    const TAKES_HINTS: bool = true;
+
     /// The leaf holding `q`, a point just past `leaf`'s exit; `exits` has bit
     /// `a` set for every axis `a` the ray exits across (1 bit: face, 2: edge,
     /// 3: corner); `positive[a]` is the sign of the ray direction.
@@ -116,11 +120,12 @@ pub(super) enum Step {
 }
 
 impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
-    /// Start inside the cube at `t0`: the first leaf, `hint` when it
-    /// certainly holds the start point (see [`Tree::surely_holds`]: then the
-    /// search from the root would find it too), else from the root.
+    /// Start inside the cube at `t0`: the first leaf, `hint` when search `N`
+    /// takes hints and it certainly holds the start point (see
+    /// [`Tree::surely_holds`]: then the search from the root would find it
+    /// too), else from the root.
     #[inline(always)]
-    pub(super) fn new(
+    pub(super) fn new<N: NextLeaf>(
         tree: &Tree,
         ray: &Ray,
         inv: [f64; 3],
@@ -136,7 +141,7 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
             moving: d.map(|x| x != 0.0),
         };
         let p = ray.at(t0);
-        let leaf = if hint != NONE && tree.surely_holds(hint, p) {
+        let leaf = if N::TAKES_HINTS && hint != NONE && tree.surely_holds(hint, p) {
             c.start_hints += 1;
             hint
         } else {
@@ -419,7 +424,7 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
 ) -> Option<(Option<Hit>, Leaves)> {
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
-        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), hint, c);
+        let mut w = Walker::<PX, PY, PZ>::new::<N>(tree, ray, inv, (t0, t1), hint, c);
         let start = w.leaf;
         let mut st = Nearest::new(tmax);
         let found = walk_alone(
@@ -578,7 +583,7 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
 ) -> Option<Option<u32>> {
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
-        let mut w = Walker::<PX, PY, PZ>::new(tree, ray, inv, (t0, t1), hint, c);
+        let mut w = Walker::<PX, PY, PZ>::new::<N>(tree, ray, inv, (t0, t1), hint, c);
         loop {
             c.voxel_visits += 1;
             let node = &tree.nodes[w.leaf as usize];
