@@ -1198,15 +1198,19 @@ impl Scheduler {
         (total as u64 <= crate::limits::MAX_JOB_PIXELS).then_some(total)
     }
 
-    /// `rows` accepted rows of `job` are being stored (`held`) or are now on
-    /// disk (`!held`): until then [`Scheduler::job`] does not count them.
-    pub fn hold_unstored(&mut self, job: JobId, rows: u32, held: bool) {
+    /// `rows` accepted rows of `job` are being stored: [`Scheduler::job`]
+    /// leaves them out until [`Scheduler::release_stored`].
+    pub fn hold_unstored(&mut self, job: JobId, rows: u32) {
         if let Some(j) = self.jobs.get_mut(&job) {
-            j.rows_unstored = if held {
-                j.rows_unstored + rows
-            } else {
-                j.rows_unstored.saturating_sub(rows)
-            };
+            j.rows_unstored += rows;
+        }
+    }
+
+    /// `rows` rows held by [`Scheduler::hold_unstored`] are on disk (or
+    /// failed to store: the RPC fails, the rows count as before).
+    pub fn release_stored(&mut self, job: JobId, rows: u32) {
+        if let Some(j) = self.jobs.get_mut(&job) {
+            j.rows_unstored = j.rows_unstored.saturating_sub(rows);
         }
     }
 
@@ -1689,11 +1693,11 @@ mod tests {
             TaskReport::default(),
         )
         .unwrap();
-        s.hold_unstored(job, 8, true);
+        s.hold_unstored(job, 8);
         assert_eq!(s.job(job).unwrap().rows_done, 0, "shown before stored");
-        s.hold_unstored(job, 5, false);
+        s.release_stored(job, 5);
         assert_eq!(s.job(job).unwrap().rows_done, 5);
-        s.hold_unstored(job, 3, false);
+        s.release_stored(job, 3);
         assert_eq!(s.job(job).unwrap().rows_done, 8);
     }
 

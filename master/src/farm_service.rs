@@ -601,29 +601,22 @@ impl WorkerService for Workers {
             },
             worker_wait: Duration::from_micros(req.worker_wait_us),
         };
-        // Rows a durable master accepts are held out of every job view until they
-        // are on disk (a watcher must never see a row a crash could still lose).
-        let unstored = |c: &[Completion]| -> Vec<(JobId, u32)> {
-            c.iter()
-                .filter_map(|c| match *c {
-                    Completion::Accepted { job_id, y0, y1, .. } if y1 > y0 => {
-                        Some((job_id, y1 - y0))
-                    }
-                    _ => None,
-                })
-                .collect()
-        };
         let (completions, pieces, held) = {
             let mut s = self.0.sched();
             let pieces: Vec<_> = leases.iter().map(|&l| s.lease_piece(l)).collect();
             let c = s.complete_run(req.worker_id, &leases, &pixels, &counters, report)?;
-            let held = if self.0.store.is_some() {
-                unstored(&c)
-            } else {
-                Vec::new()
-            };
-            for &(job, rows) in &held {
-                s.hold_unstored(job, rows, true);
+            // Rows a durable master accepts are held out of every job view until they
+            // are on disk (a watcher must never see a row a crash could still lose).
+            let mut held: Vec<(JobId, u32)> = Vec::new();
+            if self.0.store.is_some() {
+                for c in &c {
+                    if let Completion::Accepted { job_id, y0, y1, .. } = *c
+                        && y1 > y0
+                    {
+                        s.hold_unstored(job_id, y1 - y0);
+                        held.push((job_id, y1 - y0));
+                    }
+                }
             }
             (c, pieces, held)
         };
@@ -668,7 +661,7 @@ impl WorkerService for Workers {
             {
                 let mut s = self.0.sched();
                 for &(job, rows) in &held {
-                    s.hold_unstored(job, rows, false);
+                    s.release_stored(job, rows);
                 }
             }
             stored
