@@ -2,6 +2,7 @@
 //! (comparable with `../shared/tools/embree-bench`). Owns its flags; must not shade.
 
 use crate::cmd_local::{load_scene, pool};
+use octofarm_shared::accel::{OctreeParams, octree::params};
 use octofarm_shared::{AccelKind, RenderSettings, Renderer, Result, bench};
 use std::path::PathBuf;
 
@@ -22,6 +23,12 @@ pub struct BenchArgs {
     /// Image size as WIDTHxHEIGHT (default: the scene's `resolution`).
     #[arg(long, value_name = "WxH", value_parser = crate::render_opts::parse_size)]
     pub size: Option<(u32, u32)>,
+    /// Octree: a voxel listing more objects than N splits (the thesis used 8).
+    #[arg(long, default_value_t = params::DEFAULT_MAX_OBJECTS, value_name = "N")]
+    pub max_objects: usize,
+    /// Octree: deepest level a voxel may split to (root = 0).
+    #[arg(long, default_value_t = params::DEFAULT_MAX_DEPTH, value_name = "N")]
+    pub max_tree_depth: u32,
     /// Print one JSON object (else a readable line).
     #[arg(long)]
     pub json: bool,
@@ -35,6 +42,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         height: args.size.map(|s| s.1),
         accel: args.accel,
         threads: args.threads,
+        octree: OctreeParams {
+            max_objects: args.max_objects,
+            max_depth: args.max_tree_depth,
+            ..OctreeParams::default()
+        },
         ..RenderSettings::default()
     };
     let pool = pool(Some(args.threads));

@@ -79,6 +79,49 @@ fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
     }
 }
 
+/// `bench --max-objects/--max-tree-depth` build a different octree (other
+/// walk counters) that finds exactly the same hits; bad values are refused.
+#[test]
+fn bench_octree_flags_change_the_tree_not_the_hits() {
+    let bench = |extra: &[&str]| -> serde_json::Value {
+        let out = octofarm()
+            .args(["bench", "--json", "--repeat", "1", "--accel", "threaded"])
+            .args(["--size", "64x64"])
+            .args(extra)
+            .arg(scene("spd/balls-2.nff"))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let default = bench(&[]);
+    let fine = bench(&["--max-objects", "1", "--max-tree-depth", "12"]);
+    let coarse = bench(&["--max-objects", "64", "--max-tree-depth", "3"]);
+    for other in [&fine, &coarse] {
+        assert_eq!(other["hits"], default["hits"]);
+        // The same hit distances, bit for bit (JSON keeps every f64 digit).
+        assert_eq!(other["checksum"], default["checksum"]);
+        assert_ne!(
+            other["counters"]["voxel_visits"], default["counters"]["voxel_visits"],
+            "the flags did not change the tree"
+        );
+    }
+    assert!(
+        fine["counters"]["tests_sphere"].as_u64() < coarse["counters"]["tests_sphere"].as_u64(),
+        "finer voxels should test fewer spheres: {} vs {}",
+        fine["counters"]["tests_sphere"],
+        coarse["counters"]["tests_sphere"]
+    );
+    let out = octofarm()
+        .args(["bench", "--max-objects", "0"])
+        .arg(scene("spd/balls-2.nff"))
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("max objects"), "{err}");
+}
+
 #[test]
 fn depth_pfm_holds_primary_hit_distances_bottom_row_first() {
     let (png, depth, stats) = (tmp("d.png"), tmp("d.pfm"), tmp("d.json"));
