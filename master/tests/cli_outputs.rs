@@ -91,7 +91,11 @@ fn bench_octree_flags_change_the_tree_not_the_hits() {
             .arg(scene("spd/balls-2.nff"))
             .output()
             .unwrap();
-        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
         serde_json::from_slice(&out.stdout).unwrap()
     };
     let default = bench(&[]);
