@@ -8,6 +8,7 @@
 
 use glam::DVec3;
 use octofarm_shared::accel::{Accel, AccelKind, Maps, NONE, OctreeParams};
+use octofarm_shared::camera::Camera;
 use octofarm_shared::counters::Counters;
 use octofarm_shared::geometry::{Cone, Polygon, Ray, Shape, Sphere};
 use octofarm_shared::scene::{Object, Scene};
@@ -214,17 +215,9 @@ fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
     );
     let brute = Accel::build(scene, AccelKind::Brute, &OctreeParams::default());
     let mut c = Counters::default();
-    // 1. Primary rays through random pixels (the camera at 64x64).
-    let r = Renderer::new(
-        scene.clone(),
-        &RenderSettings {
-            width: Some(64),
-            height: Some(64),
-            ..Default::default()
-        },
-    )
-    .expect("renderer");
-    let cam = r.camera();
+    // 1. Primary rays through random pixels (the camera at 64x64, in the
+    //    scene's own coordinates: a renderer's camera is camera-relative).
+    let cam = Camera::new(&scene.view, 64, 64);
     for _ in 0..n {
         let ray = cam.pixel_ray(rng.below(64) as u32, rng.below(64) as u32);
         q.nearest.push((ray, cam.hither));
@@ -299,7 +292,39 @@ fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
             rng.range(0.0, 2.0) * (hi - lo).max_element(),
         ));
     }
-    // 5. Rays aimed at voxel corners and edge midpoints, and axis-parallel rays along voxel edges.
+    // 5. Rays aimed at the scene bounds' corners, edge midpoints and faces
+    //    (the walks start and stop on those bounds grown by the tolerance),
+    //    from outside and from inside, grazing ones included.
+    for k in 0..n / 2 {
+        let mut target = b.min;
+        for a in 0..3 {
+            match rng.below(4) {
+                0 => {}
+                1 => target[a] = b.max[a],
+                2 => target[a] = (b.min[a] + b.max[a]) * 0.5,
+                _ => target[a] = rng.range(b.min[a], b.max[a]),
+            }
+        }
+        let origin = match k % 3 {
+            0 => rng.point(lo, hi),
+            1 => target + rng.dir() * (hi - lo).max_element(),
+            // Nearly along a face of the bounds.
+            _ => {
+                let mut o = target + rng.dir() * (hi - lo).max_element();
+                let a = rng.below(3);
+                o[a] = target[a] + (rng.f() - 0.5) * 1e-9;
+                o
+            }
+        };
+        if let Some(d) = (target - origin).try_normalize() {
+            q.nearest.push((Ray { origin, dir: d }, 0.0));
+            q.shadow.push((
+                Ray { origin, dir: d },
+                (target - origin).length() * rng.range(0.5, 1.5),
+            ));
+        }
+    }
+    // 6. Rays aimed at voxel corners and edge midpoints, and axis-parallel rays along voxel edges.
     if let Accel::Octree(o) = tree_of {
         let nodes = &o.tree().nodes;
         for k in 0..n {

@@ -50,9 +50,11 @@ fn check(label: &str, scene: &Scene, quads: &[[Ray; 4]], tmin: f64) {
         let mut cp = Counters::default();
         // Quads in a row chain their start hints, as the benchmark's do.
         let mut hint = NONE;
+        let mut hits = 0;
         for (n, quad) in quads.iter().enumerate() {
             let got = a.intersect4(objs, quad, tmin, f64::INFINITY, &mut cp);
             let hinted = a.intersect4_from(objs, quad, (tmin, f64::INFINITY), &mut hint, &mut cp);
+            hits += got.iter().flatten().count();
             for k in 0..4 {
                 assert_eq!(
                     key(hinted[k]),
@@ -74,6 +76,7 @@ fn check(label: &str, scene: &Scene, quads: &[[Ray; 4]], tmin: f64) {
             }
         }
         assert_eq!(cp.octree_fallbacks, 0, "{label}: {name} gave up a walk");
+        assert!(hits > 0, "{label}: {name}: no ray hit anything");
         if name.starts_with("threaded") && !quads.is_empty() {
             assert!(
                 cp.start_hints > 0,
@@ -83,8 +86,10 @@ fn check(label: &str, scene: &Scene, quads: &[[Ray; 4]], tmin: f64) {
     }
 }
 
-/// Every 2x2 pixel quad of `scene`'s camera at `size` x `size`.
-fn pixel_quads(scene: &Scene, size: u32) -> (Vec<[Ray; 4]>, f64) {
+/// Every 2x2 pixel quad of `scene`'s camera at `size` x `size`, and the scene
+/// those rays are in: the renderer's, moved to camera-relative coordinates
+/// (rays from its camera would miss the scene as loaded).
+fn pixel_quads(scene: &Scene, size: u32) -> (Vec<[Ray; 4]>, f64, Scene) {
     let r = Renderer::new(
         scene.clone(),
         &RenderSettings {
@@ -106,7 +111,7 @@ fn pixel_quads(scene: &Scene, size: u32) -> (Vec<[Ray; 4]>, f64) {
             ]);
         }
     }
-    (quads, cam.hither)
+    (quads, cam.hither, r.scene().clone())
 }
 
 fn load(name: &str) -> Scene {
@@ -129,14 +134,12 @@ fn pixel_quads_agree_with_brute_force_and_single_rays() {
         "spd/mount-2.nff",
         "spd/rings-2.nff",
     ] {
-        let scene = load(name);
-        let (quads, hither) = pixel_quads(&scene, 48);
+        let (quads, hither, scene) = pixel_quads(&load(name), 48);
         check(name, &scene, &quads, hither);
     }
     // tetra-6 has nodes whose `min + size` rounds past the cube's face
     // (`Tree::in_root` false): the lanes' face hops keep the cube test there.
-    let scene = load("spd/tetra-6.nff");
-    let (quads, hither) = pixel_quads(&scene, 32);
+    let (quads, hither, scene) = pixel_quads(&load("spd/tetra-6.nff"), 32);
     check("spd/tetra-6.nff", &scene, &quads, hither);
 }
 

@@ -180,6 +180,12 @@ pub struct Tree {
     pub surround: Vec<[u32; 6]>,
     /// The bounding cube.
     pub root: Aabb,
+    /// The scene's bounds grown by [`Tree::tol`] (inside the cube): every
+    /// hit point lies in it, so a walk starts where a ray enters it and ends
+    /// where the ray leaves it, not at the cube's faces (for a flat scene
+    /// most of the cube is empty space above and below it). The cube itself
+    /// for an empty scene.
+    pub bounds: Aabb,
     /// Absolute "passes through" tolerance (see [`TOLERANCE`]).
     pub tol: f64,
     /// Half the side of the smallest voxel: how far past an exit point the
@@ -262,6 +268,14 @@ impl Tree {
                 Vec::new()
             },
             root,
+            bounds: if b.is_empty() {
+                root
+            } else {
+                Aabb::new(
+                    (b.min - DVec3::splat(tol)).max(root.min),
+                    (b.max + DVec3::splat(tol)).min(root.max),
+                )
+            },
             tol,
             step: 0.0,
             object_count: scene.objects.len(),

@@ -91,11 +91,11 @@ type Packet<'a, N> = (
 fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     (tree, search, objects, rays, range, hint, c): Packet<'_, N>,
 ) -> [Option<Hit>; 4] {
-    // 1. Each ray clipped to the cube and started in its first leaf.
+    // 1. Each ray clipped to the scene's bounds and started in its first leaf.
     let tri = tree.prims.has_triangles();
     let mut start = |ray: &Ray| {
         let inv = reciprocal(ray);
-        let (t0, t1) = tree.root.clip_inv(ray, inv, range.0, range.1)?;
+        let (t0, t1) = tree.bounds.clip_inv(ray, inv, range.0, range.1)?;
         let w = Walker::<PX, PY, PZ>::new::<N>(tree, ray, inv, (t0, t1), *hint, c);
         *hint = w.leaf;
         Some(w)
