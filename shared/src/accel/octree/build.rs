@@ -6,6 +6,7 @@
 //! links, children of a node contiguous, every leaf's object indices in one
 //! `Vec<u32>`. Owns storage and build statistics; must not walk rays.
 
+use super::hull::Hull;
 use super::overlap::{octant_mask, surface_meets_box};
 use super::params::{Maps, OctreeParams};
 use crate::accel::prims::Prims;
@@ -110,6 +111,8 @@ pub struct BuildStats {
     pub references: usize,
     /// Most objects listed by one leaf.
     pub max_leaf_objects: usize,
+    /// Diagonal slabs of the scene's hull the walks clip rays to (see [`Hull`]).
+    pub hull_slabs: usize,
     /// Bytes of the node array, object lists and surround pointers.
     pub memory_bytes: usize,
     /// Wall time of the build.
@@ -160,6 +163,7 @@ impl BuildStats {
                 "octree max objects in a leaf",
                 self.max_leaf_objects.to_string(),
             ),
+            ("octree hull slabs", self.hull_slabs.to_string()),
             ("octree memory (bytes)", self.memory_bytes.to_string()),
             (
                 "octree build time (s)",
@@ -180,12 +184,11 @@ pub struct Tree {
     pub surround: Vec<[u32; 6]>,
     /// The bounding cube.
     pub root: Aabb,
-    /// The scene's bounds grown by [`Tree::tol`] (inside the cube): every
-    /// hit point lies in it, so a walk starts where a ray enters it and ends
-    /// where the ray leaves it, not at the cube's faces (for a flat scene
-    /// most of the cube is empty space above and below it). The cube itself
-    /// for an empty scene.
-    pub bounds: Aabb,
+    /// Where the scene is (its bounding box and diagonal slabs, grown by
+    /// [`Tree::tol`], inside the cube): every hit point lies in it, so a walk
+    /// starts where a ray enters it and ends where the ray leaves it, not at
+    /// the cube's faces (for a flat scene most of the cube is empty space).
+    pub hull: Hull,
     /// Absolute "passes through" tolerance (see [`TOLERANCE`]).
     pub tol: f64,
     /// Half the side of the smallest voxel: how far past an exit point the
@@ -268,14 +271,7 @@ impl Tree {
                 Vec::new()
             },
             root,
-            bounds: if b.is_empty() {
-                root
-            } else {
-                Aabb::new(
-                    (b.min - DVec3::splat(tol)).max(root.min),
-                    (b.max + DVec3::splat(tol)).min(root.max),
-                )
-            },
+            hull: Hull::of(&bounds, root, tol),
             tol,
             step: 0.0,
             object_count: scene.objects.len(),
@@ -385,6 +381,7 @@ impl Tree {
         tree.in_root = tree.nodes.iter().map(|n| tree.root_contains(n)).collect();
         let s = &mut tree.stats;
         s.nodes = tree.nodes.len();
+        s.hull_slabs = tree.hull.slabs.len();
         s.min_len = min_len;
         s.references = tree.objects.len();
         s.memory_bytes = tree.nodes.len() * std::mem::size_of::<Node>()

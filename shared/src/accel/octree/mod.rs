@@ -7,6 +7,7 @@
 //! |---|---|
 //! | [`params`] | `max_objects`, `max_depth`, `maps` and their defaults |
 //! | [`build`] | the flattened node arrays, object lists, surround pointers (Maps 1 and 2) |
+//! | [`hull`] | where the scene is (box and diagonal slabs) and clipping rays to it |
 //! | [`overlap`] | "does this object's surface pass through this box" per shape |
 //! | [`walk`] | the voxel walk both searches share: clip, exit point, leaf tests, candidates |
 //! | [`glassner`] | next voxel by descending from the root |
@@ -19,6 +20,7 @@
 
 pub mod build;
 mod glassner;
+pub mod hull;
 pub mod mailbox;
 pub mod overlap;
 mod packet;

@@ -95,7 +95,7 @@ fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     let tri = tree.prims.has_triangles();
     let mut start = |ray: &Ray| {
         let inv = reciprocal(ray);
-        let (t0, t1) = tree.bounds.clip_inv(ray, inv, range.0, range.1)?;
+        let (t0, t1) = tree.hull.clip(ray, inv, range.0, range.1)?;
         let w = Walker::<PX, PY, PZ>::new::<N>(tree, ray, inv, (t0, t1), *hint, c);
         *hint = w.leaf;
         Some(w)

@@ -1,5 +1,5 @@
 //! The voxel walk both octree searches share: clip the ray to the scene's
-//! bounds ([`Tree::bounds`], inside the cube), find
+//! bounds ([`Tree::hull`], inside the cube), find
 //! the first leaf (the caller's hint leaf when it surely holds the start
 //! point, see [`Leaves`], else a search from the root), and per leaf: test
 //! its objects (mailboxed), compute the
@@ -394,7 +394,7 @@ pub fn nearest<N: NextLeaf>(
     // Rays that miss the scene's bounds hit nothing; the walk runs only
     // between where they enter and leave them.
     let inv = reciprocal(ray);
-    let Some((t0, t1)) = tree.bounds.clip_inv(ray, inv, tmin, tmax) else {
+    let Some((t0, t1)) = tree.hull.clip(ray, inv, tmin, tmax) else {
         return (None, Leaves::NONE);
     };
     let range = (tmin, tmax, t0, t1);
@@ -557,7 +557,7 @@ pub fn any<N: NextLeaf>(
     c: &mut Counters,
 ) -> Option<u32> {
     let inv = reciprocal(ray);
-    let (t0, t1) = tree.bounds.clip_inv(ray, inv, tmin, tmax)?;
+    let (t0, t1) = tree.hull.clip(ray, inv, tmin, tmax)?;
     let range = (tmin, tmax, t0, t1);
     match by_octant!(
         ray.dir, any_in, N, tree, search, objects, ray, inv, range, hint, c

@@ -1,0 +1,287 @@
+//! Where the scene is, as the walks clip rays to it: the objects' bounding
+//! box and, where they cut off enough of it, slabs across the box's face and
+//! body diagonals (a k-DOP: a tetrahedron fills a sixth of its box, a cone's
+//! or a sphere cluster's corners are empty). Every hit point lies inside all
+//! of them, so a walk starts where a ray enters them and stops where it
+//! leaves; a ray that misses them hits nothing. Each bound is grown by the
+//! tree's tolerance, far more than the rounding of a hit point or of a clip
+//! distance. Owns computing and clipping the hull; must not walk.
+
+use crate::geometry::{Aabb, Ray};
+use glam::DVec3;
+
+/// The slab directions tried besides the axes: face diagonals, then body
+/// diagonals (small integer vectors, so `n . p` rounds like any sum).
+const DIRECTIONS: [[f64; 3]; 10] = [
+    [1.0, 1.0, 0.0],
+    [1.0, -1.0, 0.0],
+    [1.0, 0.0, 1.0],
+    [1.0, 0.0, -1.0],
+    [0.0, 1.0, 1.0],
+    [0.0, 1.0, -1.0],
+    [1.0, 1.0, 1.0],
+    [1.0, 1.0, -1.0],
+    [1.0, -1.0, 1.0],
+    [-1.0, 1.0, 1.0],
+];
+
+/// Slabs are chosen greedily, each cutting off at least [`MIN_CUT`] of the
+/// length that sample chords of the box run inside it (and the slabs chosen
+/// before), and kept only when together they cut off [`MIN_TOTAL`]. A slab
+/// costs every ray a division and ~25 instructions on the way to its first
+/// leaf, so it must save whole leaf steps. Measured (primary rays, 512x512,
+/// best of 8 interleaved): tetra-6's four body diagonals (together 0.69)
+/// +22 %; teapot-12's two (0.47) -0.4 %, mount-6's one (0.26) -2 %, rings-7's
+/// one (0.22) 0 %, gears-4's one (0.17) -9 %.
+const MIN_CUT: f64 = 0.1;
+/// See [`MIN_CUT`].
+const MIN_TOTAL: f64 = 0.5;
+/// Sample chords for [`MIN_CUT`]: between seeded points on the box's faces.
+const CHORDS: usize = 512;
+
+/// The points `p` with `lo <= n . p <= hi`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Slab {
+    /// Direction (not unit: one of [`DIRECTIONS`]).
+    pub n: [f64; 3],
+    /// Its index in [`DIRECTIONS`].
+    pub k: usize,
+    /// Least `n . p` over the scene, grown.
+    pub lo: f64,
+    /// Greatest `n . p` over the scene, grown.
+    pub hi: f64,
+}
+
+/// The scene's bounds: a box and the diagonal slabs worth testing.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Hull {
+    /// The objects' bounding box grown by the tolerance (the cube itself
+    /// for an empty scene), inside the cube.
+    pub bounds: Aabb,
+    /// Diagonal slabs worth their test (see [`MIN_CUT`]), often none.
+    pub slabs: Vec<Slab>,
+    /// Per direction of [`DIRECTIONS`]: its slab's `(lo, hi)`, or `None`
+    /// when not kept (what [`Hull::clip`] reads: the directions' 0 and +-1
+    /// components then fold into additions).
+    kept: [Option<(f64, f64)>; 10],
+}
+
+impl Hull {
+    /// The hull of objects with bounding boxes `boxes` in cube `root`, grown
+    /// by `tol`.
+    pub fn of(boxes: &[Aabb], root: Aabb, tol: f64) -> Hull {
+        let b = boxes.iter().fold(Aabb::EMPTY, |acc, o| acc.union(o));
+        if b.is_empty() {
+            return Hull {
+                bounds: root,
+                slabs: Vec::new(),
+                kept: [None; 10],
+            };
+        }
+        let bounds = Aabb::new(
+            (b.min - DVec3::splat(tol)).max(root.min),
+            (b.max + DVec3::splat(tol)).min(root.max),
+        );
+        let dot = |n: &[f64; 3], p: DVec3| n[0] * p.x + n[1] * p.y + n[2] * p.z;
+        // The extreme of `n . p` over a box is at the corner picked by signs.
+        let corner = |n: &[f64; 3], bx: &Aabb, high: bool| {
+            let pick = |a: usize| {
+                if (n[a] > 0.0) == high {
+                    bx.max[a]
+                } else {
+                    bx.min[a]
+                }
+            };
+            DVec3::new(pick(0), pick(1), pick(2))
+        };
+        let candidates: Vec<Slab> = DIRECTIONS
+            .iter()
+            .enumerate()
+            .map(|(k, n)| {
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for o in boxes.iter().filter(|o| !o.is_empty()) {
+                    lo = lo.min(dot(n, corner(n, o, false)));
+                    hi = hi.max(dot(n, corner(n, o, true)));
+                }
+                let grow = tol * (n[0].abs() + n[1].abs() + n[2].abs());
+                Slab {
+                    n: *n,
+                    k,
+                    lo: lo - grow,
+                    hi: hi + grow,
+                }
+            })
+            .collect();
+        let chords = chords(&bounds);
+        let length = |slabs: &[Slab]| -> f64 {
+            let h = Hull::with(bounds, slabs);
+            chords
+                .iter()
+                .filter_map(|r| h.clip(r, r.dir.to_array().map(|x| 1.0 / x), 0.0, 1.0))
+                .map(|(t0, t1)| t1 - t0)
+                .sum()
+        };
+        // Greedily: the slab that cuts most, while it cuts enough.
+        let whole = length(&[]);
+        let mut slabs: Vec<Slab> = Vec::new();
+        let mut now = whole;
+        loop {
+            let best = candidates
+                .iter()
+                .filter(|c| !slabs.iter().any(|s| s.k == c.k))
+                .map(|c| {
+                    let mut with = slabs.clone();
+                    with.push(*c);
+                    (length(&with), *c)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0));
+            match best {
+                Some((l, c)) if now - l >= MIN_CUT * whole => {
+                    slabs.push(c);
+                    now = l;
+                }
+                _ => break,
+            }
+        }
+        if whole - now < MIN_TOTAL * whole {
+            slabs.clear();
+        }
+        Hull::with(bounds, &slabs)
+    }
+
+    /// The hull of box `bounds` and `slabs`.
+    fn with(bounds: Aabb, slabs: &[Slab]) -> Hull {
+        let mut kept = [None; 10];
+        for s in slabs {
+            kept[s.k] = Some((s.lo, s.hi));
+        }
+        Hull {
+            bounds,
+            slabs: slabs.to_vec(),
+            kept,
+        }
+    }
+
+    /// The part of `tmin..tmax` in which `ray` is inside the hull, or `None`
+    /// (`inv` is the reciprocal direction, as [`Aabb::clip_inv`] takes it).
+    #[inline]
+    pub fn clip(&self, ray: &Ray, inv: [f64; 3], tmin: f64, tmax: f64) -> Option<(f64, f64)> {
+        let (mut t0, mut t1) = self.bounds.clip_inv(ray, inv, tmin, tmax)?;
+        if self.slabs.is_empty() {
+            return Some((t0, t1));
+        }
+        for (k, n) in DIRECTIONS.iter().enumerate() {
+            let Some((lo, hi)) = self.kept[k] else {
+                continue;
+            };
+            let o = n[0] * ray.origin.x + n[1] * ray.origin.y + n[2] * ray.origin.z;
+            let d = n[0] * ray.dir.x + n[1] * ray.dir.y + n[2] * ray.dir.z;
+            if d == 0.0 {
+                if o < lo || o > hi {
+                    return None;
+                }
+                continue;
+            }
+            let r = 1.0 / d;
+            let (mut near, mut far) = ((lo - o) * r, (hi - o) * r);
+            if near > far {
+                std::mem::swap(&mut near, &mut far);
+            }
+            t0 = t0.max(near);
+            t1 = t1.min(far);
+            if t0 > t1 {
+                return None;
+            }
+        }
+        Some((t0, t1))
+    }
+}
+
+/// [`CHORDS`] segments between seeded points on the faces of `b`, as rays
+/// with `t` from 0 to 1 (a fixed seed: the same hull for the same scene).
+fn chords(b: &Aabb) -> Vec<Ray> {
+    let mut state = 0x9E37_79B9_7F4A_7C15u64;
+    let mut unit = move || {
+        state = state
+            .wrapping_mul(6_364_136_223_846_793_005)
+            .wrapping_add(1_442_695_040_888_963_407);
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    let mut on_face = move || {
+        let mut p = DVec3::new(unit(), unit(), unit());
+        let axis = ((unit() * 3.0) as usize).min(2);
+        p[axis] = if unit() < 0.5 { 0.0 } else { 1.0 };
+        b.min + (b.max - b.min) * p
+    };
+    (0..CHORDS)
+        .map(|_| {
+            let (a, z) = (on_face(), on_face());
+            Ray {
+                origin: a,
+                dir: z - a,
+            }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_tetrahedron_keeps_its_diagonal_slabs_and_a_box_keeps_none() {
+        let root = Aabb::new(DVec3::splat(-2.0), DVec3::splat(2.0));
+        // Four small boxes at alternate corners of the unit cube: a tetrahedron's hull.
+        let corners = [
+            [1.0, 1.0, 1.0],
+            [-1.0, -1.0, 1.0],
+            [-1.0, 1.0, -1.0],
+            [1.0, -1.0, -1.0],
+        ];
+        let tet: Vec<Aabb> = corners
+            .iter()
+            .map(|c| {
+                let c = DVec3::from_array(*c);
+                Aabb::new(c - 0.01, c + 0.01)
+            })
+            .collect();
+        let h = Hull::of(&tet, root, 1e-9);
+        assert!(
+            h.slabs.iter().any(|s| s.n == [1.0, 1.0, 1.0]),
+            "{:?}",
+            h.slabs
+        );
+        // A ray across the box's empty corner (-1, -1, -1) only (x + y + z
+        // = -2.7 there, where the tetrahedron has x + y + z >= -1) misses the hull.
+        let d = DVec3::new(1.0, -1.0, 0.0).normalize();
+        let ray = Ray {
+            origin: DVec3::new(-0.9, -0.9, -0.9) - d,
+            dir: d,
+        };
+        let inv = [1.0 / d.x, 1.0 / d.y, f64::NAN];
+        assert!(h.bounds.clip_inv(&ray, inv, 0.0, f64::INFINITY).is_some());
+        assert_eq!(h.clip(&ray, inv, 0.0, f64::INFINITY), None);
+        // One through a vertex's box still enters.
+        let ray = Ray {
+            origin: DVec3::new(1.0, 1.0, -5.0),
+            dir: DVec3::Z,
+        };
+        assert!(h.clip(&ray, inv, 0.0, f64::INFINITY).is_some());
+        // All eight corners of the cube: no diagonal cuts anything off.
+        let cube: Vec<Aabb> = (0..8)
+            .map(|i| {
+                let c = DVec3::new(
+                    if i & 1 == 0 { -1.0 } else { 1.0 },
+                    if i & 2 == 0 { -1.0 } else { 1.0 },
+                    if i & 4 == 0 { -1.0 } else { 1.0 },
+                );
+                Aabb::new(c - 0.01, c + 0.01)
+            })
+            .collect();
+        assert!(Hull::of(&cube, root, 1e-9).slabs.is_empty());
+        // No objects: the cube, no slabs.
+        let empty = Hull::of(&[], root, 1e-9);
+        assert_eq!(empty.bounds, root);
+        assert!(empty.slabs.is_empty());
+    }
+}
