@@ -164,12 +164,19 @@ impl Hull {
 
     /// The part of `tmin..tmax` in which `ray` is inside the hull, or `None`
     /// (`inv` is the reciprocal direction, as [`Aabb::clip_inv`] takes it).
-    #[inline]
+    /// Without slabs (most scenes) this is the box clip alone.
+    #[inline(always)]
     pub fn clip(&self, ray: &Ray, inv: [f64; 3], tmin: f64, tmax: f64) -> Option<(f64, f64)> {
-        let (mut t0, mut t1) = self.bounds.clip_inv(ray, inv, tmin, tmax)?;
+        let (t0, t1) = self.bounds.clip_inv(ray, inv, tmin, tmax)?;
         if self.slabs.is_empty() {
             return Some((t0, t1));
         }
+        self.clip_slabs(ray, t0, t1)
+    }
+
+    /// `t0..t1` clipped by the slabs.
+    #[inline(never)]
+    fn clip_slabs(&self, ray: &Ray, mut t0: f64, mut t1: f64) -> Option<(f64, f64)> {
         for (k, n) in DIRECTIONS.iter().enumerate() {
             let Some((lo, hi)) = self.kept[k] else {
                 continue;
