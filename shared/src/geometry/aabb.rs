@@ -69,31 +69,43 @@ impl Aabb {
     /// needs it too.
     #[inline]
     pub fn clip_inv(&self, ray: &Ray, inv: [f64; 3], tmin: f64, tmax: f64) -> Option<(f64, f64)> {
-        let mut t0 = tmin;
-        let mut t1 = tmax;
+        let (mut t0, mut t1) = (tmin, tmax);
         // Indexed, not `enumerate`d: the iterator cost ~11 instructions a ray.
         #[allow(clippy::needless_range_loop)]
         for a in 0..3 {
-            let o = ray.origin[a];
-            let d = ray.dir[a];
-            if d == 0.0 {
-                if o < self.min[a] || o > self.max[a] {
-                    return None;
-                }
-                continue;
-            }
-            let (mut near, mut far) = ((self.min[a] - o) * inv[a], (self.max[a] - o) * inv[a]);
-            if near > far {
-                std::mem::swap(&mut near, &mut far);
-            }
-            t0 = t0.max(near);
-            t1 = t1.min(far);
-            if t0 > t1 {
-                return None;
-            }
+            let slab = (self.min[a], self.max[a]);
+            (t0, t1) = slab_clip((t0, t1), slab, ray.origin[a], ray.dir[a], inv[a])?;
         }
         Some((t0, t1))
     }
+}
+
+/// `t0..t1` narrowed to where `o + t d` (one coordinate of a ray, `inv` =
+/// `1 / d`, unread when `d` is zero) lies in `lo..=hi`, or `None` when
+/// nothing is left; a zero `d` constrains only when `o` is outside.
+#[inline(always)]
+pub fn slab_clip(
+    (t0, t1): (f64, f64),
+    (lo, hi): (f64, f64),
+    o: f64,
+    d: f64,
+    inv: f64,
+) -> Option<(f64, f64)> {
+    if d == 0.0 {
+        if o < lo || o > hi {
+            return None;
+        }
+        return Some((t0, t1));
+    }
+    let (mut near, mut far) = ((lo - o) * inv, (hi - o) * inv);
+    if near > far {
+        std::mem::swap(&mut near, &mut far);
+    }
+    let (t0, t1) = (t0.max(near), t1.min(far));
+    if t0 > t1 {
+        return None;
+    }
+    Some((t0, t1))
 }
 
 #[cfg(test)]

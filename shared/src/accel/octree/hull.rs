@@ -7,7 +7,7 @@
 //! tree's tolerance, far more than the rounding of a hit point or of a clip
 //! distance. Owns computing and clipping the hull; must not walk.
 
-use crate::geometry::{Aabb, Ray};
+use crate::geometry::{Aabb, Ray, slab_clip};
 use glam::DVec3;
 
 /// The slab directions tried besides the axes: face diagonals, then body
@@ -183,22 +183,7 @@ impl Hull {
             };
             let o = n[0] * ray.origin.x + n[1] * ray.origin.y + n[2] * ray.origin.z;
             let d = n[0] * ray.dir.x + n[1] * ray.dir.y + n[2] * ray.dir.z;
-            if d == 0.0 {
-                if o < lo || o > hi {
-                    return None;
-                }
-                continue;
-            }
-            let r = 1.0 / d;
-            let (mut near, mut far) = ((lo - o) * r, (hi - o) * r);
-            if near > far {
-                std::mem::swap(&mut near, &mut far);
-            }
-            t0 = t0.max(near);
-            t1 = t1.min(far);
-            if t0 > t1 {
-                return None;
-            }
+            (t0, t1) = slab_clip((t0, t1), (lo, hi), o, d, 1.0 / d)?;
         }
         Some((t0, t1))
     }
