@@ -42,9 +42,7 @@ const CHORDS: usize = 512;
 /// The points `p` with `lo <= n . p <= hi`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Slab {
-    /// Direction (not unit: one of [`DIRECTIONS`]).
-    pub n: [f64; 3],
-    /// Its index in [`DIRECTIONS`].
+    /// Its direction `n`: an index into [`DIRECTIONS`].
     pub k: usize,
     /// Least `n . p` over the scene, grown.
     pub lo: f64,
@@ -60,9 +58,9 @@ pub struct Hull {
     pub bounds: Aabb,
     /// Diagonal slabs worth their test (see [`MIN_CUT`]), often none.
     pub slabs: Vec<Slab>,
-    /// Per direction of [`DIRECTIONS`]: its slab's `(lo, hi)`, or `None`
-    /// when not kept (what [`Hull::clip`] reads: the directions' 0 and +-1
-    /// components then fold into additions).
+    /// The same slabs by direction of [`DIRECTIONS`]: `(lo, hi)`, or `None`
+    /// when not kept. The clip loops over the constant directions and reads
+    /// this, so their 0 and +-1 components fold into additions.
     kept: [Option<(f64, f64)>; 10],
 }
 
@@ -82,7 +80,6 @@ impl Hull {
             (b.min - DVec3::splat(tol)).max(root.min),
             (b.max + DVec3::splat(tol)).min(root.max),
         );
-        let dot = |n: &[f64; 3], p: DVec3| n[0] * p.x + n[1] * p.y + n[2] * p.z;
         // The extreme of `n . p` over a box is at the corner picked by signs.
         let corner = |n: &[f64; 3], bx: &Aabb, high: bool| {
             let pick = |a: usize| {
@@ -105,7 +102,6 @@ impl Hull {
                 }
                 let grow = tol * (n[0].abs() + n[1].abs() + n[2].abs());
                 Slab {
-                    n: *n,
                     k,
                     lo: lo - grow,
                     hi: hi + grow,
@@ -181,12 +177,17 @@ impl Hull {
             let Some((lo, hi)) = self.kept[k] else {
                 continue;
             };
-            let o = n[0] * ray.origin.x + n[1] * ray.origin.y + n[2] * ray.origin.z;
-            let d = n[0] * ray.dir.x + n[1] * ray.dir.y + n[2] * ray.dir.z;
-            (t0, t1) = slab_clip((t0, t1), (lo, hi), o, d, 1.0 / d)?;
+            let d = dot(n, ray.dir);
+            (t0, t1) = slab_clip((t0, t1), (lo, hi), dot(n, ray.origin), d, 1.0 / d)?;
         }
         Some((t0, t1))
     }
+}
+
+/// `n . p`.
+#[inline(always)]
+fn dot(n: &[f64; 3], p: DVec3) -> f64 {
+    n[0] * p.x + n[1] * p.y + n[2] * p.z
 }
 
 /// [`CHORDS`] segments between seeded points on the faces of `b`, as rays
@@ -239,7 +240,7 @@ mod tests {
             .collect();
         let h = Hull::of(&tet, root, 1e-9);
         assert!(
-            h.slabs.iter().any(|s| s.n == [1.0, 1.0, 1.0]),
+            h.slabs.iter().any(|s| DIRECTIONS[s.k] == [1.0, 1.0, 1.0]),
             "{:?}",
             h.slabs
         );
@@ -258,6 +259,7 @@ mod tests {
             origin: DVec3::new(1.0, 1.0, -5.0),
             dir: DVec3::Z,
         };
+        let inv = [f64::NAN, f64::NAN, 1.0];
         assert!(h.clip(&ray, inv, 0.0, f64::INFINITY).is_some());
         // All eight corners of the cube: no diagonal cuts anything off.
         let cube: Vec<Aabb> = (0..8)
