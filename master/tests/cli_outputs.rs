@@ -22,6 +22,22 @@ fn tmp(name: &str) -> PathBuf {
     d.join(name)
 }
 
+/// `octofarm bench --json ARGS SCENE`, which must succeed, as JSON.
+fn bench_json(args: &[&str], scene_file: &str) -> serde_json::Value {
+    let out = octofarm()
+        .args(["bench", "--json"])
+        .args(args)
+        .arg(scene(scene_file))
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
 #[test]
 fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
     let accels = String::from_utf8(
@@ -36,17 +52,10 @@ fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
         if !accels.contains(accel) {
             continue; // an accelerator this build does not offer
         }
-        let out = octofarm()
-            .args(["bench", "--json", "--repeat", "2", "--accel", accel])
-            .arg(scene("test/test-2spheres-quad.nff"))
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
+        let v = bench_json(
+            &["--repeat", "2", "--accel", accel],
+            "test/test-2spheres-quad.nff",
         );
-        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         for key in [
             "scene",
             "accel",
@@ -83,20 +92,13 @@ fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
 /// walk counters) that finds exactly the same hits; bad values are refused.
 #[test]
 fn bench_octree_flags_change_the_tree_not_the_hits() {
-    let bench = |extra: &[&str]| -> serde_json::Value {
-        let out = octofarm()
-            .args(["bench", "--json", "--repeat", "1", "--accel", "threaded"])
-            .args(["--size", "64x64"])
-            .args(extra)
-            .arg(scene("spd/balls-2.nff"))
-            .output()
-            .unwrap();
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
-        serde_json::from_slice(&out.stdout).unwrap()
+    let bench = |extra: &[&str]| {
+        let args = [
+            &["--repeat", "1", "--accel", "threaded", "--size", "64x64"],
+            extra,
+        ]
+        .concat();
+        bench_json(&args, "spd/balls-2.nff")
     };
     let default = bench(&[]);
     let fine = bench(&["--max-objects", "1", "--max-tree-depth", "12"]);
