@@ -145,14 +145,6 @@ impl Prims {
         !self.triangles.is_empty()
     }
 
-    /// Object `j`'s vertices when it is a triangle.
-    #[inline]
-    pub fn triangle(&self, j: u32) -> Option<&[DVec3; 3]> {
-        let r = self.refs[j as usize];
-        (r >> KIND_SHIFT == TRIANGLE)
-            .then(|| &self.triangles[(r & ((1 << KIND_SHIFT) - 1)) as usize])
-    }
-
     /// Bytes held.
     pub fn memory_bytes(&self) -> usize {
         self.refs.len() * 4

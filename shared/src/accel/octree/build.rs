@@ -8,7 +8,6 @@
 
 use super::hull::Hull;
 use super::overlap::{octant_mask, surface_meets_box};
-use super::tri_block::{LANES, TriBlock};
 use super::params::{Maps, OctreeParams};
 use crate::accel::prims::Prims;
 use crate::geometry::Aabb;
@@ -179,16 +178,8 @@ impl BuildStats {
 pub struct Tree {
     /// Nodes; 0 is the root.
     pub nodes: Vec<Node>,
-    /// Object indices of every leaf: per leaf its other objects, then its
-    /// triangles, each part ascending.
+    /// Object indices of every leaf, ascending within a leaf.
     pub objects: Vec<u32>,
-    /// Every leaf's triangles, [`LANES`] to a block; empty when the scene
-    /// has no triangles.
-    pub blocks: Vec<TriBlock>,
-    /// Per node, when there are blocks: how many of a leaf's objects are
-    /// not triangles (listed first; its triangles follow, and are also in
-    /// its blocks), and its first block.
-    pub spans: Vec<[u32; 2]>,
     /// Six surround pointers per node (see [`face`]); empty when not built.
     pub surround: Vec<[u32; 6]>,
     /// The bounding cube.
@@ -274,8 +265,6 @@ impl Tree {
                 skip: NONE,
             }],
             objects: Vec::new(),
-            blocks: Vec::new(),
-            spans: Vec::new(),
             surround: if maps.is_some() {
                 vec![[NONE; 6]]
             } else {
@@ -385,8 +374,7 @@ impl Tree {
             level = next;
         }
 
-        // 3. Triangle blocks, empty boxes, then statistics.
-        tree.build_blocks();
+        // 3. Empty boxes, then statistics.
         tree.grow_empty_boxes();
         let min_len = side / f64::powi(2.0, tree.stats.depth as i32);
         tree.step = min_len * 0.5;
@@ -398,43 +386,11 @@ impl Tree {
         s.references = tree.objects.len();
         s.memory_bytes = tree.nodes.len() * std::mem::size_of::<Node>()
             + tree.objects.len() * 4
-            + tree.blocks.len() * std::mem::size_of::<TriBlock>()
-            + tree.spans.len() * 8
             + tree.surround.len() * std::mem::size_of::<[u32; 6]>()
             + tree.in_root.len()
             + tree.empty_boxes.len() * std::mem::size_of::<EmptyBox>();
         s.build_time = started.elapsed();
         tree
-    }
-
-    /// Every leaf's triangles into blocks of [`LANES`], its list reordered
-    /// to the other objects first (see [`Tree::spans`]).
-    fn build_blocks(&mut self) {
-        if !self.prims.has_triangles() {
-            return;
-        }
-        self.spans = vec![[0, 0]; self.nodes.len()];
-        for i in 0..self.nodes.len() {
-            let n = self.nodes[i];
-            if !n.is_leaf() || n.len == 0 {
-                continue;
-            }
-            let list = &mut self.objects[n.start as usize..(n.start + n.len) as usize];
-            let (tris, rest): (Vec<u32>, Vec<u32>) = list
-                .iter()
-                .partition(|&&j| self.prims.triangle(j).is_some());
-            for (slot, j) in list.iter_mut().zip(rest.iter().chain(&tris)) {
-                *slot = *j;
-            }
-            self.spans[i] = [rest.len() as u32, self.blocks.len() as u32];
-            for chunk in tris.chunks(LANES) {
-                let lanes: Vec<(u32, [DVec3; 3])> = chunk
-                    .iter()
-                    .map(|&j| (j, *self.prims.triangle(j).expect("a triangle")))
-                    .collect();
-                self.blocks.push(TriBlock::new(&lanes));
-            }
-        }
     }
 
     /// Grow, from every empty leaf, a box of empty leaves: rounds of adding
@@ -561,23 +517,6 @@ impl Tree {
     #[inline]
     pub fn leaf_objects(&self, node: &Node) -> &[u32] {
         &self.objects[node.start as usize..(node.start + node.len) as usize]
-    }
-
-    /// Leaf `leaf`'s objects (`node`) as the walks test them: those that
-    /// are not triangles one by one, and its triangles in blocks (none
-    /// when the scene has no triangles: then every object is in the first
-    /// part).
-    #[inline(always)]
-    pub fn leaf_parts(&self, leaf: u32, node: &Node) -> (&[u32], &[TriBlock]) {
-        if self.blocks.is_empty() {
-            return (self.leaf_objects(node), &[]);
-        }
-        let [rest, block] = self.spans[leaf as usize];
-        let n = (node.len - rest).div_ceil(LANES as u32);
-        (
-            &self.objects[node.start as usize..(node.start + rest) as usize],
-            &self.blocks[block as usize..(block + n) as usize],
-        )
     }
 
     /// True when [`Tree::descend`] from the root would certainly end in

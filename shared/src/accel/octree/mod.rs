@@ -8,7 +8,6 @@
 //! | [`params`] | `max_objects`, `max_depth`, `maps` and their defaults |
 //! | [`build`] | the flattened node arrays, object lists, surround pointers (Maps 1 and 2) |
 //! | [`hull`] | where the scene is (box and diagonal slabs) and clipping rays to it |
-//! | [`tri_block`] | a leaf's triangles four to a block, and one ray's test against a block |
 //! | [`overlap`] | "does this object's surface pass through this box" per shape |
 //! | [`walk`] | the voxel walk both searches share: clip, exit point, leaf tests, candidates |
 //! | [`glassner`] | next voxel by descending from the root |
@@ -27,7 +26,6 @@ pub mod overlap;
 mod packet;
 pub mod params;
 mod threaded;
-mod tri_block;
 mod walk;
 
 pub use build::{BuildStats, NONE, Tree};

@@ -17,9 +17,8 @@
 
 use super::build::{NONE, Tree};
 use super::mailbox;
-use super::walk::{Nearest, NextLeaf, Step, Walker, nearest, reciprocal, unseen, walk_alone};
+use super::walk::{Nearest, NextLeaf, Step, Walker, nearest, reciprocal, walk_alone};
 use crate::accel::Hit;
-use super::tri_block::TriBlock;
 use crate::accel::prims::PreparedRay;
 use crate::counters::Counters;
 use crate::geometry::Ray;
@@ -213,8 +212,7 @@ fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     loop {
         let node = &tree.nodes[leaf as usize];
         // 1. The leaf's objects not yet tested by the packet, for each ray.
-        let (rest, blocks) = tree.leaf_parts(leaf, node);
-        for &j in rest {
+        for &j in tree.leaf_objects(node) {
             if mb.seen(j) {
                 c.mailbox_skips += live as u64;
                 continue;
@@ -224,10 +222,6 @@ fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                     l.st[k].consider(tree, objects, j, &l.pr[k], range, c);
                 }
             }
-        }
-        if !blocks.is_empty() {
-            let walking = [0, 1, 2, 3].map(|k| l.w[k].is_some());
-            consider_blocks4(&mut l.st, walking, &l.pr, blocks, range, mb, c);
         }
         // 2. Each ray's exit: finished, or its next leaf.
         let mut next = NONE;
@@ -258,29 +252,5 @@ fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
             return;
         }
         leaf = next;
-    }
-}
-
-/// The packet's rays that are `walking` against every block of a leaf,
-/// each block's lanes mailboxed once for all of them (out of line, as
-/// `Nearest::consider_blocks`).
-#[inline(never)]
-fn consider_blocks4(
-    st: &mut [Nearest; 4],
-    walking: [bool; 4],
-    pr: &[PreparedRay; 4],
-    blocks: &[TriBlock],
-    range: (f64, f64),
-    mb: &mut mailbox::Mailbox,
-    c: &mut Counters,
-) {
-    let rays = walking.iter().filter(|&&x| x).count() as u64;
-    for b in blocks {
-        let lanes = unseen(b, mb, c, rays);
-        for k in 0..4 {
-            if walking[k] {
-                st[k].consider_block(b, lanes, &pr[k], range, c);
-            }
-        }
     }
 }

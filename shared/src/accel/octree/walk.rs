@@ -2,8 +2,7 @@
 //! bounds ([`Tree::hull`], inside the cube), find
 //! the first leaf (the caller's hint leaf when it surely holds the start
 //! point, see [`Leaves`], else a search from the root), and per leaf: test
-//! its objects (mailboxed; its triangles four at a time, see
-//! `tri_block`), compute the
+//! its objects (mailboxed), compute the
 //! exit point from the three candidate planes, classify the exit (face, edge,
 //! corner), step past it by Min_len / 2 along the exit normal(s), and ask the
 //! search ([`NextLeaf`]) for the leaf holding that point.
@@ -16,11 +15,10 @@
 
 use super::build::{EmptyBox, NONE, Node, Tree};
 use super::mailbox;
-use super::tri_block::{self, TriBlock};
 use crate::accel::Hit;
 use crate::accel::prims::PreparedRay;
 use crate::counters::Counters;
-use crate::geometry::{Ray, SurfaceHit};
+use crate::geometry::Ray;
 use crate::scene::Object;
 use glam::DVec3;
 
@@ -333,58 +331,6 @@ fn exit<const PX: bool, const PY: bool, const PZ: bool>(
     (t_exit, 1 << nearest | e0 | e1 | e2, DVec3::new(q0, q1, q2))
 }
 
-/// The lanes of block `b` not yet tested by this ray, one bit each (they
-/// are marked tested), counting the others as mailbox skips, `rays` each
-/// (the rays of a packet share one mailbox).
-#[inline(always)]
-pub(super) fn unseen(b: &TriBlock, mb: &mut mailbox::Mailbox, c: &mut Counters, rays: u64) -> u32 {
-    let mut live = 0;
-    let mut skipped = 0;
-    for (l, &j) in b.ids.iter().enumerate() {
-        if j != NONE {
-            if mb.seen(j) {
-                skipped += 1;
-            } else {
-                live |= 1 << l;
-            }
-        }
-    }
-    c.mailbox_skips += skipped * rays;
-    live
-}
-
-/// The first triangle of `blocks` not yet tested by this ray that it hits
-/// with `tmin < t < tmax` (out of line, as [`Nearest::consider_blocks`]).
-#[inline(never)]
-fn any_in_blocks(
-    blocks: &[TriBlock],
-    pr: &PreparedRay,
-    (tmin, tmax): (f64, f64),
-    mb: &mut mailbox::Mailbox,
-    c: &mut Counters,
-) -> Option<u32> {
-    for b in blocks {
-        let live = unseen(b, mb, c, 1);
-        if live == 0 {
-            continue;
-        }
-        c.tests_triangle += lanes_in(live);
-        let h = tri_block::test(b, pr.ray.origin, &pr.shear, tmin, tmax);
-        let hit = h.ok & live;
-        if hit != 0 {
-            return Some(b.ids[hit.trailing_zeros() as usize]);
-        }
-    }
-    None
-}
-
-/// Lanes set in `bits` (`count_ones` is a software popcount on the
-/// baseline x86-64 target).
-#[inline(always)]
-fn lanes_in(bits: u32) -> u64 {
-    u64::from((bits & 1) + (bits >> 1 & 1) + (bits >> 2 & 1) + (bits >> 3 & 1))
-}
-
 /// The reciprocal direction, once per ray for the cube clip and the walk:
 /// `1 / d`, NaN for a zero component (which the clip does not read, and
 /// which never wins the walk's `<` scan).
@@ -529,73 +475,18 @@ impl Nearest {
         c: &mut Counters,
     ) {
         if let Some(s) = tree.prims.test(objects, j, pr, tmin, self.far, c) {
-            self.offer(j, s, tmax);
-        }
-    }
-
-    /// Test the `live` lanes of block `b` (triangles not yet tested by this
-    /// ray), keeping each hit as [`Nearest::consider`] would: lane by lane,
-    /// each against the far end left by the lanes before it, so the best
-    /// hit is the one the single tests in this order keep.
-    #[inline(always)]
-    pub(super) fn consider_block(
-        &mut self,
-        b: &TriBlock,
-        live: u32,
-        pr: &PreparedRay,
-        (tmin, tmax): (f64, f64),
-        c: &mut Counters,
-    ) {
-        if live == 0 {
-            return;
-        }
-        c.tests_triangle += lanes_in(live);
-        let h = tri_block::test(b, pr.ray.origin, &pr.shear, tmin, self.far);
-        let mut hit = h.ok & live;
-        while hit != 0 {
-            let l = hit.trailing_zeros() as usize;
-            hit &= hit - 1;
-            if h.t[l] < self.far {
-                let (u, v) = h.uv(l);
-                self.offer(b.ids[l], SurfaceHit { t: h.t[l], u, v }, tmax);
+            let better = match self.best {
+                None => true,
+                Some(b) => s.t < b.t || (s.t == b.t && j < b.object),
+            };
+            if better {
+                self.best = Some(Hit {
+                    t: s.t,
+                    object: j,
+                    surface: s,
+                });
+                self.far = next_up(s.t).min(tmax);
             }
-        }
-    }
-
-    /// [`Nearest::consider_block`] for every block of a leaf, each with
-    /// the lanes not yet tested by this ray. Out of line: inlined, the
-    /// block code cost the walk loops of scenes without triangles
-    /// registers (+3.4 % instructions on balls-4).
-    #[inline(never)]
-    pub(super) fn consider_blocks(
-        &mut self,
-        blocks: &[TriBlock],
-        pr: &PreparedRay,
-        range: (f64, f64),
-        mb: &mut mailbox::Mailbox,
-        c: &mut Counters,
-    ) {
-        for b in blocks {
-            let live = unseen(b, mb, c, 1);
-            self.consider_block(b, live, pr, range, c);
-        }
-    }
-
-    /// Keep hit `s` of object `j` (with `t` below the far end) when it is
-    /// nearer than the best, or as near with a lower index.
-    #[inline(always)]
-    fn offer(&mut self, j: u32, s: SurfaceHit, tmax: f64) {
-        let better = match self.best {
-            None => true,
-            Some(b) => s.t < b.t || (s.t == b.t && j < b.object),
-        };
-        if better {
-            self.best = Some(Hit {
-                t: s.t,
-                object: j,
-                surface: s,
-            });
-            self.far = next_up(s.t).min(tmax);
         }
     }
 
@@ -631,16 +522,12 @@ pub(super) fn walk_alone<N: NextLeaf, const PX: bool, const PY: bool, const PZ: 
         //    few leaves, the extra branch and the searches from the root cost
         //    more wall time than the hops they save, though fewer
         //    instructions; see docs/benchmarks.md.)
-        let (rest, blocks) = tree.leaf_parts(w.leaf, node);
-        for &j in rest {
+        for &j in tree.leaf_objects(node) {
             if mb.seen(j) {
                 c.mailbox_skips += 1;
                 continue;
             }
             st.consider(tree, objects, j, pr, range, c);
-        }
-        if !blocks.is_empty() {
-            st.consider_blocks(blocks, pr, range, mb, c);
         }
         // 2. Done when the best hit is before this leaf's exit.
         let exit = w.exit(tree, node);
@@ -713,8 +600,7 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                 }
             }
             // 2. Any of the leaf's objects not yet tested by this ray.
-            let (rest, blocks) = tree.leaf_parts(w.leaf, node);
-        for &j in rest {
+            for &j in tree.leaf_objects(node) {
                 if mb.seen(j) {
                     c.mailbox_skips += 1;
                     continue;
@@ -722,11 +608,6 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                 if tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some() {
                     return Some(Some(j));
                 }
-            }
-            if !blocks.is_empty()
-                && let Some(j) = any_in_blocks(blocks, &pr, (tmin, tmax), mb, c)
-            {
-                return Some(Some(j));
             }
             // 3. The next leaf.
             let exit = w.exit(tree, node);
