@@ -575,6 +575,62 @@ fn random_scenes_agree_with_brute_force() {
 }
 
 #[test]
+fn objects_kept_apart_from_the_tree_agree_with_brute_force() {
+    // Proves: a floor far wider than the rest of the scene is kept out of the
+    // tree (tested before every walk), and every walk still equals brute
+    // force, ties included: small squares lying exactly in the floor's plane,
+    // of lower index, must still win where they cover it.
+    for seed in 0..3u64 {
+        let mut scene = empty_scene();
+        let square = |x: f64, y: f64, h: f64, z: f64| {
+            Polygon::shape(
+                vec![
+                    DVec3::new(x - h, y - h, z),
+                    DVec3::new(x + h, y - h, z),
+                    DVec3::new(x + h, y + h, z),
+                    DVec3::new(x - h, y + h, z),
+                ],
+                None,
+            )
+        };
+        let mut rng = Rng(seed + 100);
+        for _ in 0..6 {
+            let (x, y) = (rng.range(-8.0, 8.0), rng.range(-8.0, 8.0));
+            push(&mut scene, square(x, y, rng.range(0.5, 3.0), -10.5));
+        }
+        let rest = random_scene(seed);
+        scene.objects.extend(rest.objects);
+        // The floor, last: 400 wide under a scene 21 wide.
+        push(&mut scene, square(0.0, 0.0, 200.0, -10.5));
+        let floor = scene.objects.len() - 1;
+        let accels = accelerators(&scene, OctreeParams::default());
+        for (name, a) in &accels {
+            let stats = a.build_stats();
+            let apart = stats.iter().find(|(k, _)| *k == "octree objects kept apart");
+            assert_eq!(apart.map(|(_, v)| v.as_str()), Some("1"), "{name}");
+        }
+        let mut rng = Rng(seed.wrapping_mul(31) + 7);
+        let mut q = queries(&scene, &accels[3].1, &mut rng, 2500);
+        // Rays straight down onto the floor plane, many through the squares,
+        // and shadow rays from above the scene down past the floor.
+        let brute = Accel::build(&scene, AccelKind::Brute, &OctreeParams::default());
+        let mut hits_floor = 0;
+        for _ in 0..400 {
+            let o = DVec3::new(rng.range(-12.0, 12.0), rng.range(-12.0, 12.0), 30.0);
+            let d = DVec3::new(rng.range(-0.05, 0.05), rng.range(-0.05, 0.05), -1.0).normalize();
+            let r = Ray::new(o, d);
+            let mut c = Counters::default();
+            let h = brute.intersect(&scene.objects, &r, 1e-9, f64::INFINITY, &mut c);
+            hits_floor += h.is_some_and(|h| h.object as usize == floor) as usize;
+            q.nearest.push((r, 1e-9));
+            q.shadow.push((r, 50.0));
+        }
+        assert!(hits_floor > 50, "rays must reach the floor ({hits_floor})");
+        check(&format!("floor kept apart, seed {seed}"), &scene, &accels, &q);
+    }
+}
+
+#[test]
 fn rays_inside_split_planes_agree_with_brute_force() {
     // Proves: rays lying exactly in the cube's mid planes and along their
     // intersection lines (voxel faces and edges of every level) find brute force's hit.

@@ -113,6 +113,8 @@ pub struct BuildStats {
     pub max_leaf_objects: usize,
     /// Diagonal slabs of the scene's hull the walks clip rays to (see [`Hull`]).
     pub hull_slabs: usize,
+    /// Objects kept apart from the tree (see `apart`).
+    pub apart: usize,
     /// Bytes of the node array, object lists and surround pointers.
     pub memory_bytes: usize,
     /// Wall time of the build.
@@ -164,6 +166,7 @@ impl BuildStats {
                 self.max_leaf_objects.to_string(),
             ),
             ("octree hull slabs", self.hull_slabs.to_string()),
+            ("octree objects kept apart", self.apart.to_string()),
             ("octree memory (bytes)", self.memory_bytes.to_string()),
             (
                 "octree build time (s)",
@@ -189,6 +192,9 @@ pub struct Tree {
     /// starts where a ray enters it and ends where the ray leaves it, not at
     /// the cube's faces (for a flat scene most of the cube is empty space).
     pub hull: Hull,
+    /// Objects listed in no leaf, tested for every ray before the walk
+    /// (see `apart`), ascending.
+    pub apart: Vec<u32>,
     /// Absolute "passes through" tolerance (see [`TOLERANCE`]).
     pub tol: f64,
     /// Half the side of the smallest voxel: how far past an exit point the
@@ -238,8 +244,15 @@ impl Tree {
     /// Build over `scene`; surround pointers with `maps` when given.
     pub fn build(scene: &Scene, params: &OctreeParams, maps: Option<Maps>) -> Tree {
         let started = Instant::now();
-        // 1. The bounding cube, slightly enlarged, centred on the scene.
-        let b = scene.bounds();
+        // 1. The objects kept apart (see `apart`), then the bounding cube of
+        //    the others, slightly enlarged, centred on them.
+        let all: Vec<Aabb> = scene.objects.iter().map(|o| o.shape.bounds()).collect();
+        let apart = super::apart::choose(&all);
+        let kept: Vec<u32> = (0..scene.objects.len() as u32)
+            .filter(|j| apart.binary_search(j).is_err())
+            .collect();
+        let bounds: Vec<Aabb> = kept.iter().map(|&j| all[j as usize]).collect();
+        let b = bounds.iter().fold(Aabb::EMPTY, |u, o| u.union(o));
         let (center, side) = if b.is_empty() {
             (DVec3::ZERO, 1.0)
         } else {
@@ -252,7 +265,6 @@ impl Tree {
         let min = center - DVec3::splat(side * 0.5);
         let root = Aabb::new(min, min + DVec3::splat(side));
         let tol = TOLERANCE * (side + root.min.abs().max(root.max.abs()).max_element());
-        let bounds: Vec<Aabb> = scene.objects.iter().map(|o| o.shape.bounds()).collect();
 
         let mut tree = Tree {
             nodes: vec![Node {
@@ -272,6 +284,7 @@ impl Tree {
             },
             root,
             hull: Hull::of(&bounds, root, tol),
+            apart,
             tol,
             step: 0.0,
             object_count: scene.objects.len(),
@@ -290,7 +303,7 @@ impl Tree {
             node: 0,
             parent: NONE,
             octant: 0,
-            list: (0..scene.objects.len() as u32).collect(),
+            list: kept,
         }];
         let mut depth = 0u32;
         loop {
@@ -314,7 +327,7 @@ impl Tree {
                                     .iter()
                                     .copied()
                                     .filter(|&j| {
-                                        bounds[j as usize].overlaps(&bx)
+                                        all[j as usize].overlaps(&bx)
                                             && surface_meets_box(
                                                 &scene.objects[j as usize].shape,
                                                 &bx,
@@ -382,6 +395,7 @@ impl Tree {
         let s = &mut tree.stats;
         s.nodes = tree.nodes.len();
         s.hull_slabs = tree.hull.slabs.len();
+        s.apart = tree.apart.len();
         s.min_len = min_len;
         s.references = tree.objects.len();
         s.memory_bytes = tree.nodes.len() * std::mem::size_of::<Node>()

@@ -6,6 +6,7 @@
 //! | module | owns |
 //! |---|---|
 //! | [`params`] | `max_objects`, `max_depth`, `maps` and their defaults |
+//! | [`apart`] | the few objects far larger than the rest, kept out of the tree and tested first |
 //! | [`build`] | the flattened node arrays, object lists, surround pointers (Maps 1 and 2) |
 //! | [`hull`] | where the scene is (box and diagonal slabs) and clipping rays to it |
 //! | [`overlap`] | "does this object's surface pass through this box" per shape |
@@ -18,6 +19,7 @@
 //! Owns octree storage and traversal; must not shade, change geometry, or
 //! decide which accelerator a scene gets (see `accel::Accel::build`).
 
+mod apart;
 pub mod build;
 mod glassner;
 pub mod hull;

@@ -15,9 +15,10 @@
 //! Rays of different direction octants are walked one by one. Owns the
 //! packet walk; must not shade or build.
 
+use super::apart;
 use super::build::{NONE, Tree};
 use super::mailbox;
-use super::walk::{Nearest, NextLeaf, Step, Walker, nearest, reciprocal, walk_alone};
+use super::walk::{Nearest, NextLeaf, Step, Walker, nearest_in_tree, reciprocal, walk_alone};
 use crate::accel::Hit;
 use crate::accel::prims::PreparedRay;
 use crate::counters::Counters;
@@ -25,7 +26,7 @@ use crate::geometry::Ray;
 use crate::scene::Object;
 
 /// Nearest hits of four rays with `tmin < t < tmax`: exactly what
-/// [`nearest`] returns for each. Each ray tries the previous one's start
+/// [`super::walk::nearest`] returns for each. Each ray tries the previous one's start
 /// leaf as its start hint (the first tries `*hint`: see
 /// [`super::walk::Leaves`]); `*hint` becomes the last start leaf.
 #[allow(clippy::too_many_arguments)]
@@ -38,11 +39,37 @@ pub fn nearest4<N: NextLeaf>(
     hint: &mut u32,
     c: &mut Counters,
 ) -> [Option<Hit>; 4] {
+    if tree.apart.is_empty() {
+        return nearest4_in_tree(tree, search, objects, rays, (tmin, tmax), hint, c);
+    }
+    // The objects kept apart from the tree first (see `apart`); the packet
+    // walks the whole range (its rays share it: walking each ray only up to
+    // its own apart hit measured 2 % slower on balls-4 and tree-11), and
+    // each ray keeps the nearer answer.
+    let outside = rays
+        .each_ref()
+        .map(|r| apart::nearest(&tree.apart, objects, r, tmin, tmax, c));
+    let inside = nearest4_in_tree(tree, search, objects, rays, (tmin, tmax), hint, c);
+    std::array::from_fn(|k| apart::nearer(inside[k], outside[k]))
+}
+
+/// [`nearest4`] among the objects in the tree.
+#[allow(clippy::too_many_arguments)]
+fn nearest4_in_tree<N: NextLeaf>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    rays: &[Ray; 4],
+    (tmin, tmax): (f64, f64),
+    hint: &mut u32,
+    c: &mut Counters,
+) -> [Option<Hit>; 4] {
     let octant = |r: &Ray| (r.dir.x > 0.0, r.dir.y > 0.0, r.dir.z > 0.0);
     let o = octant(&rays[0]);
     if rays.iter().any(|r| octant(r) != o) {
         return std::array::from_fn(|k| {
-            let (hit, leaves) = nearest(tree, search, objects, &rays[k], (tmin, tmax), *hint, c);
+            let range = (tmin, tmax);
+            let (hit, leaves) = nearest_in_tree(tree, search, objects, &rays[k], range, *hint, c);
             if leaves.start != NONE {
                 *hint = leaves.start;
             }

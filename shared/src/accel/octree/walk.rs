@@ -13,6 +13,7 @@
 //! of a lower index (in a later voxel) still wins, as it does in brute force.
 //! Must not shade or build.
 
+use super::apart;
 use super::build::{EmptyBox, NONE, Node, Tree};
 use super::mailbox;
 use crate::accel::Hit;
@@ -380,9 +381,33 @@ impl Leaves {
 }
 
 /// Nearest hit with `tmin < t < tmax`: exactly the brute-force answer
-/// (whatever `hint`, a leaf to try first as the start leaf).
+/// (whatever `hint`, a leaf to try first as the start leaf). The objects
+/// kept apart from the tree first, then the walk up to their nearest hit.
 #[allow(clippy::too_many_arguments)]
 pub fn nearest<N: NextLeaf>(
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
+    ray: &Ray,
+    (tmin, tmax): (f64, f64),
+    hint: u32,
+    c: &mut Counters,
+) -> (Option<Hit>, Leaves) {
+    if tree.apart.is_empty() {
+        return nearest_in_tree(tree, search, objects, ray, (tmin, tmax), hint, c);
+    }
+    let outside = apart::nearest(&tree.apart, objects, ray, tmin, tmax, c);
+    // Up to and including the apart hit's `t`: a tree object as near with a
+    // lower index still wins.
+    let until = outside.map_or(tmax, |h| next_up(h.t).min(tmax));
+    let (hit, leaves) = nearest_in_tree(tree, search, objects, ray, (tmin, until), hint, c);
+    (apart::nearer(hit, outside), leaves)
+}
+
+/// [`nearest`] among the objects in the tree (a walk that gives up falls
+/// back to brute force over all of them).
+#[allow(clippy::too_many_arguments)]
+pub(super) fn nearest_in_tree<N: NextLeaf>(
     tree: &Tree,
     search: &N,
     objects: &[Object],
@@ -556,6 +581,11 @@ pub fn any<N: NextLeaf>(
     hint: u32,
     c: &mut Counters,
 ) -> Option<u32> {
+    if !tree.apart.is_empty()
+        && let Some(j) = apart::any(&tree.apart, objects, ray, tmin, tmax, c)
+    {
+        return Some(j);
+    }
     let inv = reciprocal(ray);
     let (t0, t1) = tree.hull.clip(ray, inv, tmin, tmax)?;
     let range = (tmin, tmax, t0, t1);
