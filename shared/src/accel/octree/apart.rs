@@ -18,9 +18,12 @@ use crate::scene::Object;
 /// At most this many objects are kept apart (each costs every ray a test).
 pub const MAX_APART: usize = 4;
 /// An object is kept apart when the bounds of the objects left in the tree
-/// are at most this fraction of the current bounds' largest side: a cube an
-/// eighth as wide needs three levels fewer for the same leaf size.
-pub const SHRINK: f64 = 0.125;
+/// are at most this fraction of the current bounds' largest side: a cube
+/// half as wide needs a level fewer for the same leaf size. Measured on the
+/// SPD floors (primary rays, 512x512, best of 5 interleaved): gears-4's,
+/// which halves the bounds, +6 % (1/8 would have left it in the tree);
+/// balls-4's (1/12.6) +15 %, tree-11's +58 %.
+pub const SHRINK: f64 = 0.5;
 
 /// The objects to keep apart, ascending: greedily, the object with the
 /// largest box (largest side) while leaving it out shrinks the bounds of
