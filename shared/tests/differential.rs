@@ -606,7 +606,9 @@ fn objects_kept_apart_from_the_tree_agree_with_brute_force() {
         let accels = accelerators(&scene, OctreeParams::default());
         for (name, a) in &accels {
             let stats = a.build_stats();
-            let apart = stats.iter().find(|(k, _)| *k == "octree objects kept apart");
+            let apart = stats
+                .iter()
+                .find(|(k, _)| *k == "octree objects kept apart");
             assert_eq!(apart.map(|(_, v)| v.as_str()), Some("1"), "{name}");
         }
         let mut rng = Rng(seed.wrapping_mul(31) + 7);
@@ -626,7 +628,12 @@ fn objects_kept_apart_from_the_tree_agree_with_brute_force() {
             q.shadow.push((r, 50.0));
         }
         assert!(hits_floor > 50, "rays must reach the floor ({hits_floor})");
-        check(&format!("floor kept apart, seed {seed}"), &scene, &accels, &q);
+        check(
+            &format!("floor kept apart, seed {seed}"),
+            &scene,
+            &accels,
+            &q,
+        );
     }
 }
 

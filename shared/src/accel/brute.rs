@@ -25,19 +25,7 @@ impl Brute {
         tmax: f64,
         c: &mut Counters,
     ) -> Option<Hit> {
-        let mut best: Option<Hit> = None;
-        let mut far = tmax;
-        for (i, obj) in objects.iter().enumerate() {
-            if let Some(s) = test_object(obj, ray, tmin, far, c) {
-                far = s.t;
-                best = Some(Hit {
-                    t: s.t,
-                    object: i as u32,
-                    surface: s,
-                });
-            }
-        }
-        best
+        nearest_of(numbered(objects), ray, (tmin, tmax), c)
     }
 
     /// Any hit before `tmax`.
@@ -61,9 +49,51 @@ impl Brute {
         tmax: f64,
         c: &mut Counters,
     ) -> Option<u32> {
-        objects
-            .iter()
-            .position(|o| test_object(o, ray, tmin, tmax, c).is_some())
-            .map(|i| i as u32)
+        first_of(numbered(objects), ray, (tmin, tmax), c)
     }
+}
+
+/// Every object with its index.
+#[inline]
+fn numbered(objects: &[Object]) -> impl Iterator<Item = (u32, &Object)> {
+    objects.iter().enumerate().map(|(i, o)| (i as u32, o))
+}
+
+/// Nearest hit among `objects` (index and object, ascending) with `tmin <
+/// t < tmax`; a tie keeps the first (for the octree's objects kept apart
+/// too).
+#[inline]
+pub fn nearest_of<'a>(
+    objects: impl IntoIterator<Item = (u32, &'a Object)>,
+    ray: &Ray,
+    (tmin, tmax): (f64, f64),
+    c: &mut Counters,
+) -> Option<Hit> {
+    let mut best: Option<Hit> = None;
+    let mut far = tmax;
+    for (j, obj) in objects {
+        if let Some(s) = test_object(obj, ray, tmin, far, c) {
+            far = s.t;
+            best = Some(Hit {
+                t: s.t,
+                object: j,
+                surface: s,
+            });
+        }
+    }
+    best
+}
+
+/// The first of `objects` (index and object) hit with `tmin < t < tmax`.
+#[inline]
+pub fn first_of<'a>(
+    objects: impl IntoIterator<Item = (u32, &'a Object)>,
+    ray: &Ray,
+    (tmin, tmax): (f64, f64),
+    c: &mut Counters,
+) -> Option<u32> {
+    objects
+        .into_iter()
+        .find(|&(_, o)| test_object(o, ray, tmin, tmax, c).is_some())
+        .map(|(j, _)| j)
 }

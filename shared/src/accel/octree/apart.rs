@@ -10,7 +10,7 @@
 //! it, which is the brute-force answer over all. Owns choosing and testing
 //! them; must not walk the tree.
 
-use crate::accel::{Hit, test_object};
+use crate::accel::{Hit, brute};
 use crate::counters::Counters;
 use crate::geometry::{Aabb, Ray};
 use crate::scene::Object;
@@ -48,7 +48,9 @@ pub fn choose(bounds: &[Aabb]) -> Vec<u32> {
         let mut with = apart.clone();
         with.push(j);
         let rest = union_without(&with);
-        if rest.is_empty() || !(side(&rest) <= SHRINK * side(&now)) {
+        // (False for a NaN side: such an object stays in the tree.)
+        let shrinks = side(&rest) <= SHRINK * side(&now);
+        if rest.is_empty() || !shrinks {
             break;
         }
         apart = with;
@@ -69,19 +71,7 @@ pub fn nearest(
     tmax: f64,
     c: &mut Counters,
 ) -> Option<Hit> {
-    let mut best = None;
-    let mut far = tmax;
-    for &j in apart {
-        if let Some(s) = test_object(&objects[j as usize], ray, tmin, far, c) {
-            far = s.t;
-            best = Some(Hit {
-                t: s.t,
-                object: j,
-                surface: s,
-            });
-        }
-    }
-    best
+    brute::nearest_of(listed(apart, objects), ray, (tmin, tmax), c)
 }
 
 /// The first of `apart` hit with `tmin < t < tmax`.
@@ -94,10 +84,13 @@ pub fn any(
     tmax: f64,
     c: &mut Counters,
 ) -> Option<u32> {
-    apart
-        .iter()
-        .copied()
-        .find(|&j| test_object(&objects[j as usize], ray, tmin, tmax, c).is_some())
+    brute::first_of(listed(apart, objects), ray, (tmin, tmax), c)
+}
+
+/// The objects `apart` with their indices.
+#[inline]
+fn listed<'a>(apart: &'a [u32], objects: &'a [Object]) -> impl Iterator<Item = (u32, &'a Object)> {
+    apart.iter().map(move |&j| (j, &objects[j as usize]))
 }
 
 /// The nearer of two hits by `(t, object index)`.
@@ -129,13 +122,18 @@ mod tests {
     fn a_floor_far_wider_than_the_rest_is_kept_apart() {
         // Ten small boxes near the origin and one 24-wide floor.
         let mut b: Vec<Aabb> = (0..10).map(|i| cube(i as f64 * 0.1, 0.5)).collect();
-        b.insert(3, Aabb::new(DVec3::new(-12.0, -12.0, -0.5), DVec3::new(12.0, 12.0, -0.5)));
+        b.insert(
+            3,
+            Aabb::new(DVec3::new(-12.0, -12.0, -0.5), DVec3::new(12.0, 12.0, -0.5)),
+        );
         assert_eq!(choose(&b), vec![3]);
     }
 
     #[test]
     fn objects_of_like_size_all_stay_in_the_tree() {
-        let b: Vec<Aabb> = (0..10).map(|i| cube(i as f64, 0.5 + 0.1 * i as f64)).collect();
+        let b: Vec<Aabb> = (0..10)
+            .map(|i| cube(i as f64, 0.5 + 0.1 * i as f64))
+            .collect();
         assert!(choose(&b).is_empty());
         // Two objects, one huge: the other one is never left alone in the tree
         // by taking both, and one of two may go.
