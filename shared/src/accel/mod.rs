@@ -27,6 +27,16 @@ pub struct Hit {
     pub surface: SurfaceHit,
 }
 
+impl Hit {
+    /// True when a hit at `t` on `object` comes before this one in brute
+    /// force's order: nearer, or as near with a lower index. Every
+    /// accelerator that merges hits found apart keeps the first by this.
+    #[inline(always)]
+    pub fn is_beaten_by(&self, t: f64, object: u32) -> bool {
+        t < self.t || (t == self.t && object < self.object)
+    }
+}
+
 /// Which accelerator to build (the `--accel` flag).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]

@@ -97,13 +97,7 @@ fn listed<'a>(apart: &'a [u32], objects: &'a [Object]) -> impl Iterator<Item = (
 #[inline]
 pub fn nearer(a: Option<Hit>, b: Option<Hit>) -> Option<Hit> {
     match (a, b) {
-        (Some(x), Some(y)) => {
-            if y.t < x.t || (y.t == x.t && y.object < x.object) {
-                Some(y)
-            } else {
-                Some(x)
-            }
-        }
+        (Some(x), Some(y)) => Some(if x.is_beaten_by(y.t, y.object) { y } else { x }),
         (x, None) => x,
         (None, y) => y,
     }

@@ -502,7 +502,7 @@ impl Nearest {
         if let Some(s) = tree.prims.test(objects, j, pr, tmin, self.far, c) {
             let better = match self.best {
                 None => true,
-                Some(b) => s.t < b.t || (s.t == b.t && j < b.object),
+                Some(b) => b.is_beaten_by(s.t, j),
             };
             if better {
                 self.best = Some(Hit {
