@@ -100,6 +100,9 @@ counters! {
     exits_corner,
     /// Object tests saved by mailboxing (object already tested by this ray).
     mailbox_skips,
+    /// Octree leaves with objects whose objects were not tested because the
+    /// ray misses the bounds of their surfaces in the leaf.
+    content_misses,
     /// Empty boxes crossed in one step (runs of empty leaves; each is one
     /// voxel visit, and the leaf past it is searched from the root).
     empty_skips,

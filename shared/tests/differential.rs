@@ -324,7 +324,57 @@ fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
             ));
         }
     }
-    // 6. Rays aimed at voxel corners and edge midpoints, and axis-parallel rays along voxel edges.
+    // 6. Rays aimed at the points where objects' surfaces reach furthest
+    //    (triangle and polygon vertices and edge midpoints, a sphere's six
+    //    poles, points on a cone's rims): the faces of the bounds of a leaf's
+    //    content (a walk skips a leaf whose content the ray misses), grazing
+    //    ones included.
+    for k in 0..n / 2 {
+        let o = &scene.objects[rng.below(scene.objects.len())];
+        let target = match &o.shape {
+            Shape::Triangle(t) => {
+                let v = t.vertices();
+                let (i, j) = (rng.below(3), rng.below(3));
+                (v[i] + v[j]) * 0.5
+            }
+            Shape::Polygon(p) => {
+                let (i, j) = (rng.below(p.vertices.len()), rng.below(p.vertices.len()));
+                (p.vertices[i] + p.vertices[j]) * 0.5
+            }
+            Shape::Sphere(sp) => {
+                let mut d = DVec3::ZERO;
+                d[rng.below(3)] = if rng.f() < 0.5 { 1.0 } else { -1.0 };
+                sp.center + d * sp.radius
+            }
+            Shape::Cone(c) => {
+                let u = (c.apex - c.base).normalize().any_orthonormal_vector();
+                if rng.f() < 0.5 {
+                    c.base + u * c.base_radius
+                } else {
+                    c.apex - u * c.apex_radius
+                }
+            }
+        };
+        let origin = match k % 3 {
+            0 => rng.point(lo, hi),
+            1 => target + rng.dir() * (hi - lo).max_element(),
+            // Nearly along an axis plane through the target.
+            _ => {
+                let mut o = target + rng.dir() * (hi - lo).max_element();
+                let a = rng.below(3);
+                o[a] = target[a] + (rng.f() - 0.5) * 1e-9;
+                o
+            }
+        };
+        if let Some(d) = (target - origin).try_normalize() {
+            q.nearest.push((Ray { origin, dir: d }, 0.0));
+            q.shadow.push((
+                Ray { origin, dir: d },
+                (target - origin).length() * rng.range(0.5, 1.5),
+            ));
+        }
+    }
+    // 7. Rays aimed at voxel corners and edge midpoints, and axis-parallel rays along voxel edges.
     if let Accel::Octree(o) = tree_of {
         let nodes = &o.tree().nodes;
         for k in 0..n {

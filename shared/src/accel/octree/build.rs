@@ -7,7 +7,7 @@
 //! `Vec<u32>`. Owns storage and build statistics; must not walk rays.
 
 use super::hull::Hull;
-use super::overlap::{octant_mask, surface_meets_box};
+use super::overlap::{octant_mask, surface_bounds_in_box, surface_meets_box};
 use super::params::{Maps, OctreeParams};
 use crate::accel::prims::Prims;
 use crate::geometry::Aabb;
@@ -214,6 +214,11 @@ pub struct Tree {
     /// no rounding argument needed; an upper child's `min + size` can round
     /// an ulp past the cube's face, as in tetra-6 and teapot-12).
     pub in_root: Vec<bool>,
+    /// Per node: for a leaf that lists objects, the bounds of their surfaces
+    /// inside the leaf (grown by [`Tree::tol`]), as `[min, max]`; a ray whose
+    /// stretch in the leaf misses them hits none of its objects there (see
+    /// `walk`). Anything for other nodes.
+    pub content: Vec<[DVec3; 2]>,
     stats: BuildStats,
 }
 
@@ -291,6 +296,7 @@ impl Tree {
             prims: Prims::new(&scene.objects),
             empty_boxes: Vec::new(),
             in_root: Vec::new(),
+            content: Vec::new(),
             stats: BuildStats {
                 params: *params,
                 maps,
@@ -392,6 +398,11 @@ impl Tree {
         let min_len = side / f64::powi(2.0, tree.stats.depth as i32);
         tree.step = min_len * 0.5;
         tree.in_root = tree.nodes.iter().map(|n| tree.root_contains(n)).collect();
+        tree.content = tree
+            .nodes
+            .par_iter()
+            .map(|n| tree.leaf_content(scene, n))
+            .collect();
         let s = &mut tree.stats;
         s.nodes = tree.nodes.len();
         s.hull_slabs = tree.hull.slabs.len();
@@ -402,6 +413,7 @@ impl Tree {
             + tree.objects.len() * 4
             + tree.surround.len() * std::mem::size_of::<[u32; 6]>()
             + tree.in_root.len()
+            + tree.content.len() * std::mem::size_of::<[DVec3; 2]>()
             + tree.empty_boxes.len() * std::mem::size_of::<EmptyBox>();
         s.build_time = started.elapsed();
         tree
@@ -481,6 +493,23 @@ impl Tree {
                 && sz >> (k >> 2 & 1) & 1 == 1;
             !reached || self.region_empty(n.child + k, lo, hi)
         })
+    }
+
+    /// The bounds of the surfaces of `n`'s objects inside `n`'s box grown by
+    /// the tolerance (the box that decided they are listed), grown by the
+    /// tolerance again (for the rounding of the clip); the whole grown box
+    /// when a clip finds nothing though the listing test did.
+    fn leaf_content(&self, scene: &Scene, n: &Node) -> [DVec3; 2] {
+        let bx = Aabb::new(n.min - self.tol, n.max() + self.tol);
+        if !n.is_leaf() || n.len == 0 {
+            return [bx.min, bx.max];
+        }
+        let mut u = Aabb::EMPTY;
+        for &j in self.leaf_objects(n) {
+            let b = surface_bounds_in_box(&scene.objects[j as usize].shape, &bx);
+            u = u.union(if b.is_empty() { &bx } else { &b });
+        }
+        [u.min - self.tol, u.max + self.tol]
     }
 
     /// Make `node` a leaf listing `list`.

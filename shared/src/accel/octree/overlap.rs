@@ -86,7 +86,15 @@ pub fn polygon_meets_box(p: &Polygon, b: &Aabb) -> bool {
         return true;
     }
     // 3. Clip against each of the six half-spaces in turn.
-    let mut poly = p.vertices.clone();
+    !clip_to_box(&p.vertices, b).is_empty()
+}
+
+/// Sutherland-Hodgman clipping of a planar polygon (any vertex count,
+/// concave ones included) against the closed box's six half-spaces: the
+/// clipped polygon's vertices, none when nothing is left. Their bounds hold
+/// the part of the polygon inside the box, up to the rounding of the cuts.
+pub fn clip_to_box(vertices: &[DVec3], b: &Aabb) -> Vec<DVec3> {
+    let mut poly = vertices.to_vec();
     let mut out = Vec::with_capacity(poly.len() + 6);
     for axis in 0..3 {
         for (bound, keep_below) in [(b.min[axis], false), (b.max[axis], true)] {
@@ -99,7 +107,7 @@ pub fn polygon_meets_box(p: &Polygon, b: &Aabb) -> bool {
             };
             out.clear();
             let Some(&last) = poly.last() else {
-                return false;
+                return poly;
             };
             let mut a = last;
             for &q in &poly {
@@ -115,12 +123,30 @@ pub fn polygon_meets_box(p: &Polygon, b: &Aabb) -> bool {
                 a = q;
             }
             std::mem::swap(&mut poly, &mut out);
-            if poly.is_empty() {
-                return false;
-            }
         }
     }
-    true
+    poly
+}
+
+/// Bounds of the part of `shape`'s surface inside the closed box `b`
+/// (conservative up to rounding; the caller grows them by its tolerance):
+/// the clipped polygon's vertices for triangles and polygons, the shape's
+/// own bounds cut to the box for spheres and cones. Empty when the surface
+/// misses the box.
+pub fn surface_bounds_in_box(shape: &Shape, b: &Aabb) -> Aabb {
+    let clipped = |v: &[DVec3]| {
+        clip_to_box(v, b)
+            .into_iter()
+            .fold(Aabb::EMPTY, |u, p| u.with_point(p))
+    };
+    match shape {
+        Shape::Triangle(t) => clipped(&t.vertices()),
+        Shape::Polygon(p) => clipped(&p.vertices),
+        Shape::Sphere(_) | Shape::Cone(_) => {
+            let o = shape.bounds();
+            Aabb::new(o.min.max(b.min), o.max.min(b.max))
+        }
+    }
 }
 
 /// Point where segment `a -> q` crosses `v[axis] = bound`.

@@ -238,16 +238,31 @@ fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     let mut live = l.w.iter().flatten().count();
     loop {
         let node = &tree.nodes[leaf as usize];
-        // 1. The leaf's objects not yet tested by the packet, for each ray.
-        for &j in tree.leaf_objects(node) {
-            if mb.seen(j) {
-                c.mailbox_skips += live as u64;
-                continue;
-            }
-            for k in 0..4 {
-                if l.w[k].is_some() {
-                    l.st[k].consider(tree, objects, j, &l.pr[k], range, c);
+        // 1. The leaf's objects not yet tested by the packet, for each ray,
+        //    unless every ray misses their bounds in the leaf (all test or
+        //    none: the rays share the mailbox).
+        let listed = tree.leaf_objects(node);
+        if !listed.is_empty() {
+            let content = &tree.content[leaf as usize];
+            let meets = (0..4).any(|k| {
+                l.w[k]
+                    .as_ref()
+                    .is_some_and(|w| w.meets(content, (range.0, l.st[k].far)))
+            });
+            if meets {
+                for &j in listed {
+                    if mb.seen(j) {
+                        c.mailbox_skips += live as u64;
+                        continue;
+                    }
+                    for k in 0..4 {
+                        if l.w[k].is_some() {
+                            l.st[k].consider(tree, objects, j, &l.pr[k], range, c);
+                        }
+                    }
                 }
+            } else {
+                c.content_misses += live as u64;
             }
         }
         // 2. Each ray's exit: finished, or its next leaf.

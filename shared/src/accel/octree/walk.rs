@@ -171,6 +171,36 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
         )
     }
 
+    /// False when the ray misses the box `b` everywhere in `tmin..=tmax` (a
+    /// leaf's content, see [`Tree::content`]: then it hits none of the
+    /// leaf's objects in the leaf). The slab distances come from the ray's
+    /// origin, not from the walk: a hit point on the ray just before the
+    /// leaf (an edge exit steps past a sliver of the leaf beside it) is in
+    /// the box too. A zero direction component gives NaN distances, which
+    /// narrow nothing.
+    #[inline(always)]
+    pub(super) fn meets(&self, b: &[DVec3; 2], (tmin, tmax): (f64, f64)) -> bool {
+        let (lo, hi) = (b[0].to_array(), b[1].to_array());
+        let positive = [PX, PY, PZ];
+        let (mut t0, mut t1) = (tmin, tmax);
+        for a in 0..3 {
+            let (near, far) = if positive[a] {
+                (lo[a], hi[a])
+            } else {
+                (hi[a], lo[a])
+            };
+            let tn = (near - self.prep.origin[a]) * self.prep.inv[a];
+            let tf = (far - self.prep.origin[a]) * self.prep.inv[a];
+            if tn > t0 {
+                t0 = tn;
+            }
+            if tf < t1 {
+                t1 = tf;
+            }
+        }
+        t0 <= t1
+    }
+
     /// The exit of the empty box the current leaf is in.
     #[inline(always)]
     fn exit_box(&self, tree: &Tree, b: &EmptyBox) -> (f64, u32, DVec3) {
@@ -474,7 +504,7 @@ fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
 /// lower index is still seen).
 pub(super) struct Nearest {
     pub(super) best: Option<Hit>,
-    far: f64,
+    pub(super) far: f64,
 }
 
 impl Nearest {
@@ -547,12 +577,19 @@ pub(super) fn walk_alone<N: NextLeaf, const PX: bool, const PY: bool, const PZ: 
         //    few leaves, the extra branch and the searches from the root cost
         //    more wall time than the hops they save, though fewer
         //    instructions; see docs/benchmarks.md.)
-        for &j in tree.leaf_objects(node) {
-            if mb.seen(j) {
-                c.mailbox_skips += 1;
-                continue;
+        let listed = tree.leaf_objects(node);
+        if !listed.is_empty() {
+            if w.meets(&tree.content[w.leaf as usize], (range.0, st.far)) {
+                for &j in listed {
+                    if mb.seen(j) {
+                        c.mailbox_skips += 1;
+                        continue;
+                    }
+                    st.consider(tree, objects, j, pr, range, c);
+                }
+            } else {
+                c.content_misses += 1;
             }
-            st.consider(tree, objects, j, pr, range, c);
         }
         // 2. Done when the best hit is before this leaf's exit.
         let exit = w.exit(tree, node);
@@ -630,13 +667,18 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                 }
             }
             // 2. Any of the leaf's objects not yet tested by this ray.
-            for &j in tree.leaf_objects(node) {
-                if mb.seen(j) {
-                    c.mailbox_skips += 1;
-                    continue;
-                }
-                if tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some() {
-                    return Some(Some(j));
+            let listed = tree.leaf_objects(node);
+            if !listed.is_empty() && !w.meets(&tree.content[w.leaf as usize], (tmin, tmax)) {
+                c.content_misses += 1;
+            } else {
+                for &j in listed {
+                    if mb.seen(j) {
+                        c.mailbox_skips += 1;
+                        continue;
+                    }
+                    if tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some() {
+                        return Some(Some(j));
+                    }
                 }
             }
             // 3. The next leaf.
