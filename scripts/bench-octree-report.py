@@ -94,7 +94,10 @@ def report(out, old=None):
       "reached when that neighbour is subdivided, plus root searches for edge/corner exits "
       "without Map 3); *hops* = surround pointers followed; *edge/corner* = exits through "
       "an edge or corner; *mailbox* = tests saved because the ray had already tested the "
-      "object in an earlier voxel. The first voxel of each ray is found from the root "
+      "object in an earlier voxel. Both walks skip a leaf's tests when the ray misses the "
+      "bounds of its objects' surfaces inside the leaf (`content_misses`; a departure from "
+      "the thesis, like the hull clip, which lowers both walks' object tests alike). "
+      "The first voxel of each ray is found from the root "
       "(`tree_searches_start`) unless the leaf its shading point's walk was in surely holds it "
       "(`start_hints`); neither is counted as a tree search.")
     p()

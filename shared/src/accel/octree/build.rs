@@ -4,7 +4,8 @@
 //! (Map 1, the thesis' Table I) and refined to same-size neighbours where the
 //! neighbour is subdivided (Map 2). Stored flat: one node array with u32
 //! links, children of a node contiguous, every leaf's object indices in one
-//! `Vec<u32>`. Owns storage and build statistics; must not walk rays.
+//! `Vec<u32>`, and per leaf the bounds of its objects' surfaces inside it.
+//! Owns storage and build statistics; must not walk rays.
 
 use super::hull::Hull;
 use super::overlap::{octant_mask, surface_bounds_in_box, surface_meets_box};
@@ -215,9 +216,9 @@ pub struct Tree {
     /// an ulp past the cube's face, as in tetra-6 and teapot-12).
     pub in_root: Vec<bool>,
     /// Per node: for a leaf that lists objects, the bounds of their surfaces
-    /// inside the leaf (grown by [`Tree::tol`]), as `[min, max]`; a ray whose
-    /// stretch in the leaf misses them hits none of its objects there (see
-    /// `walk`). Anything for other nodes.
+    /// inside the leaf (grown by [`Tree::tol`]), as `[min, max]`; a ray that
+    /// misses them has no hit point in the leaf, so the walks skip the
+    /// leaf's tests (see `walk`). The node's grown box for other nodes.
     pub content: Vec<[DVec3; 2]>,
     stats: BuildStats,
 }
@@ -645,6 +646,93 @@ mod tests {
             })
             .collect();
         scene
+    }
+
+    /// Points on `shape`'s surface: a latitude-longitude grid on a sphere,
+    /// a barycentric grid on a triangle.
+    fn surface_samples(shape: &Shape) -> Vec<DVec3> {
+        let mut out = Vec::new();
+        match shape {
+            Shape::Sphere(s) => {
+                for i in 0..=40 {
+                    for k in 0..80 {
+                        let (th, ph) = (
+                            std::f64::consts::PI * i as f64 / 40.0,
+                            std::f64::consts::TAU * k as f64 / 80.0,
+                        );
+                        let d = DVec3::new(th.sin() * ph.cos(), th.sin() * ph.sin(), th.cos());
+                        out.push(s.center + d * s.radius);
+                    }
+                }
+            }
+            Shape::Triangle(t) => {
+                let v = t.vertices();
+                for i in 0..=40 {
+                    for k in 0..=40 - i {
+                        let (a, b) = (i as f64 / 40.0, k as f64 / 40.0);
+                        out.push(v[0] + (v[1] - v[0]) * a + (v[2] - v[0]) * b);
+                    }
+                }
+            }
+            _ => unreachable!("spheres and triangles only"),
+        }
+        out
+    }
+
+    #[test]
+    fn leaf_content_holds_every_surface_point_in_the_leaf() {
+        // Proves: a leaf's content bounds hold every point of its objects'
+        // surfaces inside the leaf (a ray that misses them hits none of its
+        // objects there), and are tighter than the leaf in places.
+        let mut c = Vec::new();
+        for i in 0..4 {
+            for j in 0..4 {
+                for k in 0..4 {
+                    c.push([i as f64, j as f64 * 1.1, k as f64 * 0.9]);
+                }
+            }
+        }
+        let mut scene = spheres(&c, 0.6);
+        for i in 0..20 {
+            let a = DVec3::new(i as f64 * 0.2, 0.1 + i as f64 * 0.1, 3.0 - i as f64 * 0.15);
+            let v = [
+                a,
+                a + DVec3::new(1.3, 0.7, 0.2),
+                a + DVec3::new(0.1, 1.1, 0.9),
+            ];
+            scene.objects.push(Object {
+                shape: Shape::Triangle(crate::geometry::Triangle::new(v, None).unwrap()),
+                material: 0,
+            });
+        }
+        let params = OctreeParams {
+            max_objects: 2,
+            max_depth: 5,
+            maps: Maps::M123,
+        };
+        let t = Tree::build(&scene, &params, Some(Maps::M123));
+        let (mut tighter, mut checked) = (0, 0);
+        for (i, n) in t.nodes.iter().enumerate() {
+            if !n.is_leaf() || n.len == 0 {
+                continue;
+            }
+            let [lo, hi] = t.content[i];
+            let (min, max) = (n.min, n.max());
+            for &j in t.leaf_objects(n) {
+                for p in surface_samples(&scene.objects[j as usize].shape) {
+                    if p.cmpge(min).all() && p.cmple(max).all() {
+                        checked += 1;
+                        assert!(
+                            p.cmpge(lo).all() && p.cmple(hi).all(),
+                            "leaf {i}, object {j}: {p} outside {lo}..{hi}"
+                        );
+                    }
+                }
+            }
+            tighter += (hi - lo).cmplt((max - min) * 0.9).any() as usize;
+        }
+        assert!(checked > 10_000, "only {checked} surface points checked");
+        assert!(tighter > 10, "content bounds tighter than {tighter} leaves");
     }
 
     #[test]

@@ -7,7 +7,7 @@
 //! |---|---|
 //! | [`params`] | `max_objects`, `max_depth`, `maps` and their defaults |
 //! | [`apart`] | the few objects far larger than the rest, kept out of the tree and tested first |
-//! | [`build`] | the flattened node arrays, object lists, surround pointers (Maps 1 and 2) |
+//! | [`build`] | the flattened node arrays, object lists, surround pointers (Maps 1 and 2), leaf content bounds |
 //! | [`hull`] | where the scene is (box and diagonal slabs) and clipping rays to it |
 //! | [`overlap`] | "does this object's surface pass through this box" per shape |
 //! | [`walk`] | the voxel walk both searches share: clip, exit point, leaf tests, candidates |

@@ -4,7 +4,8 @@
 //! for concave polygons may list a few extra voxels but never misses one; a
 //! Lipschitz bound refined by box subdivision for cones (conservative).
 //! The caller inflates the box by its tolerance, so surfaces exactly on a
-//! split plane are listed on both sides. Must not know the tree.
+//! split plane are listed on both sides. Also where in a box a surface is
+//! (its bounds there: a leaf's content). Must not know the tree.
 
 use crate::geometry::{Aabb, Cone, Polygon, Shape, Sphere};
 use glam::DVec3;

@@ -2,7 +2,8 @@
 //! bounds ([`Tree::hull`], inside the cube), find
 //! the first leaf (the caller's hint leaf when it surely holds the start
 //! point, see [`Leaves`], else a search from the root), and per leaf: test
-//! its objects (mailboxed), compute the
+//! its objects (mailboxed; none when the ray misses the bounds of their
+//! surfaces in the leaf, [`Tree::content`]), compute the
 //! exit point from the three candidate planes, classify the exit (face, edge,
 //! corner), step past it by Min_len / 2 along the exit normal(s), and ask the
 //! search ([`NextLeaf`]) for the leaf holding that point.
@@ -11,6 +12,10 @@
 //! not end the walk; it stays a candidate until the walk has passed its `t`.
 //! Objects are tested with `tmax` just above the best `t` so an equal-`t` hit
 //! of a lower index (in a later voxel) still wins, as it does in brute force.
+//! A leaf's tests are skipped only when the ray misses its content bounds
+//! anywhere in `tmin` up to that `tmax`: every hit point of its objects in
+//! the leaf is inside them, so the object is found in a leaf holding its hit
+//! point (the walk passes through every such leaf before it may stop).
 //! Must not shade or build.
 
 use super::apart;
