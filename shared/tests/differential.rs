@@ -206,6 +206,29 @@ fn check_hints(
 /// Rays of every kind for `scene`: primary through `pixels` pixels, secondary
 /// from random inside points and from primary hits, axis-parallel, aimed at
 /// voxel corners and edge midpoints of `tree_of`, and shadow rays.
+/// A nearest ray and a shadow segment aimed at `target`: from a random
+/// point of `lo..hi` (`k % 3 == 0`), from a random direction, or from nearly
+/// in an axis plane through the target (grazing).
+fn aim_at(q: &mut Queries, rng: &mut Rng, target: DVec3, k: usize, (lo, hi): (DVec3, DVec3)) {
+    let origin = match k % 3 {
+        0 => rng.point(lo, hi),
+        1 => target + rng.dir() * (hi - lo).max_element(),
+        _ => {
+            let mut o = target + rng.dir() * (hi - lo).max_element();
+            let a = rng.below(3);
+            o[a] = target[a] + (rng.f() - 0.5) * 1e-9;
+            o
+        }
+    };
+    if let Some(d) = (target - origin).try_normalize() {
+        q.nearest.push((Ray { origin, dir: d }, 0.0));
+        q.shadow.push((
+            Ray { origin, dir: d },
+            (target - origin).length() * rng.range(0.5, 1.5),
+        ));
+    }
+}
+
 fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
     let mut q = Queries::default();
     let b = scene.bounds();
@@ -305,24 +328,7 @@ fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
                 _ => target[a] = rng.range(b.min[a], b.max[a]),
             }
         }
-        let origin = match k % 3 {
-            0 => rng.point(lo, hi),
-            1 => target + rng.dir() * (hi - lo).max_element(),
-            // Nearly along a face of the bounds.
-            _ => {
-                let mut o = target + rng.dir() * (hi - lo).max_element();
-                let a = rng.below(3);
-                o[a] = target[a] + (rng.f() - 0.5) * 1e-9;
-                o
-            }
-        };
-        if let Some(d) = (target - origin).try_normalize() {
-            q.nearest.push((Ray { origin, dir: d }, 0.0));
-            q.shadow.push((
-                Ray { origin, dir: d },
-                (target - origin).length() * rng.range(0.5, 1.5),
-            ));
-        }
+        aim_at(&mut q, rng, target, k, (lo, hi));
     }
     // 6. Rays aimed at the points where objects' surfaces reach furthest
     //    (triangle and polygon vertices and edge midpoints, a sphere's six
@@ -355,24 +361,7 @@ fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
                 }
             }
         };
-        let origin = match k % 3 {
-            0 => rng.point(lo, hi),
-            1 => target + rng.dir() * (hi - lo).max_element(),
-            // Nearly along an axis plane through the target.
-            _ => {
-                let mut o = target + rng.dir() * (hi - lo).max_element();
-                let a = rng.below(3);
-                o[a] = target[a] + (rng.f() - 0.5) * 1e-9;
-                o
-            }
-        };
-        if let Some(d) = (target - origin).try_normalize() {
-            q.nearest.push((Ray { origin, dir: d }, 0.0));
-            q.shadow.push((
-                Ray { origin, dir: d },
-                (target - origin).length() * rng.range(0.5, 1.5),
-            ));
-        }
+        aim_at(&mut q, rng, target, k, (lo, hi));
     }
     // 7. Rays aimed at voxel corners and edge midpoints, and axis-parallel rays along voxel edges.
     if let Accel::Octree(o) = tree_of {
