@@ -18,12 +18,15 @@
 use super::apart;
 use super::build::{NONE, Tree};
 use super::mailbox;
-use super::walk::{Nearest, NextLeaf, Step, Walker, nearest_in_tree, reciprocal, walk_alone};
+use super::walk::{
+    Nearest, NextLeaf, Step, Walker, nearest_in_tree, reciprocal, to_test, walk_alone,
+};
 use crate::accel::Hit;
 use crate::accel::prims::PreparedRay;
 use crate::counters::Counters;
 use crate::geometry::Ray;
 use crate::scene::Object;
+use glam::DVec3;
 
 /// Nearest hits of four rays with `tmin < t < tmax`: exactly what
 /// [`super::walk::nearest`] returns for each. Each ray tries the previous one's start
@@ -241,28 +244,22 @@ fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         // 1. The leaf's objects not yet tested by the packet, for each ray,
         //    unless every ray misses their bounds in the leaf (all test or
         //    none: the rays share the mailbox).
-        let listed = tree.leaf_objects(node);
-        if !listed.is_empty() {
-            let content = &tree.content[leaf as usize];
-            let meets = (0..4).any(|k| {
+        let meets = |b: &[DVec3; 2]| {
+            (0..4).any(|k| {
                 l.w[k]
                     .as_ref()
-                    .is_some_and(|w| w.meets(content, (range.0, l.st[k].far)))
-            });
-            if meets {
-                for &j in listed {
-                    if mb.seen(j) {
-                        c.mailbox_skips += live as u64;
-                        continue;
-                    }
-                    for k in 0..4 {
-                        if l.w[k].is_some() {
-                            l.st[k].consider(tree, objects, j, &l.pr[k], range, c);
-                        }
-                    }
+                    .is_some_and(|w| w.meets(b, (range.0, l.st[k].far)))
+            })
+        };
+        for &j in to_test(tree, leaf, live as u64, meets, c) {
+            if mb.seen(j) {
+                c.mailbox_skips += live as u64;
+                continue;
+            }
+            for k in 0..4 {
+                if l.w[k].is_some() {
+                    l.st[k].consider(tree, objects, j, &l.pr[k], range, c);
                 }
-            } else {
-                c.content_misses += live as u64;
             }
         }
         // 2. Each ray's exit: finished, or its next leaf.

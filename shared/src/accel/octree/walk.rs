@@ -280,6 +280,27 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
     }
 }
 
+/// The objects listed by leaf `leaf` that a walk is to look at: all of
+/// them, or none when `meets` (asked only of a leaf that lists objects)
+/// says the walk's ray, or every ray of a packet, misses their bounds in the
+/// leaf ([`Tree::content`]; counted `rays` times in `content_misses`).
+#[inline(always)]
+pub(super) fn to_test<'t>(
+    tree: &'t Tree,
+    leaf: u32,
+    rays: u64,
+    meets: impl FnOnce(&[DVec3; 2]) -> bool,
+    c: &mut Counters,
+) -> &'t [u32] {
+    let listed = tree.leaf_objects(&tree.nodes[leaf as usize]);
+    if listed.is_empty() || meets(&tree.content[leaf as usize]) {
+        listed
+    } else {
+        c.content_misses += rays;
+        &[]
+    }
+}
+
 /// Count an exit as a face, edge or corner exit, by bit tricks:
 /// `count_ones` is a ~15-instruction software popcount on the baseline
 /// x86-64 target.
@@ -582,19 +603,12 @@ pub(super) fn walk_alone<N: NextLeaf, const PX: bool, const PY: bool, const PZ: 
         //    few leaves, the extra branch and the searches from the root cost
         //    more wall time than the hops they save, though fewer
         //    instructions; see docs/benchmarks.md.)
-        let listed = tree.leaf_objects(node);
-        if !listed.is_empty() {
-            if w.meets(&tree.content[w.leaf as usize], (range.0, st.far)) {
-                for &j in listed {
-                    if mb.seen(j) {
-                        c.mailbox_skips += 1;
-                        continue;
-                    }
-                    st.consider(tree, objects, j, pr, range, c);
-                }
-            } else {
-                c.content_misses += 1;
+        for &j in to_test(tree, w.leaf, 1, |b| w.meets(b, (range.0, st.far)), c) {
+            if mb.seen(j) {
+                c.mailbox_skips += 1;
+                continue;
             }
+            st.consider(tree, objects, j, pr, range, c);
         }
         // 2. Done when the best hit is before this leaf's exit.
         let exit = w.exit(tree, node);
@@ -672,18 +686,13 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                 }
             }
             // 2. Any of the leaf's objects not yet tested by this ray.
-            let listed = tree.leaf_objects(node);
-            if !listed.is_empty() && !w.meets(&tree.content[w.leaf as usize], (tmin, tmax)) {
-                c.content_misses += 1;
-            } else {
-                for &j in listed {
-                    if mb.seen(j) {
-                        c.mailbox_skips += 1;
-                        continue;
-                    }
-                    if tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some() {
-                        return Some(Some(j));
-                    }
+            for &j in to_test(tree, w.leaf, 1, |b| w.meets(b, (tmin, tmax)), c) {
+                if mb.seen(j) {
+                    c.mailbox_skips += 1;
+                    continue;
+                }
+                if tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some() {
+                    return Some(Some(j));
                 }
             }
             // 3. The next leaf.
