@@ -88,7 +88,7 @@ impl PreparedRay {
                 Shear::new(ray.dir)
             } else {
                 Shear {
-                    k: [0, 1, 2],
+                    perm: 4,
                     s: [0.0; 3],
                 }
             },

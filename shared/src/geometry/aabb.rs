@@ -69,43 +69,52 @@ impl Aabb {
     /// needs it too.
     #[inline]
     pub fn clip_inv(&self, ray: &Ray, inv: [f64; 3], tmin: f64, tmax: f64) -> Option<(f64, f64)> {
-        let (mut t0, mut t1) = (tmin, tmax);
+        let mut t = (tmin, tmax);
         // Indexed, not `enumerate`d: the iterator cost ~11 instructions a ray.
         #[allow(clippy::needless_range_loop)]
         for a in 0..3 {
             let slab = (self.min[a], self.max[a]);
-            (t0, t1) = slab_clip((t0, t1), slab, ray.origin[a], ray.dir[a], inv[a])?;
+            t = slab_narrow(t, slab, ray.origin[a], ray.dir[a], inv[a]);
         }
-        Some((t0, t1))
+        nonempty(t)
     }
 }
 
-/// `t0..t1` narrowed to where `o + t d` (one coordinate of a ray, `inv` =
-/// `1 / d`, unread when `d` is zero) lies in `lo..=hi`, or `None` when
-/// nothing is left; a zero `d` constrains only when `o` is outside.
+/// The interval when it is not empty (`t0 <= t1`).
 #[inline(always)]
-pub fn slab_clip(
+pub fn nonempty((t0, t1): (f64, f64)) -> Option<(f64, f64)> {
+    (t0 <= t1).then_some((t0, t1))
+}
+
+/// `t0..t1` narrowed to where `o + t d` (one coordinate of a ray, `inv` =
+/// `1 / d`, unread when `d` is zero) lies in `lo..=hi`; a zero `d`
+/// constrains only when `o` is outside. The result is empty
+/// (`t0 > t1`) when nothing is left, so a clip by several slabs tests once,
+/// at the end (narrowing an empty interval leaves it empty: `t0` only
+/// grows, `t1` only shrinks). Selects, not branches, on the distances: a
+/// ray near the silhouette of a clipped hull took a mispredicted early exit
+/// per slab. A NaN distance (a subnormal `d`, whose `inv` is infinite, times
+/// zero) narrows nothing, as `f64::max` / `f64::min` ignore it.
+#[inline(always)]
+pub fn slab_narrow(
     (t0, t1): (f64, f64),
     (lo, hi): (f64, f64),
     o: f64,
     d: f64,
     inv: f64,
-) -> Option<(f64, f64)> {
+) -> (f64, f64) {
+    use std::hint::select_unpredictable as select;
     if d == 0.0 {
-        if o < lo || o > hi {
-            return None;
-        }
-        return Some((t0, t1));
+        return if o < lo || o > hi {
+            (f64::INFINITY, f64::NEG_INFINITY)
+        } else {
+            (t0, t1)
+        };
     }
-    let (mut near, mut far) = ((lo - o) * inv, (hi - o) * inv);
-    if near > far {
-        std::mem::swap(&mut near, &mut far);
-    }
-    let (t0, t1) = (t0.max(near), t1.min(far));
-    if t0 > t1 {
-        return None;
-    }
-    Some((t0, t1))
+    let (a, b) = ((lo - o) * inv, (hi - o) * inv);
+    let swap = a > b;
+    let (near, far) = (select(swap, b, a), select(swap, a, b));
+    (select(near > t0, near, t0), select(far < t1, far, t1))
 }
 
 #[cfg(test)]

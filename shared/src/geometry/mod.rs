@@ -10,7 +10,7 @@ mod shape;
 mod sphere;
 mod triangle;
 
-pub use aabb::{Aabb, slab_clip};
+pub use aabb::{Aabb, nonempty, slab_narrow};
 pub use cone::Cone;
 pub use polygon::{Polygon, Window, intersect_polygon, intersect_quad, window};
 pub use ray::{Ray, offset_origin};

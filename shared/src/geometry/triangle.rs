@@ -76,9 +76,12 @@ impl Triangle {
 /// accelerator computes it once per ray instead of once per triangle test.
 #[derive(Debug, Clone, Copy)]
 pub struct Shear {
-    /// Axes: z along the direction's largest component, x and y kept
-    /// right-handed so the edge functions keep their signs.
-    pub k: [usize; 3],
+    /// The axes `(kx, ky, kz)`, as one number `2 * kz + (kx, ky swapped)`:
+    /// z along the direction's largest component, x and y kept right-handed
+    /// so the edge functions keep their signs. One number, so the test
+    /// dispatches by a jump table (a match on the three axes compared up to
+    /// three indices an arm, ~11 instructions a test).
+    pub perm: u8,
     /// `d[kx] / d[kz]`, `d[ky] / d[kz]`, `1 / d[kz]`.
     pub s: [f64; 3],
 }
@@ -90,12 +93,13 @@ impl Shear {
         // 1. Axes: z along the largest component; swap x and y for a negative z.
         let kz = d.abs().max_position();
         let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
-        if d[kz] < 0.0 {
+        let swapped = d[kz] < 0.0;
+        if swapped {
             std::mem::swap(&mut kx, &mut ky);
         }
         // 2. Shear coefficients.
         Shear {
-            k: [kx, ky, kz],
+            perm: 2 * kz as u8 + swapped as u8,
             s: [d[kx] / d[kz], d[ky] / d[kz], 1.0 / d[kz]],
         }
     }
@@ -116,12 +120,12 @@ pub fn intersect_sheared(
     // The axis permutation as constants: a runtime `DVec3[k]` is a branchy
     // match per access (the test was ~145 instructions, ~60 this way). The
     // branch below is the same for every triangle a ray meets.
-    match sh.k {
-        [1, 2, 0] => sheared::<1, 2, 0>(v, origin, sh, tmin, tmax),
-        [2, 1, 0] => sheared::<2, 1, 0>(v, origin, sh, tmin, tmax),
-        [2, 0, 1] => sheared::<2, 0, 1>(v, origin, sh, tmin, tmax),
-        [0, 2, 1] => sheared::<0, 2, 1>(v, origin, sh, tmin, tmax),
-        [0, 1, 2] => sheared::<0, 1, 2>(v, origin, sh, tmin, tmax),
+    match sh.perm {
+        0 => sheared::<1, 2, 0>(v, origin, sh, tmin, tmax),
+        1 => sheared::<2, 1, 0>(v, origin, sh, tmin, tmax),
+        2 => sheared::<2, 0, 1>(v, origin, sh, tmin, tmax),
+        3 => sheared::<0, 2, 1>(v, origin, sh, tmin, tmax),
+        4 => sheared::<0, 1, 2>(v, origin, sh, tmin, tmax),
         _ => sheared::<1, 0, 2>(v, origin, sh, tmin, tmax),
     }
 }

@@ -7,7 +7,7 @@
 //! tree's tolerance, far more than the rounding of a hit point or of a clip
 //! distance. Owns computing and clipping the hull; must not walk.
 
-use crate::geometry::{Aabb, Ray, slab_clip};
+use crate::geometry::{Aabb, Ray, nonempty, slab_narrow};
 use glam::DVec3;
 
 /// The slab directions tried besides the axes: face diagonals, then body
@@ -58,10 +58,6 @@ pub struct Hull {
     pub bounds: Aabb,
     /// Diagonal slabs worth their test (see [`MIN_CUT`]), often none.
     pub slabs: Vec<Slab>,
-    /// The same slabs by direction of [`DIRECTIONS`]: `(lo, hi)`, or `None`
-    /// when not kept. The clip loops over the constant directions and reads
-    /// this, so their 0 and +-1 components fold into additions.
-    kept: [Option<(f64, f64)>; 10],
 }
 
 impl Hull {
@@ -73,7 +69,6 @@ impl Hull {
             return Hull {
                 bounds: root,
                 slabs: Vec::new(),
-                kept: [None; 10],
             };
         }
         let bounds = Aabb::new(
@@ -147,14 +142,9 @@ impl Hull {
 
     /// The hull of box `bounds` and `slabs`.
     fn with(bounds: Aabb, slabs: &[Slab]) -> Hull {
-        let mut kept = [None; 10];
-        for s in slabs {
-            kept[s.k] = Some((s.lo, s.hi));
-        }
         Hull {
             bounds,
             slabs: slabs.to_vec(),
-            kept,
         }
     }
 
@@ -170,17 +160,19 @@ impl Hull {
         self.clip_slabs(ray, t0, t1)
     }
 
-    /// `t0..t1` clipped by the slabs.
+    /// `t0..t1` clipped by the slabs, tested for emptiness once, after the
+    /// last. A loop over the kept slabs only: one over all ten directions
+    /// (their 0 and +-1 components folded into additions), skipping those
+    /// not kept, mispredicted ~2 times a ray on tetra-6.
     #[inline(never)]
-    fn clip_slabs(&self, ray: &Ray, mut t0: f64, mut t1: f64) -> Option<(f64, f64)> {
-        for (k, n) in DIRECTIONS.iter().enumerate() {
-            let Some((lo, hi)) = self.kept[k] else {
-                continue;
-            };
+    fn clip_slabs(&self, ray: &Ray, t0: f64, t1: f64) -> Option<(f64, f64)> {
+        let mut t = (t0, t1);
+        for s in &self.slabs {
+            let n = &DIRECTIONS[s.k];
             let d = dot(n, ray.dir);
-            (t0, t1) = slab_clip((t0, t1), (lo, hi), dot(n, ray.origin), d, 1.0 / d)?;
+            t = slab_narrow(t, (s.lo, s.hi), dot(n, ray.origin), d, 1.0 / d);
         }
-        Some((t0, t1))
+        nonempty(t)
     }
 }
 
