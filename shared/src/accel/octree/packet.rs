@@ -130,19 +130,22 @@ fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         *hint = w.leaf;
         Some(w)
     };
+    let w = [
+        start(&rays[0]),
+        start(&rays[1]),
+        start(&rays[2]),
+        start(&rays[3]),
+    ];
+    // The triangle shear (three divisions) only for rays that walk.
+    let shear = |k: usize| tri && w[k].is_some();
     let mut l = Lanes {
-        w: [
-            start(&rays[0]),
-            start(&rays[1]),
-            start(&rays[2]),
-            start(&rays[3]),
-        ],
         pr: [
-            PreparedRay::new(&rays[0], tri),
-            PreparedRay::new(&rays[1], tri),
-            PreparedRay::new(&rays[2], tri),
-            PreparedRay::new(&rays[3], tri),
+            PreparedRay::new(&rays[0], shear(0)),
+            PreparedRay::new(&rays[1], shear(1)),
+            PreparedRay::new(&rays[2], shear(2)),
+            PreparedRay::new(&rays[3], shear(3)),
         ],
+        w,
         st: [const { Nearest::new(f64::INFINITY) }; 4],
     };
     for st in &mut l.st {
