@@ -136,4 +136,94 @@ mod tests {
         };
         assert!(b.clip(&miss, 0.0, f64::INFINITY).is_none());
     }
+
+    /// The clip as it was written before `slab_narrow`: a branch per slab,
+    /// leaving at the first that empties the interval.
+    fn clip_leaving_early(
+        mut t: (f64, f64),
+        slabs: &[((f64, f64), f64, f64)],
+    ) -> Option<(f64, f64)> {
+        for &((lo, hi), o, d) in slabs {
+            if d == 0.0 {
+                if o < lo || o > hi {
+                    return None;
+                }
+                continue;
+            }
+            let inv = 1.0 / d;
+            let (mut near, mut far) = ((lo - o) * inv, (hi - o) * inv);
+            if near > far {
+                std::mem::swap(&mut near, &mut far);
+            }
+            t = (t.0.max(near), t.1.min(far));
+            if t.0 > t.1 {
+                return None;
+            }
+        }
+        Some(t)
+    }
+
+    #[test]
+    fn narrowing_then_one_test_equals_leaving_at_the_first_empty_slab() {
+        // Directions include zero, subnormal (infinite reciprocal) and
+        // tiny components; origins on, inside and outside the slabs.
+        let dirs = [0.0, -0.0, 5e-324, -5e-324, 1e-300, 0.3, -0.7, 2.0, -1e5];
+        let origins = [-2.0, -1.0, 0.0, 0.25, 1.0, 3.0];
+        let slabs = [
+            (-1.0, 1.0),
+            (0.0, 0.5),
+            (0.25, 0.25),
+            (2.0, 4.0),
+            (-3.0, -2.5),
+        ];
+        let mut cases = Vec::new();
+        for &s in &slabs {
+            for &o in &origins {
+                for &d in &dirs {
+                    cases.push((s, o, d));
+                }
+            }
+        }
+        let mut state = 0x2545_F491_4F6C_DD1Du64;
+        let mut pick = |n: usize| {
+            state ^= state << 13;
+            state ^= state >> 7;
+            state ^= state << 17;
+            (state % n as u64) as usize
+        };
+        let (mut empty, mut kept) = (0, 0);
+        for _ in 0..20_000 {
+            let chain: Vec<_> = (0..1 + pick(4)).map(|_| cases[pick(cases.len())]).collect();
+            let start = [(0.0, f64::INFINITY), (-1.0, 1.0), (0.5, 0.75)][pick(3)];
+            let mut t = start;
+            for &(slab, o, d) in &chain {
+                t = slab_narrow(t, slab, o, d, 1.0 / d);
+            }
+            let got = nonempty(t);
+            assert_eq!(
+                got,
+                clip_leaving_early(start, &chain),
+                "{start:?} {chain:?}"
+            );
+            if got.is_some() {
+                kept += 1;
+            } else {
+                empty += 1;
+            }
+        }
+        assert!(empty > 1000 && kept > 1000, "{empty} empty, {kept} kept");
+        // An empty interval stays empty, whatever the slab (the early exit
+        // passed it on through a zero-direction slab).
+        let inside = ((0.0, 0.5), 0.25, 0.0);
+        assert_eq!(
+            nonempty(slab_narrow(
+                (0.5, 0.25),
+                inside.0,
+                inside.1,
+                inside.2,
+                f64::NAN
+            )),
+            None
+        );
+    }
 }
