@@ -70,11 +70,14 @@ impl Aabb {
     #[inline]
     pub fn clip_inv(&self, ray: &Ray, inv: [f64; 3], tmin: f64, tmax: f64) -> Option<(f64, f64)> {
         let mut t = (tmin, tmax);
+        // As arrays: a `DVec3` indexed by a loop variable is a match per
+        // access, and the loop was not always unrolled.
+        let (lo, hi) = (self.min.to_array(), self.max.to_array());
+        let (o, d) = (ray.origin.to_array(), ray.dir.to_array());
         // Indexed, not `enumerate`d: the iterator cost ~11 instructions a ray.
         #[allow(clippy::needless_range_loop)]
         for a in 0..3 {
-            let slab = (self.min[a], self.max[a]);
-            t = slab_narrow(t, slab, ray.origin[a], ray.dir[a], inv[a]);
+            t = slab_narrow(t, (lo[a], hi[a]), o[a], d[a], inv[a]);
         }
         nonempty(t)
     }

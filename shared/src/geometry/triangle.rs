@@ -93,6 +93,7 @@ impl Shear {
         // 1. Axes: z along the largest component; swap x and y for a negative z.
         let kz = d.abs().max_position();
         let (mut kx, mut ky) = ((kz + 1) % 3, (kz + 2) % 3);
+        let d = d.to_array();
         let swapped = d[kz] < 0.0;
         if swapped {
             std::mem::swap(&mut kx, &mut ky);
