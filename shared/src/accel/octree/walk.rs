@@ -206,18 +206,6 @@ impl<const PX: bool, const PY: bool, const PZ: bool> Walker<PX, PY, PZ> {
         t0 <= t1
     }
 
-    /// True while the walk is in its first leaf and began at `tmin`, the
-    /// ray's own start (a secondary or shadow ray leaving a surface in the
-    /// leaf, not an eye ray clipped to the hull). The leaf's content bounds
-    /// hold that surface, so their test nearly always passes there: it is
-    /// left out (testing a leaf's objects is always exact). Full renders
-    /// at 512², depth 5: instructions gears-4 -1.3 %, mount-6 -1.7 %,
-    /// teapot-12 -0.7 %, balls-4 -0.2 %; render time within noise.
-    #[inline(always)]
-    pub(super) fn at_origin(&self, tmin: f64) -> bool {
-        self.t <= tmin
-    }
-
     /// The exit of the empty box the current leaf is in.
     #[inline(always)]
     fn exit_box(&self, tree: &Tree, b: &EmptyBox) -> (f64, u32, DVec3) {
@@ -615,13 +603,7 @@ pub(super) fn walk_alone<N: NextLeaf, const PX: bool, const PY: bool, const PZ: 
         //    few leaves, the extra branch and the searches from the root cost
         //    more wall time than the hops they save, though fewer
         //    instructions; see docs/benchmarks.md.)
-        for &j in to_test(
-            tree,
-            w.leaf,
-            1,
-            |b| w.at_origin(range.0) || w.meets(b, (range.0, st.far)),
-            c,
-        ) {
+        for &j in to_test(tree, w.leaf, 1, |b| w.meets(b, (range.0, st.far)), c) {
             if mb.seen(j) {
                 c.mailbox_skips += 1;
                 continue;
@@ -704,13 +686,7 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
                 }
             }
             // 2. Any of the leaf's objects not yet tested by this ray.
-            for &j in to_test(
-                tree,
-                w.leaf,
-                1,
-                |b| w.at_origin(tmin) || w.meets(b, (tmin, tmax)),
-                c,
-            ) {
+            for &j in to_test(tree, w.leaf, 1, |b| w.meets(b, (tmin, tmax)), c) {
                 if mb.seen(j) {
                     c.mailbox_skips += 1;
                     continue;
