@@ -203,9 +203,6 @@ fn check_hints(
     );
 }
 
-/// Rays of every kind for `scene`: primary through `pixels` pixels, secondary
-/// from random inside points and from primary hits, axis-parallel, aimed at
-/// voxel corners and edge midpoints of `tree_of`, and shadow rays.
 /// A nearest ray and a shadow segment aimed at `target`: from a random
 /// point of `lo..hi` (`k % 3 == 0`), from a random direction, or from nearly
 /// in an axis plane through the target (grazing).
@@ -229,6 +226,9 @@ fn aim_at(q: &mut Queries, rng: &mut Rng, target: DVec3, k: usize, (lo, hi): (DV
     }
 }
 
+/// Rays of every kind for `scene`: primary through `pixels` pixels, secondary
+/// from random inside points and from primary hits, axis-parallel, aimed at
+/// surface extremes, voxel corners and edge midpoints of `tree_of`, and shadow rays.
 fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
     let mut q = Queries::default();
     let b = scene.bounds();
