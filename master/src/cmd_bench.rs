@@ -29,6 +29,10 @@ pub struct BenchArgs {
     /// Octree: deepest level a voxel may split to (root = 0).
     #[arg(long, default_value_t = params::DEFAULT_MAX_DEPTH, value_name = "N")]
     pub max_tree_depth: u32,
+    /// Cast every ray alone, as renders do, instead of 2x2 packets (the
+    /// hits are the same; compares the packet walk with the single-ray walk).
+    #[arg(long)]
+    pub single: bool,
     /// Print one JSON object (else a readable line).
     #[arg(long)]
     pub json: bool,
@@ -51,7 +55,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     };
     let pool = pool(Some(args.threads));
     let r = pool.install(|| Renderer::new(scene, &settings))?;
-    let res = pool.install(|| bench::bench_primary(&r, args.repeat));
+    let res = pool.install(|| bench::bench_primary(&r, args.repeat, args.single));
     if args.json {
         println!("{}", serde_json::to_string(&res).expect("json"));
     } else {

@@ -88,6 +88,26 @@ fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
     }
 }
 
+/// `bench --single` casts every ray alone (the renderer's walk) instead of
+/// 2x2 packets: the same hits and hit distances, bit for bit, on a scene
+/// whose rays walk many shared and parted leaves.
+#[test]
+fn bench_single_rays_find_exactly_the_packet_hits() {
+    for scene_file in ["spd/tetra-3.nff", "spd/balls-2.nff"] {
+        let args = ["--repeat", "1", "--accel", "threaded", "--size", "96x80"];
+        let packets = bench_json(&args, scene_file);
+        let single = bench_json(&[&args[..], &["--single"]].concat(), scene_file);
+        assert_eq!(packets["single"], false);
+        assert_eq!(single["single"], true);
+        assert!(
+            packets["hits"].as_u64().unwrap() > 0,
+            "{scene_file}: no hits"
+        );
+        assert_eq!(single["hits"], packets["hits"], "{scene_file}");
+        assert_eq!(single["checksum"], packets["checksum"], "{scene_file}");
+    }
+}
+
 /// `bench --max-objects/--max-tree-depth` build a different octree (other
 /// walk counters) that finds exactly the same hits; bad values are refused.
 #[test]

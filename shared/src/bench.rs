@@ -2,8 +2,9 @@
 //! no shading, and report throughput, hits and a checksum comparable with
 //! `../shared/tools/embree-bench`. Pixels are cast as 2x2 quads
 //! ([`Accel::intersect4`]: the octree walks each quad as a packet; the hits
-//! are exactly the single rays'), odd edges one ray at a time. Owns timing;
-//! must not shade.
+//! are exactly the single rays'), odd edges one ray at a time, or every
+//! pixel one ray at a time (`single`, as the renderer casts them). Owns
+//! timing; must not shade.
 
 use crate::accel::{Hit, NONE};
 use crate::counters::Counters;
@@ -39,12 +40,15 @@ pub struct BenchResult {
     pub median_s: f64,
     /// Millions of rays per second at the best repetition.
     pub mrays_per_s: f64,
+    /// True when every ray was cast alone (no 2x2 packets).
+    pub single: bool,
     /// Counters of one repetition.
     pub counters: Counters,
 }
 
-/// Cast every primary ray `repeat` times in the current rayon pool.
-pub fn bench_primary(r: &Renderer, repeat: usize) -> BenchResult {
+/// Cast every primary ray `repeat` times in the current rayon pool, as 2x2
+/// packets or, with `single`, one ray at a time.
+pub fn bench_primary(r: &Renderer, repeat: usize, single: bool) -> BenchResult {
     let (w, h) = (r.width(), r.height());
     let mut times = Vec::new();
     let mut last = (0u64, 0f64, Counters::default());
@@ -54,7 +58,7 @@ pub fn bench_primary(r: &Renderer, repeat: usize) -> BenchResult {
         // the same for any thread count (and as with one ray at a time).
         let per_row: Vec<(u64, f64, Counters)> = (0..h.div_ceil(2))
             .into_par_iter()
-            .flat_map_iter(|pair| row_pair(r, 2 * pair))
+            .flat_map_iter(|pair| row_pair(r, 2 * pair, single))
             .collect();
         times.push(started.elapsed().as_secs_f64());
         let mut total = (0u64, 0f64, Counters::default());
@@ -84,13 +88,14 @@ pub fn bench_primary(r: &Renderer, repeat: usize) -> BenchResult {
         best_s: best,
         median_s: median,
         mrays_per_s: rays as f64 / best / 1e6,
+        single,
         counters: last.2,
     }
 }
 
 /// Rows `j` and `j + 1` (when there is one): hits, sum of hit distances in
 /// pixel order, and counters (all in the first row's entry).
-fn row_pair(r: &Renderer, j: u32) -> Vec<(u64, f64, Counters)> {
+fn row_pair(r: &Renderer, j: u32, single_rays: bool) -> Vec<(u64, f64, Counters)> {
     let (w, h) = (r.width(), r.height());
     let objects = &r.scene().objects;
     let cam = r.camera();
@@ -116,7 +121,7 @@ fn row_pair(r: &Renderer, j: u32) -> Vec<(u64, f64, Counters)> {
         hit
     };
     let mut i = 0;
-    if rows == 2 {
+    if rows == 2 && !single_rays {
         while i + 1 < w {
             let rays = [
                 cam.pixel_ray(i, j),
