@@ -89,8 +89,9 @@ fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
 }
 
 /// `bench --single` casts every ray alone (the renderer's walk) instead of
-/// 2x2 packets: the same hits and hit distances, bit for bit, on a scene
-/// whose rays walk many shared and parted leaves.
+/// 2x2 packets: the same hits and hit distances, bit for bit, on two scenes
+/// whose packets' rays part early (a fractal of triangles, a sphere
+/// cluster).
 #[test]
 fn bench_single_rays_find_exactly_the_packet_hits() {
     for scene_file in ["spd/tetra-3.nff", "spd/balls-2.nff"] {
