@@ -44,6 +44,8 @@ const CHORDS: usize = 512;
 pub struct Slab {
     /// Its direction `n`: an index into [`DIRECTIONS`].
     pub k: usize,
+    /// `DIRECTIONS[k]`, kept here (the clip reads it without an index).
+    pub n: [f64; 3],
     /// Least `n . p` over the scene, grown.
     pub lo: f64,
     /// Greatest `n . p` over the scene, grown.
@@ -98,6 +100,7 @@ impl Hull {
                 let grow = tol * (n[0].abs() + n[1].abs() + n[2].abs());
                 Slab {
                     k,
+                    n: *n,
                     lo: lo - grow,
                     hi: hi + grow,
                 }
@@ -168,7 +171,7 @@ impl Hull {
     fn clip_slabs(&self, ray: &Ray, t0: f64, t1: f64) -> Option<(f64, f64)> {
         let mut t = (t0, t1);
         for s in &self.slabs {
-            let n = &DIRECTIONS[s.k];
+            let n = &s.n;
             let d = dot(n, ray.dir);
             t = slab_narrow(t, (s.lo, s.hi), dot(n, ray.origin), d, 1.0 / d);
         }
