@@ -6,8 +6,11 @@ use std::process::Command;
 
 const VIEW: &str = "v\nfrom 0 0 5\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution 16 16\n";
 
-/// (case, file text, expected line:column (None = no position), expected message part)
-fn cases() -> Vec<(&'static str, String, Option<(u32, u32)>, &'static str)> {
+/// A case: name, file text, expected line:column (None = no position),
+/// expected message part.
+type Case = (&'static str, String, Option<(u32, u32)>, &'static str);
+
+fn cases() -> Vec<Case> {
     let v = |rest: &str| format!("{VIEW}{rest}");
     vec![
         (
