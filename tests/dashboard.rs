@@ -116,7 +116,7 @@ async fn the_dashboard_shows_the_farm_at_work() {
             );
             let farm_text = b.eval("document.getElementById('workers').innerText");
 
-            // Cancel from the page: a job big enough to still be running when clicked.
+            // Cancel from the page: a job held running (below).
             let (tx_big, rx_big) = std::sync::mpsc::channel::<u64>();
             tx_running.send(()).unwrap();
             let _ = &tx_big;
@@ -183,9 +183,33 @@ async fn the_dashboard_shows_the_farm_at_work() {
     }
     eprintln!("screenshot: {}", out.display());
 
-    // Cancel from the page.
-    let big = submit(&mut client, &scene("spd/balls-2.nff"), &sized(128, 4000)).await;
-    wait_for(&mut client, big, |j| j.rows_done >= 4).await;
+    // Cancel from the page. The workers stop first, and a hand-played worker leases a task
+    // of the new job and holds it: the job is running, and stays so until the click, however
+    // fast this machine renders (a big job left to the workers could finish first).
+    for w in workers {
+        w.stop().await;
+    }
+    let big = submit(&mut client, &scene("spd/balls-2.nff"), &sized(32, 8)).await;
+    let mut hand = master.worker_client().await;
+    let holder = register(&mut hand, "web-hold").await;
+    let lease = hand
+        .lease_task(v1::LeaseTaskRequest {
+            worker_id: holder,
+            wait_ms: 5000,
+            max_rows: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    assert!(
+        matches!(
+            lease.outcome,
+            Some(v1::lease_task_response::Outcome::Task(_))
+        ),
+        "{lease:?}"
+    );
+    let running = wait_for(&mut client, big, |j| j.state() == v1::JobState::Running).await;
+    assert_eq!(running.state(), v1::JobState::Running);
     let base2 = base.clone();
     let browser = tokio::task::spawn_blocking(move || {
         browser.goto(&format!("{base2}/jobs/{big}"));
@@ -212,9 +236,5 @@ async fn the_dashboard_shows_the_farm_at_work() {
         .into_inner();
     assert_eq!(after.state(), v1::JobState::Cancelled);
     drop(browser);
-
-    for w in workers {
-        w.stop().await;
-    }
     master.stop().await;
 }

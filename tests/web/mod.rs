@@ -309,7 +309,19 @@ impl Browser {
                 return;
             }
         }
-        panic!("timed out after {limit:?} waiting for {what} ({expr})");
+        // What the page shows now, for the message.
+        let seen = self
+            .try_call(
+                "Runtime.evaluate",
+                json!({
+                    "expression": "JSON.stringify({url: location.href, ready: document.readyState, \
+                        title: document.title, job: window.octofarm && octofarm.job && \
+                        {state: octofarm.job.state, final: octofarm.job.final}})",
+                    "returnByValue": true,
+                }),
+            )
+            .map(|r| r["result"]["value"].clone());
+        panic!("timed out after {limit:?} waiting for {what} ({expr}); the page: {seen:?}");
     }
 
     /// A PNG screenshot of the viewport.
