@@ -6,7 +6,6 @@ use common::*;
 use octofarm_proto::v1;
 use serde_json::Value;
 use std::path::Path;
-use std::time::Duration;
 use web::*;
 
 /// The token the test master wants on every HTTP route.
@@ -19,12 +18,29 @@ fn fnv(bytes: impl Iterator<Item = u8>) -> u64 {
     })
 }
 
+/// Lease one task for the hand-played worker `id` (a job must be waiting for one).
+async fn lease_one(w: &mut WorkerClient, id: u64) -> v1::Task {
+    let lease = w
+        .lease_task(v1::LeaseTaskRequest {
+            worker_id: id,
+            wait_ms: 5000,
+            max_rows: 0,
+        })
+        .await
+        .unwrap()
+        .into_inner();
+    match lease.outcome {
+        Some(v1::lease_task_response::Outcome::Task(t)) => t,
+        other => panic!("no task to hold: {other:?}"),
+    }
+}
+
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn the_dashboard_shows_the_farm_at_work() {
     // Proves: the HTTP routes want the token; a submitted job appears in the job list; its
     // page's preview grows row by row as workers finish them (pushed, the page never polls)
     // and ends equal to the finished PNG, with rows, rate and a PNG link; the farm page lists
-    // both workers; the page's Cancel button cancels a running job. Saves a screenshot.
+    // the workers; the page's Cancel button cancels a running job. Saves a screenshot.
     let Some(bin) = chromium() else {
         assert!(
             std::env::var_os("CI").is_none(),
@@ -33,7 +49,8 @@ async fn the_dashboard_shows_the_farm_at_work() {
         eprintln!("SKIPPED: no chromium on PATH (apt-get install chromium)");
         return;
     };
-    let (config, http) = with_http(test_config(Duration::from_secs(10)), Some(TOKEN));
+    // Leases last the longest wait: a task held on purpose must not expire meanwhile.
+    let (config, http) = with_http(test_config(TIMEOUT), Some(TOKEN));
     let master = Master::start(config).await;
     let base = format!("http://{http}");
     let mut client = master.client().await;
@@ -64,6 +81,7 @@ async fn the_dashboard_shows_the_farm_at_work() {
     let job = submit(&mut client, &path, &sized(w, h)).await;
 
     let (tx_workers, rx_workers) = tokio::sync::oneshot::channel::<()>();
+    let (tx_partial, rx_partial) = tokio::sync::oneshot::channel::<()>();
     let (tx_running, rx_running) = tokio::sync::oneshot::channel::<()>();
     let driver = {
         let base = base.clone();
@@ -83,8 +101,15 @@ async fn the_dashboard_shows_the_farm_at_work() {
             );
             assert_eq!(b.eval("octofarm.job.state"), "queued");
             assert_eq!(b.eval("octofarm.rowsDrawn"), 0);
-            // Now the workers start; the page follows.
+            // Now the workers start; the page follows. While one task is held (below),
+            // the job cannot finish: the page shows a part of the image first.
             tx_workers.send(()).unwrap();
+            b.wait_for(
+                "octofarm.rowsDrawn > 0",
+                TIMEOUT,
+                "the first rows on the page",
+            );
+            tx_partial.send(()).unwrap();
             b.wait_for(
                 "octofarm.done === true",
                 TIMEOUT,
@@ -107,12 +132,12 @@ async fn the_dashboard_shows_the_farm_at_work() {
             );
             let shot = b.screenshot();
 
-            // The farm page lists both workers.
+            // The farm page lists the three workers.
             b.goto(&format!("{base}/farm"));
             b.wait_for(
-                "document.querySelectorAll('#workers tr[data-worker]').length === 2",
+                "document.querySelectorAll('#workers tr[data-worker]').length === 3",
                 TIMEOUT,
-                "two workers on the farm page",
+                "three workers on the farm page",
             );
             let farm_text = b.eval("document.getElementById('workers').innerText");
 
@@ -128,10 +153,27 @@ async fn the_dashboard_shows_the_farm_at_work() {
         .await
         .expect("the page saw the queued job")
         .expect("browser driver alive");
+    // A hand-played worker leases the first task and holds it while the workers render the
+    // rest, until the page has drawn rows: a partial preview however fast this machine is.
+    let mut hand = master.worker_client().await;
+    let holder = register(&mut hand, "web-hold").await;
+    let held = lease_one(&mut hand, holder).await;
     let workers = [
         Worker::start(&master.url, "web-a", 1),
         Worker::start(&master.url, "web-b", 1),
     ];
+    tokio::time::timeout(TIMEOUT, rx_partial)
+        .await
+        .expect("the page drew the first rows in time")
+        .expect("browser driver alive");
+    hand.release_task(v1::ReleaseTaskRequest {
+        worker_id: holder,
+        lease_id: held.lease_id,
+        reason: v1::ReleaseReason::Returned as i32,
+        message: String::new(),
+    })
+    .await
+    .unwrap();
     let done = wait_final(&mut client, job).await;
     assert_eq!(done.state(), v1::JobState::Finished);
     tokio::time::timeout(TIMEOUT, rx_running)
@@ -169,8 +211,9 @@ async fn the_dashboard_shows_the_farm_at_work() {
             .ends_with(&format!("/jobs/{job}/image.png"))
     );
     assert_eq!(facts["size"], serde_json::json!([w, h]));
-    assert!(farm_text.as_str().unwrap().contains("web-a"), "{farm_text}");
-    assert!(farm_text.as_str().unwrap().contains("web-b"), "{farm_text}");
+    for name in ["web-a", "web-b", "web-hold"] {
+        assert!(farm_text.as_str().unwrap().contains(name), "{farm_text}");
+    }
 
     let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("dashboard.png");
     std::fs::write(&out, &shot).unwrap();
@@ -190,24 +233,7 @@ async fn the_dashboard_shows_the_farm_at_work() {
         w.stop().await;
     }
     let big = submit(&mut client, &scene("spd/balls-2.nff"), &sized(32, 8)).await;
-    let mut hand = master.worker_client().await;
-    let holder = register(&mut hand, "web-hold").await;
-    let lease = hand
-        .lease_task(v1::LeaseTaskRequest {
-            worker_id: holder,
-            wait_ms: 5000,
-            max_rows: 0,
-        })
-        .await
-        .unwrap()
-        .into_inner();
-    assert!(
-        matches!(
-            lease.outcome,
-            Some(v1::lease_task_response::Outcome::Task(_))
-        ),
-        "{lease:?}"
-    );
+    lease_one(&mut hand, holder).await;
     let running = wait_for(&mut client, big, |j| j.state() == v1::JobState::Running).await;
     assert_eq!(running.state(), v1::JobState::Running);
     let base2 = base.clone();
