@@ -314,9 +314,8 @@ impl Browser {
             .try_call(
                 "Runtime.evaluate",
                 json!({
-                    "expression": "JSON.stringify({url: location.href, ready: document.readyState, \
-                        title: document.title, job: window.octofarm && octofarm.job && \
-                        {state: octofarm.job.state, final: octofarm.job.final}})",
+                    "expression": "JSON.stringify({url: location.href, \
+                        ready: document.readyState, title: document.title})",
                     "returnByValue": true,
                 }),
             )

@@ -42,9 +42,8 @@ const CHORDS: usize = 512;
 /// The points `p` with `lo <= n . p <= hi`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Slab {
-    /// Its direction `n`: an index into [`DIRECTIONS`].
-    pub k: usize,
-    /// `DIRECTIONS[k]`, kept here (the clip reads it without an index).
+    /// Its direction: one of [`DIRECTIONS`] (held by value: the clip
+    /// reads it without an index).
     pub n: [f64; 3],
     /// Least `n . p` over the scene, grown.
     pub lo: f64,
@@ -90,8 +89,7 @@ impl Hull {
         };
         let candidates: Vec<Slab> = DIRECTIONS
             .iter()
-            .enumerate()
-            .map(|(k, n)| {
+            .map(|n| {
                 let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
                 for o in boxes.iter().filter(|o| !o.is_empty()) {
                     lo = lo.min(dot(n, corner(n, o, false)));
@@ -99,7 +97,6 @@ impl Hull {
                 }
                 let grow = tol * (n[0].abs() + n[1].abs() + n[2].abs());
                 Slab {
-                    k,
                     n: *n,
                     lo: lo - grow,
                     hi: hi + grow,
@@ -122,7 +119,7 @@ impl Hull {
         loop {
             let best = candidates
                 .iter()
-                .filter(|c| !slabs.iter().any(|s| s.k == c.k))
+                .filter(|c| !slabs.iter().any(|s| s.n == c.n))
                 .map(|c| {
                     let mut with = slabs.clone();
                     with.push(*c);
@@ -235,7 +232,7 @@ mod tests {
             .collect();
         let h = Hull::of(&tet, root, 1e-9);
         assert!(
-            h.slabs.iter().any(|s| DIRECTIONS[s.k] == [1.0, 1.0, 1.0]),
+            h.slabs.iter().any(|s| s.n == [1.0, 1.0, 1.0]),
             "{:?}",
             h.slabs
         );
