@@ -33,6 +33,11 @@ pub struct BenchArgs {
     /// hits are the same; compares the packet walk with the single-ray walk).
     #[arg(long)]
     pub single: bool,
+    /// Walk every ray, also those through pixels outside the outline of
+    /// the scene's bounds, which otherwise miss it without a walk (the hits
+    /// are the same; measures what the outline saves).
+    #[arg(long)]
+    pub walk_all: bool,
     /// Print one JSON object (else a readable line).
     #[arg(long)]
     pub json: bool,
@@ -55,7 +60,16 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     };
     let pool = pool(Some(args.threads));
     let r = pool.install(|| Renderer::new(scene, &settings))?;
-    let res = pool.install(|| bench::bench_primary(&r, args.repeat, args.single));
+    let res = pool.install(|| {
+        bench::bench_primary(
+            &r,
+            args.repeat,
+            bench::BenchMode {
+                single: args.single,
+                walk_all: args.walk_all,
+            },
+        )
+    });
     if args.json {
         println!("{}", serde_json::to_string(&res).expect("json"));
     } else {

@@ -109,6 +109,38 @@ fn bench_single_rays_find_exactly_the_packet_hits() {
     }
 }
 
+/// `bench --walk-all` walks every ray, also those the outline of the
+/// scene's bounds leaves out or starts later: the same hits and hit
+/// distances, bit for bit, and it left out none, where the default left
+/// many out (a fractal with most rays beside it, a floor kept apart from
+/// the tree beside a sphere cluster, a teapot on a floor).
+#[test]
+fn bench_walk_all_finds_exactly_the_outlined_hits() {
+    for scene_file in ["spd/tetra-3.nff", "spd/balls-2.nff", "spd/teapot-6.nff"] {
+        let args = ["--repeat", "1", "--accel", "threaded", "--size", "96x80"];
+        let outlined = bench_json(&args, scene_file);
+        let all = bench_json(&[&args[..], &["--walk-all"]].concat(), scene_file);
+        assert_eq!(
+            (outlined["walk_all"].as_bool(), all["walk_all"].as_bool()),
+            (Some(false), Some(true))
+        );
+        let left_out =
+            |v: &serde_json::Value| v["counters"]["rays_outside_outline"].as_u64().unwrap();
+        assert!(
+            left_out(&outlined) > 96 * 80 / 10,
+            "{scene_file}: {}",
+            left_out(&outlined)
+        );
+        assert_eq!(left_out(&all), 0, "{scene_file}");
+        assert!(
+            outlined["hits"].as_u64().unwrap() > 0,
+            "{scene_file}: no hits"
+        );
+        assert_eq!(all["hits"], outlined["hits"], "{scene_file}");
+        assert_eq!(all["checksum"], outlined["checksum"], "{scene_file}");
+    }
+}
+
 /// `bench --max-objects/--max-tree-depth` build a different octree (other
 /// walk counters) that finds exactly the same hits; bad values are refused.
 #[test]

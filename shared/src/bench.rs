@@ -3,11 +3,15 @@
 //! `../shared/tools/embree-bench`. Pixels are cast as 2x2 quads
 //! ([`Accel::intersect4`]: the octree walks each quad as a packet; the hits
 //! are exactly the single rays'), odd edges one ray at a time, or every
-//! pixel one ray at a time (`single`, as the renderer casts them). Owns
-//! timing; must not shade.
+//! pixel one ray at a time (`single`, as the renderer casts them). Rays
+//! through pixels outside the outline of the scene's bounds
+//! ([`Accel::outline`](crate::accel::Accel::outline)) are left without a
+//! walk, unless `walk_all`: they miss everything in the tree. Owns timing;
+//! must not shade.
 
 use crate::accel::{Hit, NONE};
 use crate::counters::Counters;
+use crate::outline::{Outline, Span};
 use crate::render::Renderer;
 use rayon::prelude::*;
 use serde::Serialize;
@@ -42,23 +46,43 @@ pub struct BenchResult {
     pub mrays_per_s: f64,
     /// True when every ray was cast alone (no 2x2 packets).
     pub single: bool,
+    /// True when every ray walked the accelerator, also those outside the
+    /// outline of the scene's bounds.
+    pub walk_all: bool,
     /// Counters of one repetition.
     pub counters: Counters,
 }
 
+/// How [`bench_primary`] casts its rays.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct BenchMode {
+    /// Every ray alone (the renderer's walk), not as 2x2 packets.
+    pub single: bool,
+    /// Every ray walks, also those the outline of the scene's bounds says
+    /// miss it (measures what the outline saves; the hits are the same).
+    pub walk_all: bool,
+}
+
 /// Cast every primary ray `repeat` times in the current rayon pool, as 2x2
-/// packets or, with `single`, one ray at a time.
-pub fn bench_primary(r: &Renderer, repeat: usize, single: bool) -> BenchResult {
+/// packets or one ray at a time, skipping the walk outside the outline of
+/// the scene's bounds unless `mode.walk_all` (the outline is found once per
+/// repetition, inside the timing).
+pub fn bench_primary(r: &Renderer, repeat: usize, mode: BenchMode) -> BenchResult {
     let (w, h) = (r.width(), r.height());
     let mut times = Vec::new();
     let mut last = (0u64, 0f64, Counters::default());
     for _ in 0..repeat.max(1) {
         let started = Instant::now();
+        let outline = if mode.walk_all {
+            None
+        } else {
+            r.accel().outline(r.camera())
+        };
         // Rows are summed in order, each in pixel order, so the checksum is
         // the same for any thread count (and as with one ray at a time).
         let per_row: Vec<(u64, f64, Counters)> = (0..h.div_ceil(2))
             .into_par_iter()
-            .flat_map_iter(|pair| row_pair(r, 2 * pair, single))
+            .flat_map_iter(|pair| row_pair(r, 2 * pair, mode.single, outline.as_ref()))
             .collect();
         times.push(started.elapsed().as_secs_f64());
         let mut total = (0u64, 0f64, Counters::default());
@@ -88,14 +112,22 @@ pub fn bench_primary(r: &Renderer, repeat: usize, single: bool) -> BenchResult {
         best_s: best,
         median_s: median,
         mrays_per_s: rays as f64 / best / 1e6,
-        single,
+        single: mode.single,
+        walk_all: mode.walk_all,
         counters: last.2,
     }
 }
 
 /// Rows `j` and `j + 1` (when there is one): hits, sum of hit distances in
-/// pixel order, and counters (all in the first row's entry).
-fn row_pair(r: &Renderer, j: u32, single_rays: bool) -> Vec<(u64, f64, Counters)> {
+/// pixel order, and counters (all in the first row's entry). Only the
+/// columns `outline` keeps walk (all without one); the others test the
+/// objects outside the tree, if there are any.
+fn row_pair(
+    r: &Renderer,
+    j: u32,
+    single_rays: bool,
+    outline: Option<&Outline>,
+) -> Vec<(u64, f64, Counters)> {
     let (w, h) = (r.width(), r.height());
     let objects = &r.scene().objects;
     let cam = r.camera();
@@ -111,37 +143,75 @@ fn row_pair(r: &Renderer, j: u32, single_rays: bool) -> Vec<(u64, f64, Counters)
     // Every walk tries the last eye ray's start leaf first (as the
     // renderer's eye rays do; the hits are the same).
     let range = (cam.hither, f64::INFINITY);
+    let spans = outline.map_or_else(
+        || {
+            vec![Span {
+                cols: 0..w,
+                near: range.0,
+            }]
+        },
+        |o| o.spans(j..j + rows as u32, w),
+    );
+    let outside_tested = r.accel().tests_outside();
+    let outside = |i: u32, row: usize, c: &mut Counters| {
+        c.rays_outside_outline += 1;
+        outside_tested
+            .then(|| {
+                r.accel()
+                    .intersect_outside(objects, &cam.pixel_ray(i, j + row as u32), range, c)
+            })
+            .flatten()
+    };
+    // Each row's pixels in order: before, in and after each span.
     let mut hint = NONE;
-    let single = |i: u32, j: u32, hint: &mut u32, c: &mut Counters| {
+    let single = |i: u32, j: u32, near: f64, hint: &mut u32, c: &mut Counters| {
         let ray = cam.pixel_ray(i, j);
-        let (hit, leaves) = r.accel().intersect_from(objects, &ray, range, *hint, c);
+        let (hit, leaves) = r
+            .accel()
+            .intersect_beyond(objects, &ray, range, near, *hint, c);
         if leaves.start != NONE {
             *hint = leaves.start;
         }
         hit
     };
-    let mut i = 0;
-    if rows == 2 && !single_rays {
-        while i + 1 < w {
-            let rays = [
-                cam.pixel_ray(i, j),
-                cam.pixel_ray(i + 1, j),
-                cam.pixel_ray(i, j + 1),
-                cam.pixel_ray(i + 1, j + 1),
-            ];
-            let [a, b, d, e] = r
-                .accel()
-                .intersect4_from(objects, &rays, range, &mut hint, &mut c);
-            add(0, a);
-            add(0, b);
-            add(1, d);
-            add(1, e);
-            i += 2;
+    let mut done = 0;
+    for Span { cols, near } in spans {
+        for row in 0..rows {
+            for i in done..cols.start {
+                let hit = outside(i, row, &mut c);
+                add(row, hit);
+            }
         }
+        let mut i = cols.start;
+        if rows == 2 && !single_rays {
+            while i + 1 < cols.end {
+                let rays = [
+                    cam.pixel_ray(i, j),
+                    cam.pixel_ray(i + 1, j),
+                    cam.pixel_ray(i, j + 1),
+                    cam.pixel_ray(i + 1, j + 1),
+                ];
+                let [a, b, d, e] = r
+                    .accel()
+                    .intersect4_from(objects, &rays, range, near, &mut hint, &mut c);
+                add(0, a);
+                add(0, b);
+                add(1, d);
+                add(1, e);
+                i += 2;
+            }
+        }
+        for row in 0..rows {
+            for i in i..cols.end {
+                let hit = single(i, j + row as u32, near, &mut hint, &mut c);
+                add(row, hit);
+            }
+        }
+        done = cols.end;
     }
     for row in 0..rows {
-        for i in i..w {
-            let hit = single(i, j + row as u32, &mut hint, &mut c);
+        for i in done..w {
+            let hit = outside(i, row, &mut c);
             add(row, hit);
         }
     }

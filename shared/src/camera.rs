@@ -39,6 +39,11 @@ impl Camera {
         }
     }
 
+    /// The eye point.
+    pub fn eye(&self) -> DVec3 {
+        self.eye
+    }
+
     /// Image width in pixels.
     pub fn width(&self) -> u32 {
         self.width
@@ -57,6 +62,32 @@ impl Camera {
         let sx = (2.0 * x / w - 1.0) * self.tan_half;
         let sy = (1.0 - 2.0 * y / h) * self.tan_half * h / w;
         Ray::new(self.eye, self.forward + self.right * sx + self.up * sy)
+    }
+
+    /// Where `p` is seen in the image, in the pixel units of
+    /// [`Camera::ray_through`] (its inverse, up to rounding): `None` unless
+    /// `p` is in front of the eye (a positive distance along `forward`).
+    #[inline]
+    pub fn project(&self, p: DVec3) -> Option<(f64, f64)> {
+        let v = p - self.eye;
+        let z = v.dot(self.forward);
+        if z.is_nan() || z <= 0.0 {
+            return None;
+        }
+        let (w, h) = (self.width as f64, self.height as f64);
+        let (sx, sy) = (v.dot(self.right) / z, v.dot(self.up) / z);
+        let x = (sx / self.tan_half + 1.0) * w / 2.0;
+        let y = (1.0 - sy / (self.tan_half * h / w)) * h / 2.0;
+        Some((x, y))
+    }
+
+    /// True when `p` is behind the eye (a negative distance along
+    /// `forward`, by more than a billionth of its distance: far more than
+    /// rounding): no pixel's ray reaches it, as every one goes forward.
+    #[inline]
+    pub fn behind(&self, p: DVec3) -> bool {
+        let v = p - self.eye;
+        v.dot(self.forward) < -1e-9 * v.length()
     }
 
     /// The ray through the centre of pixel `(i, j)`.
@@ -87,5 +118,28 @@ mod tests {
         assert!((r.dir - expect).length() < 1e-15, "{:?}", r.dir);
         let c = cam.ray_through(1.0, 1.0);
         assert!((c.dir - -DVec3::Z).length() < 1e-15);
+    }
+
+    #[test]
+    fn project_inverts_ray_through_and_refuses_points_behind() {
+        let view = View {
+            from: DVec3::new(1.0, 2.0, 5.0),
+            at: DVec3::new(0.3, -0.2, 0.0),
+            up: DVec3::Z,
+            angle_deg: 40.0,
+            hither: 0.0,
+            resolution: (64, 48),
+        };
+        let cam = Camera::new(&view, 64, 48);
+        for (x, y) in [(0.0, 0.0), (10.5, 3.25), (63.9, 47.9), (-20.0, 70.0)] {
+            let r = cam.ray_through(x, y);
+            let (px, py) = cam.project(r.at(7.5)).unwrap();
+            assert!(
+                (px - x).abs() < 1e-9 && (py - y).abs() < 1e-9,
+                "{x} {y}: {px} {py}"
+            );
+            assert_eq!(cam.project(r.at(-1.0)), None);
+        }
+        assert_eq!(cam.project(view.from), None);
     }
 }

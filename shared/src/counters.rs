@@ -74,6 +74,10 @@ counters! {
     tests_polygon,
     /// Ray-cone/cylinder intersection tests.
     tests_cone,
+    /// Eye rays left without an octree walk (their accelerator's
+    /// `Accel::outline`): their pixel is more than a pixel from where the
+    /// camera sees the scene's bounds, so they miss everything in the tree.
+    rays_outside_outline,
     /// Octree leaves visited by rays.
     voxel_visits,
     /// Octree searches from the root that find a ray's first voxel (every

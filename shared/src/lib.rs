@@ -9,6 +9,7 @@
 //! | [`scene`] | the scene model: view, lights, materials, objects |
 //! | [`geometry`] | rays, boxes, shapes (sphere, triangle, polygon, cone) and their intersection |
 //! | [`camera`] | primary rays through pixels |
+//! | [`outline`] | where in the image a convex body can be seen: the pixels a primary ray may meet it through |
 //! | [`accel`] | which objects a ray is tested against (brute force, octrees) |
 //! | [`shade`] | Whitted shading: lights, shadows, reflection, refraction |
 //! | [`render`] | settings, the [`Renderer`], deterministic parallel rows |
@@ -28,6 +29,7 @@ pub mod error;
 pub mod geometry;
 pub mod image_out;
 pub mod nff;
+pub mod outline;
 pub mod plan;
 pub mod render;
 pub mod report;

@@ -4,14 +4,15 @@
 //! `occluded` agrees, whatever start hint a walk is given) on every shipped
 //! scene and on seeded random scenes, for primary, secondary, shadow,
 //! axis-parallel and voxel-corner rays; and whole images are byte-identical
-//! across accelerators.
+//! across accelerators. The outline of what the tree holds, which lets
+//! primary rays leave out or shorten their walk, changes no hit.
 
 use glam::DVec3;
 use octofarm_shared::accel::{Accel, AccelKind, Maps, NONE, OctreeParams};
 use octofarm_shared::camera::Camera;
 use octofarm_shared::counters::Counters;
 use octofarm_shared::geometry::{Cone, Polygon, Ray, Shape, Sphere};
-use octofarm_shared::scene::{Object, Scene};
+use octofarm_shared::scene::{Object, Scene, View};
 use octofarm_shared::{RenderSettings, Renderer};
 use std::path::{Path, PathBuf};
 
@@ -762,4 +763,120 @@ fn images_are_byte_identical_across_accelerators() {
             );
         }
     }
+}
+
+/// Eye rays of a `w x h` image from `view` through the pixels the threaded
+/// octree's outline leaves out hit what the objects kept apart give them,
+/// and those through a piece of its spans hit the same when their walk
+/// starts at the piece's `near`: (rays left out, rays started later).
+fn check_outline(
+    label: &str,
+    scene: &Scene,
+    accel: &Accel,
+    view: &View,
+    (w, h): (u32, u32),
+) -> (u64, u64) {
+    let cam = Camera::new(view, w, h);
+    let Some(outline) = accel.outline(&cam) else {
+        return (0, 0);
+    };
+    let objs = &scene.objects;
+    let range = (cam.hither, f64::INFINITY);
+    let (mut left_out, mut later) = (0, 0);
+    let mut c = Counters::default();
+    for j in (0..h).step_by(2) {
+        let rows = j..(j + 2).min(h);
+        let spans = outline.spans(rows.clone(), w);
+        for row in rows {
+            for i in 0..w {
+                let ray = cam.pixel_ray(i, row);
+                let want = key(accel.intersect(objs, &ray, range.0, range.1, &mut c));
+                let got = match spans.iter().find(|s| s.cols.contains(&i)) {
+                    Some(s) => {
+                        later += (s.near > range.0) as u64;
+                        accel
+                            .intersect_beyond(objs, &ray, range, s.near, NONE, &mut c)
+                            .0
+                    }
+                    None => {
+                        left_out += 1;
+                        accel.intersect_outside(objs, &ray, range, &mut c)
+                    }
+                };
+                assert_eq!(
+                    key(got),
+                    want,
+                    "{label}: pixel ({i}, {row}) from {:?}",
+                    view.from
+                );
+            }
+        }
+    }
+    (left_out, later)
+}
+
+/// Views of `scene` from random points inside, near and far from its
+/// bounds `b`, looking near its centre, with random up vectors and angles.
+fn views_around(scene: &Scene, b: (DVec3, DVec3), rng: &mut Rng, n: usize) -> Vec<View> {
+    let centre = (b.0 + b.1) * 0.5;
+    let radius = (b.1 - b.0).length() * 0.5;
+    let mut out = vec![scene.view.clone()];
+    while out.len() < n {
+        let far = [0.2, 0.9, 1.5, 3.0, 30.0][rng.below(5)];
+        let from = centre + rng.dir() * radius * far;
+        let at = centre + rng.dir() * radius * rng.range(0.0, 0.6);
+        let up = rng.dir();
+        if (at - from).normalize().cross(up).length() < 0.1 {
+            continue;
+        }
+        out.push(View {
+            from,
+            at,
+            up,
+            angle_deg: rng.range(15.0, 120.0),
+            hither: scene.view.hither,
+            resolution: (32, 24),
+        });
+    }
+    out
+}
+
+#[test]
+fn eye_rays_left_out_by_the_outline_or_started_at_its_near_hit_the_same() {
+    // Proves: `Accel::outline` (what the benchmark's primary rays use) is
+    // exact: a pixel it leaves out sees nothing in the tree, and a pixel in
+    // one of its pieces sees nothing in the tree nearer than the piece's
+    // `near`, on every shipped scene and on random scenes (objects kept
+    // apart included), from the scene's camera and from random cameras
+    // inside, near and far from the scene.
+    let mut scenes: Vec<(String, Scene)> = scene_files()
+        .iter()
+        .map(|p| {
+            (
+                p.display().to_string(),
+                octofarm_shared::nff::load(p).expect("load"),
+            )
+        })
+        .collect();
+    scenes.extend((0..6u64).map(|seed| (format!("random scene {seed}"), random_scene(seed))));
+    let (mut left_out, mut later, mut seen) = (0, 0, 0);
+    for (k, (label, scene)) in scenes.iter().enumerate() {
+        let accel = Accel::build(scene, AccelKind::Threaded, &OctreeParams::default());
+        let Accel::Octree(o) = &accel else {
+            unreachable!("threaded is an octree")
+        };
+        let b = o.tree().hull.bounds;
+        let mut rng = Rng(4000 + k as u64);
+        for view in views_around(scene, (b.min, b.max), &mut rng, 6) {
+            let (l, n) = check_outline(label, scene, &accel, &view, (32, 24));
+            seen += accel.outline(&Camera::new(&view, 32, 24)).is_some() as u64;
+            left_out += l;
+            later += n;
+        }
+    }
+    // Not vacuous: most views have an outline, which leaves many rays out
+    // and starts many walks later.
+    assert!(seen > 100, "{seen} views with an outline");
+    assert!(left_out > 50_000, "{left_out} rays left out");
+    assert!(later > 20_000, "{later} walks started later");
 }

@@ -53,7 +53,8 @@ fn check(label: &str, scene: &Scene, quads: &[[Ray; 4]], tmin: f64) {
         let mut hits = 0;
         for (n, quad) in quads.iter().enumerate() {
             let got = a.intersect4(objs, quad, tmin, f64::INFINITY, &mut cp);
-            let hinted = a.intersect4_from(objs, quad, (tmin, f64::INFINITY), &mut hint, &mut cp);
+            let hinted =
+                a.intersect4_from(objs, quad, (tmin, f64::INFINITY), tmin, &mut hint, &mut cp);
             hits += got.iter().flatten().count();
             for k in 0..4 {
                 assert_eq!(

@@ -171,7 +171,27 @@ impl Accel {
     ) -> (Option<Hit>, Leaves) {
         match self {
             Accel::Brute(b) => (b.intersect(objects, ray, range.0, range.1, c), Leaves::NONE),
-            Accel::Octree(o) => o.intersect_from(objects, ray, range, hint, c),
+            Accel::Octree(o) => o.intersect_from(objects, ray, range, range.0, hint, c),
+        }
+    }
+
+    /// [`Accel::intersect_from`] for an eye ray through a piece of
+    /// [`Accel::outline`]'s spans, with its `near`: nothing the tree holds
+    /// is hit before it, so an octree's walk starts there. The hit is the
+    /// same.
+    #[inline]
+    pub fn intersect_beyond(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        range: (f64, f64),
+        near: f64,
+        hint: u32,
+        c: &mut Counters,
+    ) -> (Option<Hit>, Leaves) {
+        match self {
+            Accel::Brute(b) => (b.intersect(objects, ray, range.0, range.1, c), Leaves::NONE),
+            Accel::Octree(o) => o.intersect_from(objects, ray, range, near, hint, c),
         }
     }
 
@@ -186,18 +206,21 @@ impl Accel {
         c: &mut Counters,
     ) -> [Option<Hit>; 4] {
         let mut no_hint = NONE;
-        self.intersect4_from(objects, rays, (tmin, tmax), &mut no_hint, c)
+        self.intersect4_from(objects, rays, (tmin, tmax), tmin, &mut no_hint, c)
     }
 
     /// [`Accel::intersect4`] for the next quad of a row: each ray tries the
     /// previous ray's start leaf first (the first ray `*hint`, a
     /// [`Leaves::start`] or [`NONE`]), and `*hint` becomes the last start
-    /// leaf. The hits are the same whatever the hint.
+    /// leaf. The hits are the same whatever the hint. None of the rays hits
+    /// anything an octree holds before `near` (see
+    /// [`Accel::intersect_beyond`]; `range.0` when nothing is known).
     pub fn intersect4_from(
         &self,
         objects: &[Object],
         rays: &[Ray; 4],
         range: (f64, f64),
+        near: f64,
         hint: &mut u32,
         c: &mut Counters,
     ) -> [Option<Hit>; 4] {
@@ -205,7 +228,45 @@ impl Accel {
             Accel::Brute(b) => {
                 std::array::from_fn(|k| b.intersect(objects, &rays[k], range.0, range.1, c))
             }
-            Accel::Octree(o) => o.intersect4(objects, rays, range, hint, c),
+            Accel::Octree(o) => o.intersect4(objects, rays, range, near, hint, c),
+        }
+    }
+
+    /// Where `cam` sees what this accelerator walks, for primary rays that
+    /// look past it (see [`crate::outline`]): an eye ray through a pixel
+    /// that [`Outline::spans`](crate::outline::Outline::spans) leaves out
+    /// hits nothing but what [`Accel::intersect_outside`] tests, and one
+    /// through a piece of them nothing the tree holds before the piece's
+    /// `near`. `None` (every pixel walks) for brute force, and when the
+    /// scene's bounds reach from in front of the eye to behind it.
+    pub fn outline(&self, cam: &crate::camera::Camera) -> Option<crate::outline::Outline> {
+        match self {
+            Accel::Brute(_) => None,
+            Accel::Octree(o) => o.outline(cam),
+        }
+    }
+
+    /// True when a ray outside [`Accel::outline`] may still hit something
+    /// (objects kept apart from the octree), so it must be cast.
+    pub fn tests_outside(&self) -> bool {
+        match self {
+            Accel::Brute(_) => true,
+            Accel::Octree(o) => o.has_apart(),
+        }
+    }
+
+    /// The nearest hit of an eye ray outside [`Accel::outline`]: that of
+    /// [`Accel::intersect`], found among the objects an octree keeps apart.
+    pub fn intersect_outside(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        range: (f64, f64),
+        c: &mut Counters,
+    ) -> Option<Hit> {
+        match self {
+            Accel::Brute(b) => b.intersect(objects, ray, range.0, range.1, c),
+            Accel::Octree(o) => o.intersect_apart(objects, ray, range, c),
         }
     }
 

@@ -45,6 +45,17 @@ impl Aabb {
         }
     }
 
+    /// The eight corners (corner `k` takes `max` on the axes of `k`'s bits).
+    pub fn corners(&self) -> [DVec3; 8] {
+        std::array::from_fn(|k| {
+            DVec3::new(
+                if k & 1 == 0 { self.min.x } else { self.max.x },
+                if k & 2 == 0 { self.min.y } else { self.max.y },
+                if k & 4 == 0 { self.min.z } else { self.max.z },
+            )
+        })
+    }
+
     /// Centre point.
     pub fn center(&self) -> DVec3 {
         (self.min + self.max) * 0.5

@@ -563,6 +563,53 @@ impl Tree {
         &self.objects[node.start as usize..(node.start + node.len) as usize]
     }
 
+    /// Where the tree's objects are, as boxes: per node with objects below,
+    /// the union of its leaves' content bounds ([`Tree::content`]), for the
+    /// nodes at the deepest level down to `max_depth` (leaves above it count
+    /// as theirs) that gives at most `max_boxes` boxes (the root's one box
+    /// when none does). Every hit point of an object in the tree is in one
+    /// of them: it is in a leaf that lists the object, inside that leaf's
+    /// content bounds.
+    pub fn content_boxes(&self, max_depth: u32, max_boxes: usize) -> Vec<Aabb> {
+        // Each node's union, children before parents (they are numbered after them).
+        let mut below = vec![Aabb::EMPTY; self.nodes.len()];
+        for n in (0..self.nodes.len()).rev() {
+            let node = &self.nodes[n];
+            below[n] = if !node.is_leaf() {
+                (0..8).fold(Aabb::EMPTY, |u, k| {
+                    u.union(&below[(node.child + k) as usize])
+                })
+            } else if node.len == 0 {
+                Aabb::EMPTY
+            } else {
+                let [lo, hi] = self.content[n];
+                Aabb::new(lo, hi)
+            };
+        }
+        let at = |depth: u32| -> Vec<Aabb> {
+            let mut out = Vec::new();
+            let mut stack = vec![(0u32, 0u32)];
+            while let Some((n, d)) = stack.pop() {
+                let node = &self.nodes[n as usize];
+                if d < depth && !node.is_leaf() {
+                    stack.extend((0..8).map(|k| (node.child + k, d + 1)));
+                } else if !below[n as usize].is_empty() {
+                    out.push(below[n as usize]);
+                }
+            }
+            out
+        };
+        let mut best = at(0);
+        for depth in 1..=max_depth {
+            let boxes = at(depth);
+            if boxes.len() > max_boxes {
+                break;
+            }
+            best = boxes;
+        }
+        best
+    }
+
     /// True when [`Tree::descend`] from the root would certainly end in
     /// `leaf` for `q`. On each axis `q` must be strictly above the leaf's
     /// lower face (which is, bit for bit, the split plane of the ancestor
@@ -677,6 +724,67 @@ mod tests {
             _ => unreachable!("spheres and triangles only"),
         }
         out
+    }
+
+    #[test]
+    fn content_boxes_hold_every_surface_point_in_the_tree() {
+        // Proves: at every level, the content boxes (what the primary rays'
+        // outline projects) hold every point of every object's surface in a
+        // leaf listing it; deeper levels give more, smaller boxes, and a
+        // budget of one box gives the root's. (Children are numbered after
+        // their parents, which the boxes' bottom-up union relies on.)
+        let c: Vec<[f64; 3]> = (0..27)
+            .map(|k| {
+                [
+                    (k % 3) as f64 * 2.0,
+                    (k / 3 % 3) as f64 * 1.7,
+                    (k / 9) as f64 * 2.2,
+                ]
+            })
+            .collect();
+        let scene = spheres(&c, 0.5);
+        let params = OctreeParams {
+            max_objects: 2,
+            max_depth: 6,
+            maps: Maps::M123,
+        };
+        let t = Tree::build(&scene, &params, Some(Maps::M123));
+        for (i, n) in t.nodes.iter().enumerate() {
+            assert!(
+                n.is_leaf() || n.child as usize > i,
+                "node {i}'s children come first"
+            );
+        }
+        let mut counts = Vec::new();
+        for depth in 0..=5 {
+            let boxes = t.content_boxes(depth, usize::MAX);
+            let mut checked = 0;
+            for (i, n) in t.nodes.iter().enumerate() {
+                if !n.is_leaf() {
+                    continue;
+                }
+                for &j in t.leaf_objects(n) {
+                    for p in surface_samples(&scene.objects[j as usize].shape) {
+                        if p.cmpge(n.min).all() && p.cmple(n.max()).all() {
+                            checked += 1;
+                            assert!(
+                                boxes
+                                    .iter()
+                                    .any(|b| p.cmpge(b.min).all() && p.cmple(b.max).all()),
+                                "depth {depth}: leaf {i}, object {j}: {p} in no box"
+                            );
+                        }
+                    }
+                }
+            }
+            assert!(checked > 1000, "only {checked} points");
+            counts.push(boxes.len());
+        }
+        assert_eq!(counts[0], 1);
+        assert!(counts.windows(2).all(|w| w[0] <= w[1]), "{counts:?}");
+        assert!(counts[3] >= 27, "{counts:?}");
+        assert_eq!(t.content_boxes(5, 1).len(), 1);
+        assert_eq!(t.content_boxes(5, counts[2]).len(), counts[2]);
     }
 
     #[test]

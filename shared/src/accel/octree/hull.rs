@@ -140,6 +140,53 @@ impl Hull {
         Hull::with(bounds, &slabs)
     }
 
+    /// Points whose convex hull holds the hull: the corners of the box and
+    /// slabs, each of their planes first moved out by a millionth of the
+    /// box's largest side (a margin far above the rounding of a corner
+    /// solved from three planes, so no corner of the moved-out hull is
+    /// missed; the points found are its corners, or within rounding of
+    /// them). Without slabs, the box's eight corners.
+    pub fn corners(&self) -> Vec<DVec3> {
+        let b = &self.bounds;
+        let grow = 1e-6 * (b.max - b.min).max_element();
+        // Half-spaces `n . p <= d`.
+        let mut planes: Vec<(DVec3, f64)> = Vec::new();
+        for a in 0..3 {
+            let e = DVec3::AXES[a];
+            planes.push((-e, -b.min[a] + grow));
+            planes.push((e, b.max[a] + grow));
+        }
+        for s in &self.slabs {
+            let n = DVec3::from_array(s.n);
+            let g = grow * n.length();
+            planes.push((-n, -s.lo + g));
+            planes.push((n, s.hi + g));
+        }
+        let feasible = |p: DVec3| {
+            planes
+                .iter()
+                .all(|&(n, d)| n.dot(p) <= d + 0.5 * grow * n.length())
+        };
+        let mut out = Vec::new();
+        for i in 0..planes.len() {
+            for j in i + 1..planes.len() {
+                for k in j + 1..planes.len() {
+                    let (a, b, c) = (planes[i], planes[j], planes[k]);
+                    let m = glam::DMat3::from_cols(a.0, b.0, c.0).transpose();
+                    let det = m.determinant();
+                    if det.abs() <= 1e-9 * a.0.length() * b.0.length() * c.0.length() {
+                        continue;
+                    }
+                    let p = m.inverse() * DVec3::new(a.1, b.1, c.1);
+                    if p.is_finite() && feasible(p) {
+                        out.push(p);
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// The hull of box `bounds` and `slabs`.
     fn with(bounds: Aabb, slabs: &[Slab]) -> Hull {
         Hull {
@@ -253,6 +300,43 @@ mod tests {
         };
         let inv = [f64::NAN, f64::NAN, 1.0];
         assert!(h.clip(&ray, inv, 0.0, f64::INFINITY).is_some());
+        // The corners span the hull: in every direction they reach at least
+        // as far as any point inside it, and no further than a hair outside.
+        let corners = h.corners();
+        let mut seed = 7u64;
+        let mut unit = move || {
+            seed = seed.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let inside: Vec<DVec3> = (0..20_000)
+            .map(|_| {
+                h.bounds.min + (h.bounds.max - h.bounds.min) * DVec3::new(unit(), unit(), unit())
+            })
+            .filter(|&p| {
+                h.slabs
+                    .iter()
+                    .all(|s| (s.lo..=s.hi).contains(&dot(&s.n, p)))
+            })
+            .collect();
+        assert!(inside.len() > 2000, "{}", inside.len());
+        for _ in 0..300 {
+            let u = DVec3::new(unit() - 0.5, unit() - 0.5, unit() - 0.5);
+            let reach = |ps: &[DVec3]| {
+                ps.iter()
+                    .map(|p| u.dot(*p))
+                    .fold(f64::NEG_INFINITY, f64::max)
+            };
+            assert!(reach(&corners) >= reach(&inside), "direction {u}");
+        }
+        for p in &corners {
+            assert!(p.cmpge(h.bounds.min - 1e-5).all() && p.cmple(h.bounds.max + 1e-5).all());
+            for s in &h.slabs {
+                assert!(dot(&s.n, *p) >= s.lo - 1e-5 && dot(&s.n, *p) <= s.hi + 1e-5);
+            }
+        }
+        // Without slabs: the box's eight corners.
+        let b = Hull::with(h.bounds, &[]);
+        assert_eq!(b.corners().len(), 8);
         // All eight corners of the cube: no diagonal cuts anything off.
         let cube: Vec<Aabb> = (0..8)
             .map(|i| {

@@ -48,11 +48,47 @@ pub enum Search {
     Threaded(Maps),
 }
 
+/// What [`Octree::outline`] projects: the content boxes of the nodes at
+/// the deepest level down to `OUTLINE_DEPTH` that gives at most
+/// `OUTLINE_BOXES` boxes (see [`Tree::content_boxes`]). Deeper boxes fit
+/// the objects closer, so fewer pixels walk and walks start nearer their
+/// hits, but every band of rows looks at more of them. Measured (bench
+/// instructions, primary rays, 512x512; docs/benchmarks.md, session 10):
+/// level 3 for gears-4 (2048 boxes at level 4 cost more than they save),
+/// 4 for tetra-6, balls-4, teapot-12, mount-6 and rings-7, 5 for tree-11.
+pub const OUTLINE_DEPTH: u32 = 5;
+/// See [`OUTLINE_DEPTH`].
+pub const OUTLINE_BOXES: usize = 1200;
+
 /// A built octree and the search that walks it.
 #[derive(Debug, Clone)]
 pub struct Octree {
     tree: Tree,
     search: Search,
+    seen: Seen,
+}
+
+/// What [`Octree::outline`] projects, found once at the build: the hull's
+/// corners ([`hull::Hull::corners`]) and the corners of the tree's content
+/// boxes at [`OUTLINE_DEPTH`] ([`Tree::content_boxes`]).
+#[derive(Debug, Clone)]
+struct Seen {
+    hull: Vec<glam::DVec3>,
+    boxes: Vec<Vec<glam::DVec3>>,
+}
+
+impl Seen {
+    fn of(tree: &Tree) -> Seen {
+        let boxes = tree
+            .content_boxes(OUTLINE_DEPTH, OUTLINE_BOXES)
+            .iter()
+            .map(|b| b.corners().to_vec())
+            .collect();
+        Seen {
+            hull: tree.hull.corners(),
+            boxes,
+        }
+    }
 }
 
 impl Octree {
@@ -62,8 +98,10 @@ impl Octree {
             Search::Glassner => None,
             Search::Threaded(m) => Some(m),
         };
+        let tree = Tree::build(scene, params, maps);
         Octree {
-            tree: Tree::build(scene, params, maps),
+            seen: Seen::of(&tree),
+            tree,
             search,
         }
     }
@@ -98,29 +136,33 @@ impl Octree {
         tmax: f64,
         c: &mut Counters,
     ) -> Option<Hit> {
-        self.intersect_from(objects, ray, (tmin, tmax), NONE, c).0
+        self.intersect_from(objects, ray, (tmin, tmax), tmin, NONE, c)
+            .0
     }
 
     /// [`Octree::intersect`], trying leaf `hint` first as the start leaf
-    /// (see [`walk::Leaves`]; Glassner's search takes none); also returns
-    /// where the walk started and ended.
+    /// (see [`walk::Leaves`]; Glassner's search takes none), for a ray that
+    /// hits nothing in the tree up to `from` (the walk starts there; pass
+    /// `range.0` when nothing is known); also returns where the walk started
+    /// and ended.
     #[inline]
     pub fn intersect_from(
         &self,
         objects: &[Object],
         ray: &Ray,
         range: (f64, f64),
+        from: f64,
         hint: u32,
         c: &mut Counters,
     ) -> (Option<Hit>, Leaves) {
         let tree = &self.tree;
         match self.search {
             Search::Glassner => {
-                walk::nearest(tree, &glassner::TopDown, objects, ray, range, hint, c)
+                walk::nearest(tree, &glassner::TopDown, objects, ray, range, from, hint, c)
             }
             Search::Threaded(maps) => {
                 let search = threaded::Surround { maps };
-                walk::nearest(tree, &search, objects, ray, range, hint, c)
+                walk::nearest(tree, &search, objects, ray, range, from, hint, c)
             }
         }
     }
@@ -129,23 +171,32 @@ impl Octree {
     /// packet while they share leaves: exactly [`Octree::intersect`] of each.
     /// Each ray tries the previous one's start leaf first (the first ray
     /// `*hint`), and `*hint` becomes the last start leaf; Glassner's search
-    /// takes no hint.
+    /// takes no hint. None of the rays hits anything in the tree up to
+    /// `from` (see [`Octree::intersect_from`]).
     pub fn intersect4(
         &self,
         objects: &[Object],
         rays: &[Ray; 4],
         range: (f64, f64),
+        from: f64,
         hint: &mut u32,
         c: &mut Counters,
     ) -> [Option<Hit>; 4] {
         let tree = &self.tree;
         match self.search {
-            Search::Glassner => {
-                packet::nearest4(tree, &glassner::TopDown, objects, rays, range, hint, c)
-            }
+            Search::Glassner => packet::nearest4(
+                tree,
+                &glassner::TopDown,
+                objects,
+                rays,
+                range,
+                from,
+                hint,
+                c,
+            ),
             Search::Threaded(maps) => {
                 let search = threaded::Surround { maps };
-                packet::nearest4(tree, &search, objects, rays, range, hint, c)
+                packet::nearest4(tree, &search, objects, rays, range, from, hint, c)
             }
         }
     }
@@ -182,6 +233,33 @@ impl Octree {
                 walk::any(tree, &search, objects, ray, range, hint, c)
             }
         }
+    }
+
+    /// Where `cam` sees the tree's objects: inside the outline of the hull
+    /// and of one of the content boxes (see [`OUTLINE_DEPTH`]). An eye ray
+    /// through a pixel outside it hits nothing in the tree. `None` when the
+    /// hull or a box reaches from in front of the eye to behind it.
+    pub fn outline(&self, cam: &crate::camera::Camera) -> Option<crate::outline::Outline> {
+        crate::outline::Outline::of(cam, &self.seen.hull, &self.seen.boxes)
+    }
+
+    /// True when some objects are kept apart from the tree (tested for
+    /// every ray before the walk, see [`apart`]).
+    pub fn has_apart(&self) -> bool {
+        !self.tree.apart.is_empty()
+    }
+
+    /// Nearest hit with `tmin < t < tmax` among the objects kept apart from
+    /// the tree only: [`Octree::intersect`] of a ray known to miss the
+    /// tree's hull (it would find nothing in the walk).
+    pub fn intersect_apart(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        (tmin, tmax): (f64, f64),
+        c: &mut Counters,
+    ) -> Option<Hit> {
+        apart::nearest(&self.tree.apart, objects, ray, tmin, tmax, c)
     }
 
     /// Build statistics, in the thesis' terms.

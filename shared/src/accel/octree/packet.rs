@@ -29,8 +29,9 @@ use crate::scene::Object;
 use glam::DVec3;
 
 /// Nearest hits of four rays with `tmin < t < tmax`: exactly what
-/// [`super::walk::nearest`] returns for each. Each ray tries the previous one's start
-/// leaf as its start hint (the first tries `*hint`: see
+/// [`super::walk::nearest`] returns for each (with the same `from`: none of
+/// them hits anything in the tree up to it). Each ray tries the previous
+/// one's start leaf as its start hint (the first tries `*hint`: see
 /// [`super::walk::Leaves`]); `*hint` becomes the last start leaf.
 #[allow(clippy::too_many_arguments)]
 pub fn nearest4<N: NextLeaf>(
@@ -39,11 +40,13 @@ pub fn nearest4<N: NextLeaf>(
     objects: &[Object],
     rays: &[Ray; 4],
     (tmin, tmax): (f64, f64),
+    from: f64,
     hint: &mut u32,
     c: &mut Counters,
 ) -> [Option<Hit>; 4] {
+    let walk = (tmin.max(from), tmax);
     if tree.apart.is_empty() {
-        return nearest4_in_tree(tree, search, objects, rays, (tmin, tmax), hint, c);
+        return nearest4_in_tree(tree, search, objects, rays, walk, hint, c);
     }
     // The objects kept apart from the tree first (see `apart`); the packet
     // walks the whole range (its rays share it: walking each ray only up to
@@ -52,7 +55,7 @@ pub fn nearest4<N: NextLeaf>(
     let outside = rays
         .each_ref()
         .map(|r| apart::nearest(&tree.apart, objects, r, tmin, tmax, c));
-    let inside = nearest4_in_tree(tree, search, objects, rays, (tmin, tmax), hint, c);
+    let inside = nearest4_in_tree(tree, search, objects, rays, walk, hint, c);
     std::array::from_fn(|k| apart::nearer(inside[k], outside[k]))
 }
 

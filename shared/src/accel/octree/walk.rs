@@ -437,8 +437,10 @@ impl Leaves {
 }
 
 /// Nearest hit with `tmin < t < tmax`: exactly the brute-force answer
-/// (whatever `hint`, a leaf to try first as the start leaf). The objects
-/// kept apart from the tree first, then the walk up to their nearest hit.
+/// (whatever `hint`, a leaf to try first as the start leaf), for a ray that
+/// hits nothing in the tree up to `from` (`tmin` when nothing is known; the
+/// walk starts there). The objects kept apart from the tree first, then the
+/// walk up to their nearest hit.
 #[allow(clippy::too_many_arguments)]
 pub fn nearest<N: NextLeaf>(
     tree: &Tree,
@@ -446,17 +448,19 @@ pub fn nearest<N: NextLeaf>(
     objects: &[Object],
     ray: &Ray,
     (tmin, tmax): (f64, f64),
+    from: f64,
     hint: u32,
     c: &mut Counters,
 ) -> (Option<Hit>, Leaves) {
+    let walk_from = tmin.max(from);
     if tree.apart.is_empty() {
-        return nearest_in_tree(tree, search, objects, ray, (tmin, tmax), hint, c);
+        return nearest_in_tree(tree, search, objects, ray, (walk_from, tmax), hint, c);
     }
     let outside = apart::nearest(&tree.apart, objects, ray, tmin, tmax, c);
     // Up to and including the apart hit's `t`: a tree object as near with a
     // lower index still wins.
     let until = outside.map_or(tmax, |h| next_up(h.t).min(tmax));
-    let (hit, leaves) = nearest_in_tree(tree, search, objects, ray, (tmin, until), hint, c);
+    let (hit, leaves) = nearest_in_tree(tree, search, objects, ray, (walk_from, until), hint, c);
     (apart::nearer(hit, outside), leaves)
 }
 
