@@ -96,7 +96,9 @@ def main():
                f"Embree: Debian `libembree-dev` (3.13) through `../shared/tools/embree-bench`; POV-Ray: {pov_version}.\n")
     out.append("## Primary rays, 512x512, one thread\n")
     out.append("`octofarm bench SCENE --accel threaded --threads 1` (threaded octree, maps 1+2+3, f64, exact: the brute-force hit for every ray; "
-               "pixels cast as 2x2 packets walked together while they share leaves) "
+               "pixels cast as 2x2 packets walked together while they share leaves; "
+               "a pixel outside the outline of what the octree holds skips the walk, and the others start it at the nearest content box they see, "
+               "which changes no hit: `--walk-all` turns it off) "
                "against `embree-bench SCENE --threads 1 --no-shadow` (BVH, quality high; single rays `rtcIntersect1`, packets `rtcIntersectN` at the widest native width; "
                "cones as 64 triangles, polygons triangulated). Goal: at least 0.5x Embree's single-ray throughput on balls-4, teapot-12, tetra-6, gears-4.\n")
     out.append("| scene | octofarm Mrays/s (2x2 packets) | Embree 1-ray Mrays/s | Embree packet Mrays/s | octofarm / Embree 1-ray | goal 0.5x | octofarm / Embree packet | hits (octofarm / Embree) |")
