@@ -1,21 +1,26 @@
-//! Where in the image a convex body can be seen: its outline (the convex
-//! hull of its corners as the camera projects them, in pixel units) and, for
-//! a band of pixel rows, the columns whose pixel centres lie within
-//! [`MARGIN`] of it. An eye ray through any other pixel of the band misses
-//! the body: a point of the body is seen at its projection, inside the
-//! outline, and the ray through a pixel centre sees points within rounding
-//! of that centre. The benchmark's primary rays use it to leave the octree
-//! walk out for whole runs of pixels that look past the scene's bounds
-//! (`accel::Accel::outline`). Owns the 2-D hull and the spans; must not
-//! trace rays.
+//! Where in the image the scene can be seen, for eye rays: the outlines of
+//! convex bodies (the convex hull of each body's corners as the camera
+//! projects them, in pixel units) inside the outline of a convex bound, and,
+//! for a band of pixel rows, the columns whose pixel centres lie within
+//! [`MARGIN`] of them, in pieces that each carry the least distance from the
+//! eye to a body seen there. An eye ray through any other pixel of the band
+//! misses every body, and one through a piece meets none before its `near`:
+//! a point of a body is seen at its projection, inside its outline and the
+//! bound's, and the ray through a pixel centre sees points within rounding
+//! of that centre. The benchmark's primary rays use it to leave out the
+//! octree walk where they look past the scene and to start it later where
+//! they do not (`accel::Accel::outline`). Owns the outlines (the projection
+//! itself is `Camera::project`), the spans and their pieces; must not trace
+//! rays.
 
 use crate::camera::Camera;
 use glam::DVec3;
 use std::ops::Range;
 
-/// Pixels closer than this to the outline keep their walk. The projection
-/// and a pixel ray differ by rounding only (about 1e-12 pixel at the sizes
-/// [`MAX_EXTENT`] allows), so one pixel is a margin of many orders.
+/// Pixels closer than this to an outline keep their walk. The projection
+/// and a pixel ray differ by rounding only (under a millionth of a pixel
+/// for corners within [`MAX_EXTENT`]), so one pixel is a margin of many
+/// orders.
 pub const MARGIN: f64 = 1.0;
 
 /// Corners projected further than this from the image (in pixels) give no
@@ -114,11 +119,11 @@ impl Outline {
         if within.is_empty() {
             return Vec::new();
         }
-        let mut seen: Vec<u32> = rows
-            .flat_map(|j| self.by_row[j as usize].iter().copied())
-            .collect();
-        seen.sort_unstable();
-        seen.dedup();
+        // The parts of the band's rows, each once (the lists are ascending).
+        let mut seen: Vec<u32> = self.by_row[rows.start as usize].clone();
+        for j in rows.start + 1..rows.end {
+            seen = merged(&seen, &self.by_row[j as usize]);
+        }
         let mut each: Vec<Span> = Vec::with_capacity(seen.len());
         for k in seen {
             let part = &self.parts[k as usize];
@@ -145,6 +150,36 @@ pub struct Span {
     pub near: f64,
 }
 
+/// The union of two ascending lists, ascending, each value once.
+fn merged(a: &[u32], b: &[u32]) -> Vec<u32> {
+    let mut out = Vec::with_capacity(a.len() + b.len());
+    let (mut i, mut k) = (0, 0);
+    while i < a.len() || k < b.len() {
+        let next = match (a.get(i), b.get(k)) {
+            (Some(&x), Some(&y)) if x == y => {
+                i += 1;
+                k += 1;
+                x
+            }
+            (Some(&x), Some(&y)) if x < y => {
+                i += 1;
+                x
+            }
+            (Some(&x), None) => {
+                i += 1;
+                x
+            }
+            (_, Some(&y)) => {
+                k += 1;
+                y
+            }
+            (None, None) => unreachable!("the loop ends first"),
+        };
+        out.push(next);
+    }
+    out
+}
+
 /// The union of `spans` cut where the least `near` of those covering a
 /// column changes: ascending, disjoint pieces (touching ones have different
 /// `near`).
@@ -155,7 +190,7 @@ fn pieces(mut spans: Vec<Span>) -> Vec<Span> {
         .collect();
     cuts.sort_unstable();
     cuts.dedup();
-    spans.sort_by_key(|s| s.cols.start);
+    spans.sort_unstable_by_key(|s| s.cols.start);
     let mut out: Vec<Span> = Vec::new();
     let mut active: Vec<usize> = Vec::new();
     let mut next = 0;
@@ -309,6 +344,16 @@ mod tests {
             resolution: (100, 80),
         };
         Camera::new(&view, 100, 80)
+    }
+
+    #[test]
+    fn merged_lists_keep_each_value_once_in_order() {
+        assert_eq!(
+            merged(&[1, 3, 5, 9], &[2, 3, 9, 10]),
+            vec![1, 2, 3, 5, 9, 10]
+        );
+        assert_eq!(merged(&[], &[4]), vec![4]);
+        assert_eq!(merged(&[4], &[]), vec![4]);
     }
 
     #[test]

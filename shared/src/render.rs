@@ -8,10 +8,11 @@ use crate::camera::Camera;
 use crate::counters::Counters;
 use crate::error::{Error, Result};
 use crate::nff::limits::MAX_RESOLUTION;
+use crate::outline::Span;
 use crate::plan::Plan;
 use crate::sampling::{AaMode, MAX_AA_DEPTH, MAX_SPP, Sampler, Scratch};
 use crate::scene::Scene;
-use crate::shade::{ShadeParams, Tracer};
+use crate::shade::{ShadeParams, Sight, Tracer};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -173,6 +174,9 @@ pub struct Renderer {
     plan: Plan,
     /// Measurement only: the contribution oracle's floor (0 = off).
     oracle: f64,
+    /// Per image row, where its eye rays can see the tree's objects
+    /// ([`Accel::outline`]'s pieces); `None` when every eye ray walks.
+    seen: Option<Vec<Vec<Span>>>,
 }
 
 /// Pixel columns of a tile, the unit of parallel work (a one-row farm task
@@ -200,10 +204,17 @@ impl Renderer {
         // precision of one near it (the input's own rounding aside).
         let mut scene = scene;
         scene.translate(-scene.view.from);
+        let camera = Camera::new(&scene.view, width, height);
         let started = Instant::now();
         let accel = Accel::build(&scene, settings.accel, &settings.octree);
+        // Where each image row sees what the tree holds, with the build
+        // (it is per camera, as the build is per scene).
+        let seen = accel.outline(&camera).map(|o| {
+            (0..height)
+                .map(|j| o.spans(j..j + 1, width))
+                .collect::<Vec<_>>()
+        });
         let build_time = started.elapsed();
-        let camera = Camera::new(&scene.view, width, height);
         let params = ShadeParams {
             max_depth: settings.max_depth,
             cutoff: settings.cutoff,
@@ -221,6 +232,13 @@ impl Renderer {
                 scene.objects.len()
             ));
         }
+        if seen.is_some() {
+            plan.left_out.push(
+                "octree walks of eye rays through pixels that see no part of the tree, \
+                 and the rest's walk before the nearest part they see (outline)"
+                    .to_string(),
+            );
+        }
         if settings.aa == AaMode::Adaptive {
             plan.left_out.push(format!(
                 "extra samples where corners differ by <= {} (adaptive AA)",
@@ -236,6 +254,7 @@ impl Renderer {
             sampler,
             plan,
             oracle: 0.0,
+            seen,
         })
     }
 
@@ -277,7 +296,8 @@ impl Renderer {
         &self.plan.left_out
     }
 
-    /// Time the accelerator took to build.
+    /// Time the accelerator took to build, with the eye rays' outline
+    /// (see [`Accel::outline`]).
     pub fn build_time(&self) -> Duration {
         self.build_time
     }
@@ -328,8 +348,22 @@ impl Renderer {
                     // hint, so the counters do not depend on how the rows
                     // were split into tasks.
                     tracer.start_row();
+                    let pieces = self.seen.as_ref().map(|s| &s[j as usize][..]);
+                    let mut at = pieces.map_or(0, |p| p.partition_point(|s| s.cols.end <= x0));
                     for i in x0..x1 {
-                        px.push(self.pixel(&tracer, i, j, &mut scratch, &mut c));
+                        let sight = match pieces {
+                            None => Sight::Anywhere,
+                            Some(p) => {
+                                while at < p.len() && p[at].cols.end <= i {
+                                    at += 1;
+                                }
+                                match p.get(at) {
+                                    Some(s) if s.cols.start <= i => Sight::Beyond(s.near),
+                                    _ => Sight::Apart,
+                                }
+                            }
+                        };
+                        px.push(self.pixel(&tracer, i, j, sight, &mut scratch, &mut c));
                     }
                 }
                 (px, c)
@@ -348,19 +382,25 @@ impl Renderer {
         RowBlock { pixels, counters }
     }
 
-    /// Colour of pixel `(i, j)`.
+    /// Colour of pixel `(i, j)`, which sees the tree as `sight` says (for
+    /// sample points in the closed pixel square, within the outline's
+    /// margin of its centre; any other point walks from the eye).
     fn pixel(
         &self,
         tracer: &Tracer,
         i: u32,
         j: u32,
+        sight: Sight,
         scratch: &mut Scratch,
         c: &mut Counters,
     ) -> [f32; 3] {
+        let (cx, cy) = (f64::from(i) + 0.5, f64::from(j) + 0.5);
         let col = self.sampler.pixel(i, j, scratch, c, |x, y, c| {
             let ray = self.camera.ray_through(x, y);
             c.rays_primary += 1;
-            tracer.trace(&ray, self.camera.hither, 1, 1.0, c)
+            let inside = (x - cx).abs() <= 0.5 && (y - cy).abs() <= 0.5;
+            let sight = if inside { sight } else { Sight::Anywhere };
+            tracer.trace_eye(&ray, self.camera.hither, sight, c)
         });
         [col.x as f32, col.y as f32, col.z as f32]
     }

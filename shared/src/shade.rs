@@ -5,7 +5,7 @@
 //! cutoff. Owns the shading model and the shadow cache; must not choose
 //! pixels or build accelerators.
 
-use crate::accel::{Accel, NONE, test_object};
+use crate::accel::{Accel, Leaves, NONE, test_object};
 use crate::counters::Counters;
 use crate::geometry::{Ray, offset_origin};
 use crate::plan::Plan;
@@ -78,6 +78,18 @@ pub struct Tracer<'a> {
     /// The leaf the last eye ray's walk started in: the next eye ray's start
     /// hint (see [`Accel::intersect_from`]; changes counters, never a hit).
     eye_hint: Cell<u32>,
+}
+
+/// What an eye ray's pixel is known to see of the accelerator's tree
+/// (from [`crate::outline`]; every answer gives the same hit).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Sight {
+    /// Nothing known: the walk starts at the eye.
+    Anywhere,
+    /// Nothing the tree holds nearer than this distance: the walk starts there.
+    Beyond(f64),
+    /// Nothing the tree holds: only the objects kept apart from it are tested.
+    Apart,
 }
 
 impl<'a> Tracer<'a> {
@@ -181,6 +193,13 @@ impl<'a> Tracer<'a> {
         self.trace_from(ray, tmin, depth, weight, self.eye_hint.get(), c)
     }
 
+    /// [`Tracer::trace`] of an eye ray whose pixel sees the scene as
+    /// `sight` says (see [`crate::outline`]): the same colour, with the
+    /// walk left out or started later where the outline allows.
+    pub fn trace_eye(&self, ray: &Ray, tmin: f64, sight: Sight, c: &mut Counters) -> DVec3 {
+        self.trace_seen(ray, tmin, 1, 1.0, self.eye_hint.get(), sight, c)
+    }
+
     /// [`Tracer::trace`] with the walk's start hint `hint` (a leaf, or `NONE`).
     fn trace_from(
         &self,
@@ -191,10 +210,34 @@ impl<'a> Tracer<'a> {
         hint: u32,
         c: &mut Counters,
     ) -> DVec3 {
+        self.trace_seen(ray, tmin, depth, weight, hint, Sight::Anywhere, c)
+    }
+
+    /// [`Tracer::trace_from`] for a ray of which `sight` is known.
+    #[allow(clippy::too_many_arguments)]
+    fn trace_seen(
+        &self,
+        ray: &Ray,
+        tmin: f64,
+        depth: u32,
+        weight: f64,
+        hint: u32,
+        sight: Sight,
+        c: &mut Counters,
+    ) -> DVec3 {
         let objects = &self.scene.objects;
-        let (found, leaves) =
-            self.accel
-                .intersect_from(objects, ray, (tmin, f64::INFINITY), hint, c);
+        let range = (tmin, f64::INFINITY);
+        let (found, leaves) = match sight {
+            Sight::Anywhere => self.accel.intersect_from(objects, ray, range, hint, c),
+            Sight::Beyond(near) => self
+                .accel
+                .intersect_beyond(objects, ray, range, near, hint, c),
+            Sight::Apart => {
+                c.rays_outside_outline += 1;
+                let hit = self.accel.intersect_outside(objects, ray, range, c);
+                (hit, Leaves::NONE)
+            }
+        };
         if depth == 1 && leaves.start != NONE {
             self.eye_hint.set(leaves.start);
         }

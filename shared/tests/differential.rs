@@ -13,7 +13,7 @@ use octofarm_shared::camera::Camera;
 use octofarm_shared::counters::Counters;
 use octofarm_shared::geometry::{Cone, Polygon, Ray, Shape, Sphere};
 use octofarm_shared::scene::{Object, Scene, View};
-use octofarm_shared::{RenderSettings, Renderer};
+use octofarm_shared::{AaMode, RenderSettings, Renderer};
 use std::path::{Path, PathBuf};
 
 /// SplitMix64: a tiny seeded generator, enough for test geometry.
@@ -760,6 +760,59 @@ fn images_are_byte_identical_across_accelerators() {
             assert!(
                 same,
                 "{name}: {accel} (maps {maps}) image differs from brute force"
+            );
+        }
+    }
+}
+
+#[test]
+fn antialiased_images_are_byte_identical_with_and_without_the_outline() {
+    // Proves: the eye rays of renders, jittered (4 spp) and adaptive (pixel
+    // corners shared with neighbours, subdivided), which skip their walk
+    // outside the octree's outline and start it at a piece's `near` inside
+    // it, give the same bytes as brute force (which has no outline), on
+    // scenes where the outline leaves out most rays (tetra-3), keeps a
+    // floor apart (balls-2), and starts walks late (teapot-6, glass).
+    for name in [
+        "spd/tetra-3.nff",
+        "spd/balls-2.nff",
+        "spd/teapot-6.nff",
+        "thesis/glass.nff",
+    ] {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("../scenes")
+            .join(name);
+        let scene = octofarm_shared::nff::load(&path).expect("load");
+        for (spp, aa) in [(4, AaMode::None), (1, AaMode::Adaptive)] {
+            let render = |accel: AccelKind| {
+                let settings = RenderSettings {
+                    width: Some(40),
+                    height: Some(36),
+                    accel,
+                    spp,
+                    aa,
+                    ..Default::default()
+                };
+                let r = Renderer::new(scene.clone(), &settings).expect("renderer");
+                r.render_rows(0..r.height())
+            };
+            let (want, got) = (render(AccelKind::Brute), render(AccelKind::Threaded));
+            assert!(
+                got.counters.rays_outside_outline > 0,
+                "{name}: no ray left out"
+            );
+            let same = got
+                .pixels
+                .iter()
+                .zip(&want.pixels)
+                .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
+            assert!(
+                same,
+                "{name} ({spp} spp, {aa:?}): image differs from brute force"
+            );
+            assert_eq!(
+                got.counters.rays_primary, want.counters.rays_primary,
+                "{name}"
             );
         }
     }
