@@ -7,9 +7,9 @@
 //! misses every body, and one through a piece meets none before its `near`:
 //! a point of a body is seen at its projection, inside its outline and the
 //! bound's, and the ray through a pixel centre sees points within rounding
-//! of that centre. The benchmark's primary rays use it to leave out the
-//! octree walk where they look past the scene and to start it later where
-//! they do not (`accel::Accel::outline`). Owns the outlines (the projection
+//! of that centre. Eye rays (the benchmark's and the renderer's) use it to
+//! leave out the octree walk where they look past the scene and to start it
+//! later where they do not (`accel::Accel::outline`). Owns the outlines (the projection
 //! itself is `Camera::project`), the spans and their pieces; must not trace
 //! rays.
 
