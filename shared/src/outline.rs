@@ -326,12 +326,7 @@ mod tests {
 
     /// The eight corners of the cube of half-side `h` around `c`.
     fn cube(c: DVec3, h: f64) -> Vec<DVec3> {
-        (0..8)
-            .map(|k| {
-                let s = |b: i32| if k & b == 0 { -h } else { h };
-                c + DVec3::new(s(1), s(2), s(4))
-            })
-            .collect()
+        crate::geometry::Aabb::new(c - h, c + h).corners().to_vec()
     }
 
     fn camera() -> Camera {

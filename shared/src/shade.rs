@@ -172,11 +172,11 @@ impl<'a> Tracer<'a> {
     ) -> DVec3 {
         if self.oracle_floor <= 0.0 {
             count(c);
-            return self.trace_from(r, 0.0, depth + 1, weight, hint, c) * k;
+            return self.trace_from(r, 0.0, depth + 1, weight, hint, Sight::Anywhere, c) * k;
         }
         let before = c.clone();
         count(c);
-        let col = self.trace_from(r, 0.0, depth + 1, weight, hint, c) * k;
+        let col = self.trace_from(r, 0.0, depth + 1, weight, hint, Sight::Anywhere, c) * k;
         // `weight` already holds `k`; the pixel sees `weight / k * col`.
         if (col * (weight / k)).max_element() < self.oracle_floor {
             *c = before;
@@ -190,32 +190,28 @@ impl<'a> Tracer<'a> {
     /// the tree (1 = eye ray), `weight` its share of the pixel. Eye rays
     /// start their walk from the last eye ray's start leaf when it holds them.
     pub fn trace(&self, ray: &Ray, tmin: f64, depth: u32, weight: f64, c: &mut Counters) -> DVec3 {
-        self.trace_from(ray, tmin, depth, weight, self.eye_hint.get(), c)
+        self.trace_from(
+            ray,
+            tmin,
+            depth,
+            weight,
+            self.eye_hint.get(),
+            Sight::Anywhere,
+            c,
+        )
     }
 
     /// [`Tracer::trace`] of an eye ray whose pixel sees the scene as
     /// `sight` says (see [`crate::outline`]): the same colour, with the
     /// walk left out or started later where the outline allows.
     pub fn trace_eye(&self, ray: &Ray, tmin: f64, sight: Sight, c: &mut Counters) -> DVec3 {
-        self.trace_seen(ray, tmin, 1, 1.0, self.eye_hint.get(), sight, c)
+        self.trace_from(ray, tmin, 1, 1.0, self.eye_hint.get(), sight, c)
     }
 
-    /// [`Tracer::trace`] with the walk's start hint `hint` (a leaf, or `NONE`).
-    fn trace_from(
-        &self,
-        ray: &Ray,
-        tmin: f64,
-        depth: u32,
-        weight: f64,
-        hint: u32,
-        c: &mut Counters,
-    ) -> DVec3 {
-        self.trace_seen(ray, tmin, depth, weight, hint, Sight::Anywhere, c)
-    }
-
-    /// [`Tracer::trace_from`] for a ray of which `sight` is known.
+    /// [`Tracer::trace`] with the walk's start hint `hint` (a leaf, or
+    /// `NONE`), for a ray of which `sight` is known.
     #[allow(clippy::too_many_arguments)]
-    fn trace_seen(
+    fn trace_from(
         &self,
         ray: &Ray,
         tmin: f64,

@@ -169,10 +169,7 @@ impl Accel {
         hint: u32,
         c: &mut Counters,
     ) -> (Option<Hit>, Leaves) {
-        match self {
-            Accel::Brute(b) => (b.intersect(objects, ray, range.0, range.1, c), Leaves::NONE),
-            Accel::Octree(o) => o.intersect_from(objects, ray, range, range.0, hint, c),
-        }
+        self.intersect_beyond(objects, ray, range, range.0, hint, c)
     }
 
     /// [`Accel::intersect_from`] for an eye ray through a piece of
