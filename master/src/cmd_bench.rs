@@ -29,8 +29,9 @@ pub struct BenchArgs {
     /// Octree: deepest level a voxel may split to (root = 0).
     #[arg(long, default_value_t = params::DEFAULT_MAX_DEPTH, value_name = "N")]
     pub max_tree_depth: u32,
-    /// Cast every ray alone, as renders do, instead of 2x2 packets (the
-    /// hits are the same; compares the packet walk with the single-ray walk).
+    /// With --walk (or where there is no item buffer): cast every ray alone,
+    /// as renders walk them, instead of 2x2 packets (the hits are the same;
+    /// compares the packet walk with the single-ray walk).
     #[arg(long)]
     pub single: bool,
     /// Walk every ray, also those through pixels outside the outline of
@@ -38,6 +39,12 @@ pub struct BenchArgs {
     /// are the same; measures what the outline saves).
     #[arg(long)]
     pub walk_all: bool,
+    /// Walk the octree for every ray the outline keeps, instead of testing
+    /// only the objects its pixel lists in the item buffer, nearest first
+    /// (the hits are the same; measures what the item buffer saves, and
+    /// the octree walk itself).
+    #[arg(long)]
+    pub walk: bool,
     /// Print one JSON object (else a readable line).
     #[arg(long)]
     pub json: bool,
@@ -67,6 +74,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             bench::BenchMode {
                 single: args.single,
                 walk_all: args.walk_all,
+                walk: args.walk,
             },
         )
     });

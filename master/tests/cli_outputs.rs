@@ -95,7 +95,9 @@ fn bench_json_matches_the_reference_hits_and_checksum_for_every_accelerator() {
 #[test]
 fn bench_single_rays_find_exactly_the_packet_hits() {
     for scene_file in ["spd/tetra-3.nff", "spd/balls-2.nff"] {
-        let args = ["--repeat", "1", "--accel", "threaded", "--size", "96x80"];
+        let args = [
+            "--repeat", "1", "--accel", "threaded", "--size", "96x80", "--walk",
+        ];
         let packets = bench_json(&args, scene_file);
         let single = bench_json(&[&args[..], &["--single"]].concat(), scene_file);
         assert_eq!(packets["single"], false);
@@ -111,13 +113,15 @@ fn bench_single_rays_find_exactly_the_packet_hits() {
 
 /// `bench --walk-all` walks every ray, also those the outline of the
 /// scene's bounds leaves out or starts later: the same hits and hit
-/// distances, bit for bit, and it left out none, where the default left
-/// many out (a fractal with most rays beside it, a floor kept apart from
+/// distances, bit for bit, and it left out none, where `--walk` (the
+/// octree walk with the outline) left many out (a fractal with most rays beside it, a floor kept apart from
 /// the tree beside a sphere cluster, a teapot on a floor).
 #[test]
 fn bench_walk_all_finds_exactly_the_outlined_hits() {
     for scene_file in ["spd/tetra-3.nff", "spd/balls-2.nff", "spd/teapot-6.nff"] {
-        let args = ["--repeat", "1", "--accel", "threaded", "--size", "96x80"];
+        let args = [
+            "--repeat", "1", "--accel", "threaded", "--size", "96x80", "--walk",
+        ];
         let outlined = bench_json(&args, scene_file);
         let all = bench_json(&[&args[..], &["--walk-all"]].concat(), scene_file);
         assert_eq!(
@@ -141,13 +145,42 @@ fn bench_walk_all_finds_exactly_the_outlined_hits() {
     }
 }
 
+/// By default the benchmark's eye rays test only what their pixel lists in
+/// the item buffer, with no walk; `bench --walk` walks the octree instead.
+/// Both find the same hits, bit for bit, on the same three scenes.
+#[test]
+fn bench_walk_finds_exactly_the_item_buffer_hits() {
+    for scene_file in ["spd/tetra-3.nff", "spd/balls-2.nff", "spd/teapot-6.nff"] {
+        let args = ["--repeat", "1", "--accel", "threaded", "--size", "96x80"];
+        let listed = bench_json(&args, scene_file);
+        let walked = bench_json(&[&args[..], &["--walk"]].concat(), scene_file);
+        assert_eq!(
+            (listed["walked"].as_bool(), walked["walked"].as_bool()),
+            (Some(false), Some(true))
+        );
+        let count = |v: &serde_json::Value, k: &str| v["counters"][k].as_u64().unwrap();
+        assert_eq!(count(&listed, "rays_listed"), 96 * 80, "{scene_file}");
+        assert_eq!(count(&listed, "voxel_visits"), 0, "{scene_file}");
+        assert_eq!(count(&walked, "rays_listed"), 0, "{scene_file}");
+        assert!(count(&walked, "voxel_visits") > 0, "{scene_file}");
+        assert!(
+            listed["hits"].as_u64().unwrap() > 0,
+            "{scene_file}: no hits"
+        );
+        assert_eq!(walked["hits"], listed["hits"], "{scene_file}");
+        assert_eq!(walked["checksum"], listed["checksum"], "{scene_file}");
+    }
+}
+
 /// `bench --max-objects/--max-tree-depth` build a different octree (other
 /// walk counters) that finds exactly the same hits; bad values are refused.
 #[test]
 fn bench_octree_flags_change_the_tree_not_the_hits() {
     let bench = |extra: &[&str]| {
         let args = [
-            &["--repeat", "1", "--accel", "threaded", "--size", "64x64"],
+            &[
+                "--repeat", "1", "--accel", "threaded", "--size", "64x64", "--walk",
+            ],
             extra,
         ]
         .concat();

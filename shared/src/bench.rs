@@ -1,6 +1,11 @@
 //! The primary-ray benchmark (`octofarm bench`): cast one eye ray per pixel,
 //! no shading, and report throughput, hits and a checksum comparable with
-//! `../shared/tools/embree-bench`. Pixels are cast as 2x2 quads
+//! `../shared/tools/embree-bench`. Where the accelerator gives an item
+//! buffer for the camera ([`Accel::items`](crate::accel::Accel::items),
+//! made once per repetition, inside the timing), every ray tests only what
+//! its pixel lists, nearest first, with no walk, as renders do; unless
+//! `walk`, or without a buffer, the rays walk the accelerator. Pixels are
+//! then cast as 2x2 quads
 //! ([`Accel::intersect4`]: the octree walks each quad as a packet; the hits
 //! are exactly the single rays'), odd edges one ray at a time, or every
 //! pixel one ray at a time (`single`, as the renderer casts them). Rays
@@ -11,6 +16,7 @@
 
 use crate::accel::{Hit, NONE};
 use crate::counters::Counters;
+use crate::item_buffer::ItemBuffer;
 use crate::outline::{Outline, Span};
 use crate::render::Renderer;
 use rayon::prelude::*;
@@ -49,6 +55,9 @@ pub struct BenchResult {
     /// True when every ray walked the accelerator, also those outside the
     /// outline of the scene's bounds.
     pub walk_all: bool,
+    /// True when the rays walked the accelerator instead of using the item
+    /// buffer (also when the accelerator or camera gives none).
+    pub walked: bool,
     /// Counters of one repetition.
     pub counters: Counters,
 }
@@ -61,6 +70,10 @@ pub struct BenchMode {
     /// Every ray walks, also those the outline of the scene's bounds says
     /// miss it (measures what the outline saves; the hits are the same).
     pub walk_all: bool,
+    /// Every ray the outline keeps walks the octree, instead of testing the
+    /// objects its pixel lists in the item buffer (measures what the item
+    /// buffer saves; the hits are the same).
+    pub walk: bool,
 }
 
 /// Cast every primary ray `repeat` times in the current rayon pool, as 2x2
@@ -71,19 +84,32 @@ pub fn bench_primary(r: &Renderer, repeat: usize, mode: BenchMode) -> BenchResul
     let (w, h) = (r.width(), r.height());
     let mut times = Vec::new();
     let mut last = (0u64, 0f64, Counters::default());
+    let mut walked = true;
     for _ in 0..repeat.max(1) {
         let started = Instant::now();
-        let outline = if mode.walk_all {
+        let items = if mode.walk_all || mode.walk {
+            None
+        } else {
+            r.accel().items(&r.scene().objects, r.camera())
+        };
+        let outline = if mode.walk_all || items.is_some() {
             None
         } else {
             r.accel().outline(r.camera())
         };
+        walked = items.is_none();
         // Rows are summed in order, each in pixel order, so the checksum is
         // the same for any thread count (and as with one ray at a time).
-        let per_row: Vec<(u64, f64, Counters)> = (0..h.div_ceil(2))
-            .into_par_iter()
-            .flat_map_iter(|pair| row_pair(r, 2 * pair, mode.single, outline.as_ref()))
-            .collect();
+        let per_row: Vec<(u64, f64, Counters)> = match &items {
+            Some(items) => (0..h)
+                .into_par_iter()
+                .map(|j| listed_row(r, j, items))
+                .collect(),
+            None => (0..h.div_ceil(2))
+                .into_par_iter()
+                .flat_map_iter(|pair| row_pair(r, 2 * pair, mode.single, outline.as_ref()))
+                .collect(),
+        };
         times.push(started.elapsed().as_secs_f64());
         let mut total = (0u64, 0f64, Counters::default());
         for (hits, sum, c) in per_row {
@@ -114,8 +140,29 @@ pub fn bench_primary(r: &Renderer, repeat: usize, mode: BenchMode) -> BenchResul
         mrays_per_s: rays as f64 / best / 1e6,
         single: mode.single,
         walk_all: mode.walk_all,
+        walked,
         counters: last.2,
     }
+}
+
+/// Row `j` from the item buffer `items`: hits, sum of hit distances in
+/// pixel order, and counters.
+fn listed_row(r: &Renderer, j: u32, items: &ItemBuffer) -> (u64, f64, Counters) {
+    let objects = &r.scene().objects;
+    let cam = r.camera();
+    let range = (cam.hither, f64::INFINITY);
+    let mut out = (0u64, 0f64, Counters::default());
+    for i in 0..r.width() {
+        let ray = cam.pixel_ray(i, j);
+        let hit = r
+            .accel()
+            .intersect_listed(objects, &ray, range, items.listed(i, j), &mut out.2);
+        if let Some(hit) = hit {
+            out.0 += 1;
+            out.1 += hit.t;
+        }
+    }
+    out
 }
 
 /// Rows `j` and `j + 1` (when there is one): hits, sum of hit distances in

@@ -78,6 +78,10 @@ counters! {
     /// `Accel::outline`): their pixel is more than a pixel from where the
     /// camera sees the scene's bounds, so they miss everything in the tree.
     rays_outside_outline,
+    /// Eye rays answered from the item buffer (`crate::item_buffer`):
+    /// tested only against the objects their pixel lists, nearest first,
+    /// with no walk.
+    rays_listed,
     /// Octree leaves visited by rays.
     voxel_visits,
     /// Octree searches from the root that find a ray's first voxel (every

@@ -28,6 +28,7 @@ pub mod counters;
 pub mod error;
 pub mod geometry;
 pub mod image_out;
+pub mod item_buffer;
 pub mod nff;
 pub mod outline;
 pub mod plan;

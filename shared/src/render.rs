@@ -7,6 +7,7 @@ use crate::accel::{Accel, AccelKind, OctreeParams};
 use crate::camera::Camera;
 use crate::counters::Counters;
 use crate::error::{Error, Result};
+use crate::item_buffer::ItemBuffer;
 use crate::nff::limits::MAX_RESOLUTION;
 use crate::outline::Span;
 use crate::plan::Plan;
@@ -177,6 +178,28 @@ pub struct Renderer {
     /// Per image row, where its eye rays can see the tree's objects
     /// ([`Accel::outline`]'s pieces); `None` when every eye ray walks.
     seen: Option<Vec<Vec<Span>>>,
+    /// Per pixel, the tree's objects its eye rays may see, nearest first
+    /// ([`Accel::items`]); when there is one, eye rays use it, not `seen`.
+    items: Option<ItemBuffer>,
+}
+
+/// The plan's line for eye rays that use the item buffer.
+const ITEMS_LEFT_OUT: &str = "octree walks of eye rays: each tests only the objects its pixel \
+     lists, nearest first, up to its hit (item buffer)";
+
+/// The plan's line for eye rays that use the outline.
+const OUTLINE_LEFT_OUT: &str = "octree walks of eye rays through pixels that see no part of \
+     the tree, and the rest's walk before the nearest part they see (outline)";
+
+/// Per image row of `camera`, the pieces of `accel`'s outline
+/// ([`Accel::outline`]); `None` when it has none.
+fn outline_rows(accel: &Accel, camera: &Camera) -> Option<Vec<Vec<Span>>> {
+    let o = accel.outline(camera)?;
+    Some(
+        (0..camera.height())
+            .map(|j| o.spans(j..j + 1, camera.width()))
+            .collect(),
+    )
 }
 
 /// Pixel columns of a tile, the unit of parallel work (a one-row farm task
@@ -209,11 +232,12 @@ impl Renderer {
         let accel = Accel::build(&scene, settings.accel, &settings.octree);
         // Where each image row sees what the tree holds, with the build
         // (it is per camera, as the build is per scene).
-        let seen = accel.outline(&camera).map(|o| {
-            (0..height)
-                .map(|j| o.spans(j..j + 1, width))
-                .collect::<Vec<_>>()
-        });
+        let items = accel.items(&scene.objects, &camera);
+        let seen = if items.is_some() {
+            None
+        } else {
+            outline_rows(&accel, &camera)
+        };
         let build_time = started.elapsed();
         let params = ShadeParams {
             max_depth: settings.max_depth,
@@ -232,12 +256,11 @@ impl Renderer {
                 scene.objects.len()
             ));
         }
+        if items.is_some() {
+            plan.left_out.push(ITEMS_LEFT_OUT.to_string());
+        }
         if seen.is_some() {
-            plan.left_out.push(
-                "octree walks of eye rays through pixels that see no part of the tree, \
-                 and the rest's walk before the nearest part they see (outline)"
-                    .to_string(),
-            );
+            plan.left_out.push(OUTLINE_LEFT_OUT.to_string());
         }
         if settings.aa == AaMode::Adaptive {
             plan.left_out.push(format!(
@@ -255,6 +278,7 @@ impl Renderer {
             plan,
             oracle: 0.0,
             seen,
+            items,
         })
     }
 
@@ -264,6 +288,20 @@ impl Renderer {
     /// is under `floor`; see [`Tracer::with_oracle`]).
     pub fn set_oracle(&mut self, floor: f64) {
         self.oracle = floor;
+    }
+
+    /// This renderer with its eye rays walking the octree (from the
+    /// outline, when there is one) instead of using the item buffer: the
+    /// same image (a measurement and a test of the walk, never a render
+    /// setting).
+    pub fn without_items(&mut self) {
+        if self.items.take().is_some() {
+            self.plan.left_out.retain(|l| l != ITEMS_LEFT_OUT);
+            self.seen = outline_rows(&self.accel, &self.camera);
+            if self.seen.is_some() {
+                self.plan.left_out.push(OUTLINE_LEFT_OUT.to_string());
+            }
+        }
     }
 
     /// Image width.
@@ -342,7 +380,8 @@ impl Renderer {
                 // One tracer a tile: its shadow cache and hints are this thread's.
                 let mut tracer = Tracer::new(&self.scene, &self.accel, self.params)
                     .with_plan(&self.plan)
-                    .with_oracle(self.oracle);
+                    .with_oracle(self.oracle)
+                    .with_items(self.items.as_ref());
                 for j in y0..y1 {
                     // Each row starts with an empty shadow cache and no start
                     // hint, so the counters do not depend on how the rows
@@ -352,6 +391,7 @@ impl Renderer {
                     let mut at = pieces.map_or(0, |p| p.partition_point(|s| s.cols.end <= x0));
                     for i in x0..x1 {
                         let sight = match pieces {
+                            None if self.items.is_some() => Sight::Listed(i, j),
                             None => Sight::Anywhere,
                             Some(p) => {
                                 while at < p.len() && p[at].cols.end <= i {

@@ -8,6 +8,7 @@
 use crate::accel::{Accel, Leaves, NONE, test_object};
 use crate::counters::Counters;
 use crate::geometry::{Ray, offset_origin};
+use crate::item_buffer::ItemBuffer;
 use crate::plan::Plan;
 use crate::scene::Scene;
 use glam::DVec3;
@@ -78,6 +79,9 @@ pub struct Tracer<'a> {
     /// The leaf the last eye ray's walk started in: the next eye ray's start
     /// hint (see [`Accel::intersect_from`]; changes counters, never a hit).
     eye_hint: Cell<u32>,
+    /// The camera's item buffer, when the renderer has one (see
+    /// [`Sight::Listed`]).
+    items: Option<&'a ItemBuffer>,
 }
 
 /// What an eye ray's pixel is known to see of the accelerator's tree
@@ -90,6 +94,10 @@ pub enum Sight {
     Beyond(f64),
     /// Nothing the tree holds: only the objects kept apart from it are tested.
     Apart,
+    /// Nothing the tree holds but what pixel `(i, j)` lists in the item
+    /// buffer ([`Tracer::with_items`]): those are tested, nearest first,
+    /// with no walk (a tracer without a buffer walks from the eye).
+    Listed(u32, u32),
 }
 
 impl<'a> Tracer<'a> {
@@ -113,6 +121,7 @@ impl<'a> Tracer<'a> {
             oracle_floor: 0.0,
             occluders: Vec::new(),
             eye_hint: Cell::new(NONE),
+            items: None,
         };
         t.start_row();
         t
@@ -152,6 +161,13 @@ impl<'a> Tracer<'a> {
     /// ignored), so it is a yardstick for rules, not a proof of optimality.
     pub fn with_oracle(mut self, floor: f64) -> Self {
         self.oracle_floor = floor;
+        self
+    }
+
+    /// This tracer with the camera's item buffer, for eye rays of
+    /// [`Sight::Listed`] (`crate::item_buffer`: the same hits as a walk).
+    pub fn with_items(mut self, items: Option<&'a ItemBuffer>) -> Self {
+        self.items = items;
         self
     }
 
@@ -233,6 +249,15 @@ impl<'a> Tracer<'a> {
                 let hit = self.accel.intersect_outside(objects, ray, range, c);
                 (hit, Leaves::NONE)
             }
+            Sight::Listed(i, j) => match self.items {
+                Some(items) => {
+                    let hit =
+                        self.accel
+                            .intersect_listed(objects, ray, range, items.listed(i, j), c);
+                    (hit, Leaves::NONE)
+                }
+                None => self.accel.intersect_from(objects, ray, range, hint, c),
+            },
         };
         if depth == 1 && leaves.start != NONE {
             self.eye_hint.set(leaves.start);

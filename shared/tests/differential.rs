@@ -766,24 +766,35 @@ fn images_are_byte_identical_across_accelerators() {
 }
 
 #[test]
-fn antialiased_images_are_byte_identical_with_and_without_the_outline() {
+fn antialiased_images_are_byte_identical_with_the_item_buffer_or_the_outline() {
     // Proves: the eye rays of renders, jittered (4 spp) and adaptive (pixel
-    // corners shared with neighbours, subdivided), which skip their walk
-    // outside the octree's outline and start it at a piece's `near` inside
-    // it, give the same bytes as brute force (which has no outline), on
-    // scenes where the outline leaves out most rays (tetra-3), keeps a
-    // floor apart (balls-2), and starts walks late (teapot-6, glass).
-    for name in [
+    // corners shared with neighbours, subdivided), which test only what
+    // their pixel lists in the item buffer, or, where there is no buffer,
+    // skip their walk outside the octree's outline and start it at a
+    // piece's `near` inside it (`Renderer::without_items`), give the same
+    // bytes as brute force (which has neither), on scenes with most rays beside them (tetra-3), a floor
+    // kept apart (balls-2), and walks that start late (teapot-6, glass).
+    let scenes: Vec<(&str, Scene)> = [
         "spd/tetra-3.nff",
         "spd/balls-2.nff",
         "spd/teapot-6.nff",
         "thesis/glass.nff",
-    ] {
+    ]
+    .iter()
+    .map(|name| {
         let path = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("../scenes")
             .join(name);
-        let scene = octofarm_shared::nff::load(&path).expect("load");
-        for (spp, aa) in [(4, AaMode::None), (1, AaMode::Adaptive)] {
+        (*name, octofarm_shared::nff::load(&path).expect("load"))
+    })
+    .collect();
+    for (name, scene) in scenes {
+        for (spp, aa, walk) in [
+            (4, AaMode::None, false),
+            (1, AaMode::Adaptive, false),
+            (4, AaMode::None, true),
+            (1, AaMode::Adaptive, true),
+        ] {
             let render = |accel: AccelKind| {
                 let settings = RenderSettings {
                     width: Some(40),
@@ -793,14 +804,25 @@ fn antialiased_images_are_byte_identical_with_and_without_the_outline() {
                     aa,
                     ..Default::default()
                 };
-                let r = Renderer::new(scene.clone(), &settings).expect("renderer");
+                let mut r = Renderer::new(scene.clone(), &settings).expect("renderer");
+                if walk {
+                    r.without_items();
+                }
                 r.render_rows(0..r.height())
             };
             let (want, got) = (render(AccelKind::Brute), render(AccelKind::Threaded));
-            assert!(
-                got.counters.rays_outside_outline > 0,
-                "{name}: no ray left out"
-            );
+            if walk {
+                assert_eq!(got.counters.rays_listed, 0, "{name}: a buffer");
+                assert!(
+                    got.counters.rays_outside_outline > 0,
+                    "{name}: no ray left out"
+                );
+            } else {
+                assert_eq!(
+                    got.counters.rays_listed, got.counters.rays_primary,
+                    "{name}: not every eye ray used the buffer"
+                );
+            }
             let same = got
                 .pixels
                 .iter()
@@ -808,7 +830,7 @@ fn antialiased_images_are_byte_identical_with_and_without_the_outline() {
                 .all(|(a, b)| a.map(f32::to_bits) == b.map(f32::to_bits));
             assert!(
                 same,
-                "{name} ({spp} spp, {aa:?}): image differs from brute force"
+                "{name} ({spp} spp, {aa:?}, walk {walk}): image differs from brute force"
             );
             assert_eq!(
                 got.counters.rays_primary, want.counters.rays_primary,
@@ -816,6 +838,84 @@ fn antialiased_images_are_byte_identical_with_and_without_the_outline() {
             );
         }
     }
+}
+
+#[test]
+fn eye_rays_from_the_item_buffer_hit_what_brute_force_hits() {
+    // Proves: `Accel::items` and `Accel::intersect_listed` (what the
+    // benchmark's and the renderer's eye rays use when there is a buffer)
+    // are exact: a ray through any point of a pixel's square (its centre,
+    // its corners, points inside) tested against only the objects the
+    // pixel lists, nearest first and stopping at the first `near` past its
+    // hit, hits what brute force over every object hits, on every shipped
+    // scene and on random scenes (objects kept apart included), from the
+    // scene's camera and from random cameras inside, near and far from it.
+    let mut scenes: Vec<(String, Scene)> = scene_files()
+        .iter()
+        .map(|p| {
+            (
+                p.display().to_string(),
+                octofarm_shared::nff::load(p).expect("load"),
+            )
+        })
+        .collect();
+    scenes.extend((0..6u64).map(|seed| (format!("random scene {seed}"), random_scene(seed))));
+    let (mut views, mut rays, mut hits, mut stopped) = (0, 0u64, 0u64, 0u64);
+    let (w, h) = (32, 24);
+    for (k, (label, scene)) in scenes.iter().enumerate() {
+        let accel = Accel::build(scene, AccelKind::Threaded, &OctreeParams::default());
+        let brute = Accel::build(scene, AccelKind::Brute, &OctreeParams::default());
+        let Accel::Octree(o) = &accel else {
+            unreachable!("threaded is an octree")
+        };
+        let b = o.tree().hull.bounds;
+        let mut rng = Rng(7000 + k as u64);
+        let objs = &scene.objects;
+        for view in views_around(scene, (b.min, b.max), &mut rng, 6) {
+            let cam = Camera::new(&view, w, h);
+            let Some(items) = accel.items(objs, &cam) else {
+                continue;
+            };
+            views += 1;
+            let range = (cam.hither, f64::INFINITY);
+            let mut c = Counters::default();
+            for j in 0..h {
+                for i in 0..w {
+                    let (x, y) = (f64::from(i), f64::from(j));
+                    let points = [
+                        (x + 0.5, y + 0.5),
+                        (x, y),
+                        (x + 1.0, y),
+                        (x, y + 1.0),
+                        (x + 1.0, y + 1.0),
+                        (x + rng.range(0.0, 1.0), y + rng.range(0.0, 1.0)),
+                    ];
+                    for (px, py) in points {
+                        let ray = cam.ray_through(px, py);
+                        let want = key(brute.intersect(objs, &ray, range.0, range.1, &mut c));
+                        let got =
+                            accel.intersect_listed(objs, &ray, range, items.listed(i, j), &mut c);
+                        assert_eq!(
+                            key(got),
+                            want,
+                            "{label}: point ({px}, {py}) of pixel ({i}, {j}) from {:?}",
+                            view.from
+                        );
+                        rays += 1;
+                        hits += got.is_some() as u64;
+                        // The search stopped before the end of the list.
+                        stopped +=
+                            got.is_some_and(|g| items.listed(i, j).any(|e| e.near > g.t)) as u64;
+                    }
+                }
+            }
+        }
+    }
+    // Not vacuous: most views have a buffer, many rays hit, and many stop
+    // early in their list.
+    assert!(views > 100, "{views} views with an item buffer");
+    assert!(hits > 50_000, "{hits} hits of {rays} rays");
+    assert!(stopped > 10_000, "{stopped} searches stopped early");
 }
 
 /// Eye rays of a `w x h` image from `view` through the pixels the threaded

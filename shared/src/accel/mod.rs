@@ -243,6 +243,37 @@ impl Accel {
         }
     }
 
+    /// The item buffer of `cam` (`crate::item_buffer`): per pixel, the
+    /// tree's objects its eye rays may meet, nearest first; `None` for
+    /// brute force (it stays the oracle) and where the octree gives none.
+    pub fn items(
+        &self,
+        objects: &[Object],
+        cam: &crate::camera::Camera,
+    ) -> Option<crate::item_buffer::ItemBuffer> {
+        match self {
+            Accel::Brute(_) => None,
+            Accel::Octree(o) => o.items(objects, cam),
+        }
+    }
+
+    /// Nearest hit of an eye ray through a point of the pixel square whose
+    /// item-buffer entries are `listed` (from [`Accel::items`] of the same
+    /// camera): the same hit as [`Accel::intersect`].
+    pub fn intersect_listed<'e>(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        range: (f64, f64),
+        listed: impl Iterator<Item = &'e crate::item_buffer::Entry>,
+        c: &mut Counters,
+    ) -> Option<Hit> {
+        match self {
+            Accel::Brute(b) => b.intersect(objects, ray, range.0, range.1, c),
+            Accel::Octree(o) => o.intersect_listed(objects, ray, range, listed, c),
+        }
+    }
+
     /// True when a ray outside [`Accel::outline`] may still hit something
     /// (objects kept apart from the octree), so it must be cast.
     pub fn tests_outside(&self) -> bool {

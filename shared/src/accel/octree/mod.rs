@@ -14,6 +14,7 @@
 //! | [`glassner`] | next voxel by descending from the root |
 //! | [`threaded`] | next voxel by surround pointers (Map 3 hops for edges and corners) |
 //! | [`packet`] | 2x2 packets of nearest-hit rays walked together while they share a leaf |
+//! | [`listed`] | an eye ray's nearest hit among the objects its pixel lists in the item buffer, without a walk |
 //! | [`mailbox`] | per-thread "already tested by this ray" stamps |
 //!
 //! Owns octree storage and traversal; must not shade, change geometry, or
@@ -23,6 +24,7 @@ mod apart;
 pub mod build;
 mod glassner;
 pub mod hull;
+mod listed;
 pub mod mailbox;
 pub mod overlap;
 mod packet;
@@ -245,6 +247,46 @@ impl Octree {
 
     /// True when some objects are kept apart from the tree (tested for
     /// every ray before the walk, see [`apart`]).
+    /// The item buffer of `cam` over the objects in the tree (those kept
+    /// apart are tested by every ray, see [`Octree::intersect_listed`]):
+    /// each object's box is its bounds grown by the tree's tolerance, as
+    /// the leaves' content bounds are. `None` where
+    /// [`ItemBuffer::of`](crate::item_buffer::ItemBuffer::of) says.
+    pub fn items(
+        &self,
+        objects: &[Object],
+        cam: &crate::camera::Camera,
+    ) -> Option<crate::item_buffer::ItemBuffer> {
+        let tol = self.tree.tol;
+        let apart = &self.tree.apart;
+        let boxes = objects
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| apart.binary_search(&(*j as u32)).is_err())
+            .map(|(j, o)| {
+                let b = o.shape.bounds();
+                (
+                    j as u32,
+                    crate::geometry::Aabb::new(b.min - tol, b.max + tol),
+                )
+            });
+        crate::item_buffer::ItemBuffer::of(cam, boxes)
+    }
+
+    /// Nearest hit with `tmin < t < tmax` of an eye ray through a point of
+    /// the pixel square whose entries in [`Octree::items`] are `listed`:
+    /// exactly [`Octree::intersect`]'s, without a walk.
+    pub fn intersect_listed<'e>(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        range: (f64, f64),
+        listed: impl Iterator<Item = &'e crate::item_buffer::Entry>,
+        c: &mut Counters,
+    ) -> Option<Hit> {
+        listed::nearest(&self.tree, objects, ray, range, listed, c)
+    }
+
     pub fn has_apart(&self) -> bool {
         !self.tree.apart.is_empty()
     }

@@ -406,7 +406,7 @@ pub fn inside(b: &crate::geometry::Aabb, q: DVec3) -> bool {
 
 /// The next representable value above `t` (so `t' < next_up(t)` accepts `t' == t`).
 #[inline]
-fn next_up(t: f64) -> f64 {
+pub(super) fn next_up(t: f64) -> f64 {
     if t.is_nan() || t == f64::INFINITY {
         t
     } else if t == 0.0 {
