@@ -7,7 +7,8 @@ usage: scripts/bench-speed.py [--repeat N] [--out docs/benchmarks.md] [SCENE ...
 Scenes: names in ../shared/scenes/spd (default: the SPD standard sizes
 balls-4 gears-4 mount-6 rings-7 tetra-6 teapot-12 tree-11).
 
-Primary rays: `octofarm bench S --accel threaded --threads 1 --repeat N` beside
+Primary rays: `octofarm bench S --accel threaded --threads 1 --repeat N` (the item
+buffer) and the same with `--walk` (the threaded octree walk), beside
 `embree-bench S --threads 1 --repeat N --no-shadow` (single-ray rtcIntersect1 and
 its widest packets), both best of N. Full renders: `octofarm render S --local
 --threads 1 --max-depth 5 --cutoff 0.0039` (its render time: CPU seconds of the
@@ -64,7 +65,9 @@ def main():
     rows = []
     for s in scenes:
         nff = os.path.join(SHARED, "scenes", "spd", s + ".nff")
-        ours = json.loads(run([octofarm, "bench", nff, "--accel", "threaded", "--threads", "1", "--repeat", str(a.repeat), "--json"]))
+        bench = [octofarm, "bench", nff, "--accel", "threaded", "--threads", "1", "--repeat", str(a.repeat), "--json"]
+        ours = json.loads(run(bench))
+        walk = json.loads(run(bench + ["--walk"]))
         line = next(l for l in run([emb, nff, "--threads", "1", "--repeat", str(a.repeat), "--no-shadow"]).splitlines() if l.startswith("RESULT"))
         e = dict(kv.split("=", 1) for kv in line.split()[1:])
         packet_key = next(k for k in e if re.match(r"packet\d+_mrays", k))
@@ -82,7 +85,8 @@ def main():
                 m = re.search(r"Trace Time:.*\(([\d.]+) seconds\)", r.stderr + r.stdout)
                 if m:
                     pov.append(float(m.group(1)))
-        row = dict(scene=s, ours=ours["mrays_per_s"], ours_hits=ours["hits"], single=float(e["single_mrays"]),
+        assert (walk["hits"], walk["checksum"]) == (ours["hits"], ours["checksum"]), s
+        row = dict(scene=s, ours=ours["mrays_per_s"], walk=walk["mrays_per_s"], ours_hits=ours["hits"], single=float(e["single_mrays"]),
                    packet=float(e[packet_key]), packet_w=packet_key.split("_")[0][len("packet"):], emb_hits=int(e["hits"]),
                    render=min(render), pov=min(pov) if pov else float("nan"))
         rows.append(row)
@@ -95,19 +99,21 @@ def main():
                "and each row's figures come from the same run, alternating programs scene by scene. "
                f"Embree: Debian `libembree-dev` (3.13) through `../shared/tools/embree-bench`; POV-Ray: {pov_version}.\n")
     out.append("## Primary rays, 512x512, one thread\n")
-    out.append("`octofarm bench SCENE --accel threaded --threads 1` (threaded octree, maps 1+2+3, f64, exact: the brute-force hit for every ray; "
-               "pixels cast as 2x2 packets walked together while they share leaves; "
-               "a pixel outside the outline of what the octree holds skips the walk, and the others start it at the nearest content box they see, "
-               "which changes no hit: `--walk-all` turns it off) "
+    out.append("`octofarm bench SCENE --accel threaded --threads 1` (f64, exact: the brute-force hit for every ray; "
+               "the item buffer: each object in the threaded octree listed, nearest first, in the 8x8-pixel tiles its projected box may be seen in, "
+               "and each eye ray tests only what its pixel lists, up to the first entry whose distance is past its hit, with no walk) "
+               "and `--walk` (the threaded octree walk, maps 1+2+3: pixels cast as 2x2 packets walked together while they share leaves; "
+               "a pixel outside the outline of what the octree holds skips the walk, and the others start it at the nearest content box they see; "
+               "the same hits and checksum, checked by the script) "
                "against `embree-bench SCENE --threads 1 --no-shadow` (BVH, quality high; single rays `rtcIntersect1`, packets `rtcIntersectN` at the widest native width; "
                "cones as 64 triangles, polygons triangulated). Goal: at least 0.5x Embree's single-ray throughput on balls-4, teapot-12, tetra-6, gears-4.\n")
-    out.append("| scene | octofarm Mrays/s (2x2 packets) | Embree 1-ray Mrays/s | Embree packet Mrays/s | octofarm / Embree 1-ray | goal 0.5x | octofarm / Embree packet | hits (octofarm / Embree) |")
-    out.append("|---|---:|---:|---:|---:|---|---:|---:|")
+    out.append("| scene | octofarm Mrays/s | octofarm `--walk` Mrays/s | Embree 1-ray Mrays/s | Embree packet Mrays/s | octofarm / Embree 1-ray | goal 0.5x | `--walk` / Embree 1-ray | octofarm / Embree packet | hits (octofarm / Embree) |")
+    out.append("|---|---:|---:|---:|---:|---:|---|---:|---:|---:|")
     goal_scenes = {"balls-4", "teapot-12", "tetra-6", "gears-4"}
     for r in rows:
         ratio = r["ours"] / r["single"]
         goal = ("met" if ratio >= 0.5 else "not met") if r["scene"] in goal_scenes else "-"
-        out.append(f"| {r['scene']} | {r['ours']:.2f} | {r['single']:.2f} | {r['packet']:.2f} (x{r['packet_w']}) | {ratio:.2f}x | {goal} | {r['ours'] / r['packet']:.2f}x | {r['ours_hits']:,} / {r['emb_hits']:,} |")
+        out.append(f"| {r['scene']} | {r['ours']:.2f} | {r['walk']:.2f} | {r['single']:.2f} | {r['packet']:.2f} (x{r['packet_w']}) | {ratio:.2f}x | {goal} | {r['walk'] / r['single']:.2f}x | {r['ours'] / r['packet']:.2f}x | {r['ours_hits']:,} / {r['emb_hits']:,} |")
     out.append("\n## Full renders, 512x512, one thread, ray-tree depth 5, cutoff 1/255\n")
     out.append("`octofarm render SCENE --local --threads 1 --max-depth 5 --cutoff 0.0039` (render seconds, parse and build excluded) against "
                "`povray +ISCENE.pov +W512 +H512 +WT1 -A` (its reported trace time; POV-Ray's defaults max_trace_level 5 and adc_bailout 1/255). "
