@@ -106,7 +106,9 @@ impl ItemBuffer {
                 rows,
             });
         }
-        // 2. Per tile, its entries (counted, then placed), nearest first.
+        // 2. Per tile, its entries (counted, then placed), nearest first:
+        //    placed in the order of one sort of all objects.
+        seen.sort_unstable_by(|a, b| a.near.total_cmp(&b.near).then(a.object.cmp(&b.object)));
         let tiles = (tiles_x * tiles_y) as usize;
         let mut start = vec![0u32; tiles + 1];
         let each_tile = |e: &Entry, f: &mut dyn FnMut(usize)| {
@@ -135,10 +137,6 @@ impl ItemBuffer {
                 entries[fill[t] as usize] = *e;
                 fill[t] += 1;
             });
-        }
-        for t in 0..tiles {
-            entries[start[t] as usize..start[t + 1] as usize]
-                .sort_unstable_by(|a, b| a.near.total_cmp(&b.near).then(a.object.cmp(&b.object)));
         }
         Some(ItemBuffer {
             width: w,
