@@ -132,7 +132,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         build: renderer.build_time(),
         render,
         counters: &counters,
-        build_stats: renderer.accel().build_stats(),
+        build_stats: renderer.build_stats(),
         left_out: renderer.left_out(),
     };
     if args.stats {

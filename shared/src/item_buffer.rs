@@ -25,6 +25,10 @@ pub const TILE: u32 = 8;
 /// walk is then cheaper than long lists).
 pub const MAX_ENTRIES_PER_PIXEL: usize = 4;
 
+/// Most entries the lists may hold in all, whatever the image size (about
+/// 100 MB; the SPD scenes at 512 x 512 list 19,000 to 127,000).
+pub const MAX_ENTRIES: usize = 1 << 22;
+
 /// One object in a tile's list: its `near`, its index, and the pixels
 /// (inclusive columns and rows) that list it.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -62,7 +66,7 @@ impl ItemBuffer {
             return None;
         }
         let limit = MAX_EXTENT + w.max(h) as f64;
-        let cap = MAX_ENTRIES_PER_PIXEL * w as usize * h as usize;
+        let cap = (MAX_ENTRIES_PER_PIXEL * w as usize * h as usize).min(MAX_ENTRIES);
         let tiles_x = w.div_ceil(TILE);
         let tiles_y = h.div_ceil(TILE);
         // 1. Each object's pixels and near.

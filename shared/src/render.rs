@@ -334,10 +334,21 @@ impl Renderer {
         &self.plan.left_out
     }
 
-    /// Time the accelerator took to build, with the eye rays' outline
-    /// (see [`Accel::outline`]).
+    /// Time the accelerator took to build, with the eye rays' item buffer
+    /// or outline (see [`Accel::items`], [`Accel::outline`]).
     pub fn build_time(&self) -> Duration {
         self.build_time
+    }
+
+    /// The accelerator's build figures ([`Accel::build_stats`]) and the
+    /// item buffer's, when there is one.
+    pub fn build_stats(&self) -> Vec<(&'static str, String)> {
+        let mut out = self.accel.build_stats();
+        if let Some(items) = &self.items {
+            out.push(("item buffer entries", items.len().to_string()));
+            out.push(("item buffer memory (bytes)", items.memory_bytes().to_string()));
+        }
+        out
     }
 
     /// Render rows `rows` (clipped to the image) in the current rayon pool.
