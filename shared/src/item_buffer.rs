@@ -59,7 +59,8 @@ impl ItemBuffer {
     /// the eye are listed nowhere. `None` when a box reaches from in front
     /// of the eye to behind it, projects further than [`MAX_EXTENT`] from
     /// the image, the image is wider or taller than 65,535 pixels, or the
-    /// lists would hold more than [`MAX_ENTRIES_PER_PIXEL`] entries a pixel.
+    /// lists would hold more than [`MAX_ENTRIES_PER_PIXEL`] entries a pixel
+    /// or [`MAX_ENTRIES`] in all.
     pub fn of(cam: &Camera, boxes: impl Iterator<Item = (u32, Aabb)>) -> Option<ItemBuffer> {
         let (w, h) = (cam.width(), cam.height());
         if w == 0 || h == 0 || w > u16::MAX as u32 || h > u16::MAX as u32 {

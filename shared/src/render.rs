@@ -346,7 +346,10 @@ impl Renderer {
         let mut out = self.accel.build_stats();
         if let Some(items) = &self.items {
             out.push(("item buffer entries", items.len().to_string()));
-            out.push(("item buffer memory (bytes)", items.memory_bytes().to_string()));
+            out.push((
+                "item buffer memory (bytes)",
+                items.memory_bytes().to_string(),
+            ));
         }
         out
     }
