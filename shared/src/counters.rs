@@ -82,6 +82,10 @@ counters! {
     /// tested only against the objects their pixel lists, nearest first,
     /// with no walk.
     rays_listed,
+    /// Shadow rays answered from the light buffer (`crate::light_buffer`):
+    /// tested only against the objects their direction from the light
+    /// lists, nearest the light first, with no walk.
+    shadow_rays_listed,
     /// Octree leaves visited by rays.
     voxel_visits,
     /// Octree searches from the root that find a ray's first voxel (every

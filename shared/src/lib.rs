@@ -29,6 +29,7 @@ pub mod error;
 pub mod geometry;
 pub mod image_out;
 pub mod item_buffer;
+pub mod light_buffer;
 pub mod nff;
 pub mod outline;
 pub mod plan;

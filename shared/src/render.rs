@@ -8,6 +8,7 @@ use crate::camera::Camera;
 use crate::counters::Counters;
 use crate::error::{Error, Result};
 use crate::item_buffer::ItemBuffer;
+use crate::light_buffer::LightBuffer;
 use crate::nff::limits::MAX_RESOLUTION;
 use crate::outline::Span;
 use crate::plan::Plan;
@@ -181,11 +182,20 @@ pub struct Renderer {
     /// Per pixel, the tree's objects its eye rays may see, nearest first
     /// ([`Accel::items`]); when there is one, eye rays use it, not `seen`.
     items: Option<ItemBuffer>,
+    /// Per light the plan keeps (in order), its light buffer
+    /// ([`Accel::light_buffer`]); empty when a material transmits (shadow
+    /// rays then look for every surface they cross) or when measuring
+    /// without ([`Renderer::without_items`]).
+    light_buffers: Vec<Option<LightBuffer>>,
 }
 
 /// The plan's line for eye rays that use the item buffer.
 const ITEMS_LEFT_OUT: &str = "octree walks of eye rays: each tests only the objects its pixel \
      lists, nearest first, up to its hit (item buffer)";
+
+/// The plan's line for shadow rays that use the light buffers.
+const LIGHTS_LEFT_OUT: &str = "octree walks of shadow rays: each tests only the objects its \
+     direction from the light lists, nearest the light first (light buffer)";
 
 /// The plan's line for eye rays that use the outline.
 const OUTLINE_LEFT_OUT: &str = "octree walks of eye rays through pixels that see no part of \
@@ -238,6 +248,17 @@ impl Renderer {
         } else {
             outline_rows(&accel, &camera)
         };
+        let light_buffers: Vec<Option<LightBuffer>> = if scene.materials.iter().any(|m| m.t > 0.0) {
+            Vec::new()
+        } else {
+            scene
+                .lights
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| !plan.lights_left_out.contains(k))
+                .map(|(_, l)| accel.light_buffer(&scene.objects, l.position))
+                .collect()
+        };
         let build_time = started.elapsed();
         let params = ShadeParams {
             max_depth: settings.max_depth,
@@ -262,6 +283,9 @@ impl Renderer {
         if seen.is_some() {
             plan.left_out.push(OUTLINE_LEFT_OUT.to_string());
         }
+        if light_buffers.iter().any(Option::is_some) {
+            plan.left_out.push(LIGHTS_LEFT_OUT.to_string());
+        }
         if settings.aa == AaMode::Adaptive {
             plan.left_out.push(format!(
                 "extra samples where corners differ by <= {} (adaptive AA)",
@@ -279,6 +303,7 @@ impl Renderer {
             oracle: 0.0,
             seen,
             items,
+            light_buffers,
         })
     }
 
@@ -291,10 +316,15 @@ impl Renderer {
     }
 
     /// This renderer with its eye rays walking the octree (from the
-    /// outline, when there is one) instead of using the item buffer: the
+    /// outline, when there is one) instead of using the item buffer, and
+    /// its shadow rays walking instead of using the light buffers: the
     /// same image (a measurement and a test of the walk, never a render
     /// setting).
     pub fn without_items(&mut self) {
+        if !self.light_buffers.is_empty() {
+            self.light_buffers.clear();
+            self.plan.left_out.retain(|l| l != LIGHTS_LEFT_OUT);
+        }
         if self.items.take().is_some() {
             self.plan.left_out.retain(|l| l != ITEMS_LEFT_OUT);
             self.seen = outline_rows(&self.accel, &self.camera);
@@ -344,6 +374,14 @@ impl Renderer {
     /// item buffer's, when there is one.
     pub fn build_stats(&self) -> Vec<(&'static str, String)> {
         let mut out = self.accel.build_stats();
+        let lights: Vec<&LightBuffer> = self.light_buffers.iter().flatten().collect();
+        if !lights.is_empty() {
+            let entries: usize = lights.iter().map(|l| l.len()).sum();
+            let bytes: usize = lights.iter().map(|l| l.memory_bytes()).sum();
+            out.push(("light buffers", lights.len().to_string()));
+            out.push(("light buffer entries", entries.to_string()));
+            out.push(("light buffer memory (bytes)", bytes.to_string()));
+        }
         if let Some(items) = &self.items {
             out.push(("item buffer entries", items.len().to_string()));
             out.push((
@@ -395,7 +433,8 @@ impl Renderer {
                 let mut tracer = Tracer::new(&self.scene, &self.accel, self.params)
                     .with_plan(&self.plan)
                     .with_oracle(self.oracle)
-                    .with_items(self.items.as_ref());
+                    .with_items(self.items.as_ref())
+                    .with_light_buffers(&self.light_buffers);
                 for j in y0..y1 {
                     // Each row starts with an empty shadow cache and no start
                     // hint, so the counters do not depend on how the rows

@@ -9,6 +9,7 @@ use crate::accel::{Accel, Leaves, NONE, test_object};
 use crate::counters::Counters;
 use crate::geometry::{Ray, offset_origin};
 use crate::item_buffer::ItemBuffer;
+use crate::light_buffer::LightBuffer;
 use crate::plan::Plan;
 use crate::scene::Scene;
 use glam::DVec3;
@@ -82,6 +83,9 @@ pub struct Tracer<'a> {
     /// The camera's item buffer, when the renderer has one (see
     /// [`Sight::Listed`]).
     items: Option<&'a ItemBuffer>,
+    /// Per light of `lights`, its light buffer when the renderer has one
+    /// (used while no material transmits; see [`Tracer::with_light_buffers`]).
+    light_buffers: &'a [Option<LightBuffer>],
 }
 
 /// What an eye ray's pixel is known to see of the accelerator's tree
@@ -122,6 +126,7 @@ impl<'a> Tracer<'a> {
             occluders: Vec::new(),
             eye_hint: Cell::new(NONE),
             items: None,
+            light_buffers: &[],
         };
         t.start_row();
         t
@@ -168,6 +173,16 @@ impl<'a> Tracer<'a> {
     /// [`Sight::Listed`] (`crate::item_buffer`: the same hits as a walk).
     pub fn with_items(mut self, items: Option<&'a ItemBuffer>) -> Self {
         self.items = items;
+        self
+    }
+
+    /// This tracer with a light buffer for each of its lights (after
+    /// [`Tracer::with_plan`], in the same order; `None` where a light has
+    /// none): opaque-only scenes' shadow rays test what it lists instead of
+    /// walking (`crate::light_buffer`: blocked exactly when a walk says so).
+    pub fn with_light_buffers(mut self, buffers: &'a [Option<LightBuffer>]) -> Self {
+        debug_assert!(buffers.is_empty() || buffers.len() == self.lights.len());
+        self.light_buffers = buffers;
         self
     }
 
@@ -305,7 +320,8 @@ impl<'a> Tracer<'a> {
                 dir: l,
             };
             let cache = &self.occluders[k * CACHE_LEVELS + level];
-            let pass = self.light_passing(&shadow, dist, (cache, here), c);
+            let listed = self.light_buffers.get(k).and_then(Option::as_ref);
+            let pass = self.light_passing(&shadow, dist, (cache, here, listed), c);
             if pass == 0.0 {
                 c.shadow_occluded += 1;
                 continue;
@@ -359,14 +375,15 @@ impl<'a> Tracer<'a> {
     /// the T of every transmitting surface crossed otherwise (no bending:
     /// Whitted's shadows are straight). The light's cached last occluder
     /// (`cache`, always opaque) is tested first; opaque-only scenes then
-    /// take the any-hit early exit. Walks start from leaf `hint` when it
-    /// holds the ray's origin.
+    /// take the any-hit early exit, through the light's buffer `listed`
+    /// when it has one. Walks start from leaf `hint` when it holds the
+    /// ray's origin.
     #[inline]
     fn light_passing(
         &self,
         ray: &Ray,
         dist: f64,
-        (cache, hint): (&Cell<u32>, u32),
+        (cache, hint, listed): (&Cell<u32>, u32, Option<&LightBuffer>),
         c: &mut Counters,
     ) -> f64 {
         let objects = &self.scene.objects;
@@ -377,7 +394,12 @@ impl<'a> Tracer<'a> {
             return 0.0;
         }
         if !self.filter_shadows {
-            return match self.accel.occluder(objects, ray, (0.0, dist), hint, c) {
+            let range = (0.0, dist);
+            let found = match listed {
+                Some(lb) => self.accel.occluder_listed(objects, ray, range, lb, hint, c),
+                None => self.accel.occluder(objects, ray, range, hint, c),
+            };
+            return match found {
                 Some(j) => {
                     cache.set(j);
                     0.0

@@ -918,6 +918,94 @@ fn eye_rays_from_the_item_buffer_hit_what_brute_force_hits() {
     assert!(stopped > 10_000, "{stopped} searches stopped early");
 }
 
+#[test]
+fn shadow_rays_from_the_light_buffer_are_blocked_exactly_when_brute_force_says() {
+    // Proves: `Accel::light_buffer` and `Accel::occluder_listed` (what the
+    // renderer's shadow rays use in scenes where nothing transmits) are
+    // exact: a shadow ray from a point towards a light, tested against only
+    // what its direction from the light lists (and the objects every ray
+    // tests), is blocked exactly when brute force over every object says
+    // so. On every shipped scene and on random scenes, for the scene's
+    // lights and random ones (inside, beside and far from the scene, and
+    // inside objects); the rays leave hit points moved off their surface as
+    // the tracer moves them (which tilts them a hair off the light's line)
+    // and random points of the scene's bounds.
+    let mut scenes: Vec<(String, Scene)> = scene_files()
+        .iter()
+        .map(|p| {
+            (
+                p.display().to_string(),
+                octofarm_shared::nff::load(p).expect("load"),
+            )
+        })
+        .collect();
+    scenes.extend((0..6u64).map(|seed| (format!("random scene {seed}"), random_scene(seed))));
+    let (mut rays, mut blocked, mut listed) = (0u64, 0u64, 0u64);
+    for (k, (label, scene)) in scenes.iter().enumerate() {
+        let accel = Accel::build(scene, AccelKind::Threaded, &OctreeParams::default());
+        let brute = Accel::build(scene, AccelKind::Brute, &OctreeParams::default());
+        let Accel::Octree(o) = &accel else {
+            unreachable!("threaded is an octree")
+        };
+        let b = o.tree().hull.bounds;
+        let (centre, radius) = ((b.min + b.max) * 0.5, (b.max - b.min).length() * 0.5);
+        let objs = &scene.objects;
+        let mut rng = Rng(9000 + k as u64);
+        let mut lights: Vec<DVec3> = scene.lights.iter().map(|l| l.position).collect();
+        for far in [0.3, 1.2, 5.0] {
+            lights.push(centre + rng.dir() * radius * far);
+        }
+        let inside = objs[rng.below(objs.len())].shape.bounds();
+        lights.push((inside.min + inside.max) * 0.5);
+        for light in lights {
+            let Some(lb) = accel.light_buffer(objs, light) else {
+                continue;
+            };
+            let mut c = Counters::default();
+            for n in 0..300 {
+                // A point on a surface (off it, as the tracer moves it) or
+                // anywhere in the bounds.
+                let p = if n % 3 == 0 {
+                    rng.point(b.min, b.max)
+                } else {
+                    let ray = Ray::new(centre + rng.dir() * radius * 2.0, rng.dir());
+                    let Some(h) = brute.intersect(objs, &ray, 0.0, f64::INFINITY, &mut c) else {
+                        continue;
+                    };
+                    let p = ray.at(h.t);
+                    let to = light - p;
+                    let m = objs[h.object as usize].shape.magnitude();
+                    octofarm_shared::geometry::offset_origin(p, rng.dir(), to, m)
+                };
+                let to = light - p;
+                let dist = to.length();
+                if dist.is_nan() || dist <= 0.0 {
+                    continue;
+                }
+                let shadow = Ray {
+                    origin: p,
+                    dir: to / dist,
+                };
+                let want = brute.occluded(objs, &shadow, 0.0, dist, &mut c);
+                let got = accel
+                    .occluder_listed(objs, &shadow, (0.0, dist), &lb, NONE, &mut c)
+                    .is_some();
+                assert_eq!(
+                    got, want,
+                    "{label}: shadow ray from {p:?} to light {light:?}"
+                );
+                rays += 1;
+                blocked += want as u64;
+            }
+            listed += c.shadow_rays_listed;
+        }
+    }
+    // Not vacuous: many rays, many blocked, many answered by the buffers.
+    assert!(rays > 20_000, "{rays} shadow rays");
+    assert!(blocked > 5_000, "{blocked} blocked");
+    assert!(listed > 20_000, "{listed} answered from a light buffer");
+}
+
 /// Eye rays of a `w x h` image from `view` through the pixels the threaded
 /// octree's outline leaves out hit what the objects kept apart give them,
 /// and those through a piece of its spans hit the same when their walk

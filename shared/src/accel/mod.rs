@@ -274,6 +274,39 @@ impl Accel {
         }
     }
 
+    /// The light buffer of a light at `light` (`crate::light_buffer`):
+    /// per direction from it, the tree's objects a shadow ray may meet,
+    /// nearest the light first; `None` for brute force (it stays the
+    /// oracle) and where the octree gives none.
+    pub fn light_buffer(
+        &self,
+        objects: &[Object],
+        light: glam::DVec3,
+    ) -> Option<crate::light_buffer::LightBuffer> {
+        match self {
+            Accel::Brute(_) => None,
+            Accel::Octree(o) => o.light_buffer(objects, light),
+        }
+    }
+
+    /// [`Accel::occluder`] of a shadow ray towards the light of `lb` (from
+    /// [`Accel::light_buffer`]; `range.1` is the light's distance):
+    /// blocked exactly when [`Accel::occluder`] says so.
+    pub fn occluder_listed(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        range: (f64, f64),
+        lb: &crate::light_buffer::LightBuffer,
+        hint: u32,
+        c: &mut Counters,
+    ) -> Option<u32> {
+        match self {
+            Accel::Brute(b) => b.occluder(objects, ray, range.0, range.1, c),
+            Accel::Octree(o) => o.occluder_listed(objects, ray, range, lb, hint, c),
+        }
+    }
+
     /// True when a ray outside [`Accel::outline`] may still hit something
     /// (objects kept apart from the octree), so it must be cast.
     pub fn tests_outside(&self) -> bool {

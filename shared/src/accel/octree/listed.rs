@@ -1,10 +1,14 @@
-//! The nearest hit of an eye ray among the objects its pixel lists in the
-//! item buffer ([`crate::item_buffer`]), nearest first, instead of a walk:
-//! the objects kept apart from the tree first (as the walk does), then the
-//! listed ones up to the first whose `near` is past the best hit. Exactness:
-//! every tree object the ray can hit is listed, an object's hits are no
-//! nearer than its `near`, and the tests and the tie rule are the walk's
-//! ([`Nearest`]), so the answer is the brute-force one. Owns that search;
+//! Searches over lists instead of walks: the nearest hit of an eye ray
+//! among the objects its pixel lists in the item buffer
+//! ([`crate::item_buffer`]), and any hit of a shadow ray among the objects
+//! its direction from the light lists in the light buffer
+//! ([`crate::light_buffer`]), nearest first. The objects kept apart from
+//! the tree come first (as in the walks), then the listed ones up to the
+//! first whose `near` is past the best hit (or the light). Exactness: every
+//! tree object the ray can hit is listed, an object's hits are no nearer
+//! than its `near`, and the tests and the tie rule are the walk's
+//! ([`Nearest`]), so the nearest hit is the brute-force one and a shadow
+//! ray is blocked exactly when brute force says so. Owns those searches;
 //! must not walk the tree or build the lists.
 
 use super::apart;
@@ -15,6 +19,7 @@ use crate::accel::prims::PreparedRay;
 use crate::counters::Counters;
 use crate::geometry::Ray;
 use crate::item_buffer::Entry;
+use crate::light_buffer::LightBuffer;
 use crate::scene::Object;
 
 /// Nearest hit with `tmin < t < tmax` of `ray`, whose pixel lists `listed`
@@ -51,4 +56,42 @@ pub(super) fn nearest<'e>(
         st.consider(tree, objects, e.object, &pr, (tmin, until), c);
     }
     apart::nearer(st.best, outside)
+}
+
+/// Some object hit with `tmin < t < tmax` by shadow ray `ray`, whose origin
+/// the light buffer `lb` sees in a cell (`tmax` is the light's distance);
+/// `None` when it cannot say (the origin is at the light: the caller walks).
+pub(super) fn any(
+    tree: &Tree,
+    objects: &[Object],
+    ray: &Ray,
+    (tmin, tmax): (f64, f64),
+    lb: &LightBuffer,
+    c: &mut Counters,
+) -> Option<Option<u32>> {
+    let (always, cell, bound) = lb.listed(ray.origin, tmax)?;
+    c.shadow_rays_listed += 1;
+    if !tree.apart.is_empty()
+        && let Some(j) = apart::any(&tree.apart, objects, ray, tmin, tmax, c)
+    {
+        return Some(Some(j));
+    }
+    let pr = PreparedRay::new(ray, tree.prims.has_triangles());
+    let hits = |j: u32, c: &mut Counters| tree.prims.test(objects, j, &pr, tmin, tmax, c).is_some();
+    for &j in always {
+        if hits(j, c) {
+            return Some(Some(j));
+        }
+    }
+    for e in cell {
+        // No point of this object, or of the ones after it, is between
+        // the ray's origin and the light.
+        if e.near > bound {
+            break;
+        }
+        if hits(e.object, c) {
+            return Some(Some(e.object));
+        }
+    }
+    Some(None)
 }

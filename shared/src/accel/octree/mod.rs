@@ -14,7 +14,7 @@
 //! | [`glassner`] | next voxel by descending from the root |
 //! | [`threaded`] | next voxel by surround pointers (Map 3 hops for edges and corners) |
 //! | [`packet`] | 2x2 packets of nearest-hit rays walked together while they share a leaf |
-//! | [`listed`] | an eye ray's nearest hit among the objects its pixel lists in the item buffer, without a walk |
+//! | [`listed`] | an eye ray's nearest hit among what its pixel lists in the item buffer, a shadow ray's any hit among what the light buffer lists, without a walk |
 //! | [`mailbox`] | per-thread "already tested by this ray" stamps |
 //!
 //! Owns octree storage and traversal; must not shade, change geometry, or
@@ -285,6 +285,55 @@ impl Octree {
         c: &mut Counters,
     ) -> Option<Hit> {
         listed::nearest(&self.tree, objects, ray, range, listed, c)
+    }
+
+    /// The light buffer of a light at `light` over the objects in the tree
+    /// (those kept apart are tested by every shadow ray, see
+    /// [`Octree::occluder_listed`]): each object's box is its bounds grown
+    /// by the tree's tolerance. `None` where
+    /// [`LightBuffer::of`](crate::light_buffer::LightBuffer::of) says.
+    pub fn light_buffer(
+        &self,
+        objects: &[Object],
+        light: glam::DVec3,
+    ) -> Option<crate::light_buffer::LightBuffer> {
+        let tol = self.tree.tol;
+        let apart = &self.tree.apart;
+        let magnitude = objects
+            .iter()
+            .map(|o| o.shape.magnitude())
+            .fold(0.0, f64::max);
+        let boxes = objects
+            .iter()
+            .enumerate()
+            .filter(|(j, _)| apart.binary_search(&(*j as u32)).is_err())
+            .map(|(j, o)| {
+                let b = o.shape.bounds();
+                (
+                    j as u32,
+                    crate::geometry::Aabb::new(b.min - tol, b.max + tol),
+                )
+            });
+        crate::light_buffer::LightBuffer::of(light, magnitude, boxes)
+    }
+
+    /// Some object hit with `tmin < t < tmax` by a shadow ray towards the
+    /// light of `lb` (`tmax` its distance): blocked exactly when
+    /// [`Octree::occluder`] says so (which object may differ), without a
+    /// walk where the light buffer can answer.
+    pub fn occluder_listed(
+        &self,
+        objects: &[Object],
+        ray: &Ray,
+        range: (f64, f64),
+        lb: &crate::light_buffer::LightBuffer,
+        hint: u32,
+        c: &mut Counters,
+    ) -> Option<u32> {
+        match listed::any(&self.tree, objects, ray, range, lb, c) {
+            Some(found) => found,
+            None => self.occluder(objects, ray, range, hint, c),
+        }
     }
 
     pub fn has_apart(&self) -> bool {
