@@ -37,6 +37,10 @@ pub const CLOSE: f64 = 1e-3;
 /// light's shadow rays walk.
 pub const MAX_ENTRIES: usize = 1 << 21;
 
+/// Most entries all the lights' lists of a render may hold (128 MB): the
+/// lights after that have no buffer.
+pub const MAX_ENTRIES_ALL: usize = 1 << 23;
+
 /// One object in a cell's list.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Entry {
@@ -97,12 +101,15 @@ impl LightBuffer {
     /// index and a box around every point of it a ray can hit), in a scene
     /// whose objects' coordinates are at most `magnitude` (the largest
     /// [`crate::geometry::Shape::magnitude`]). `None` when the lists would
-    /// hold more than [`MAX_ENTRIES`] entries or the light is not finite.
+    /// hold more than `max_entries` entries (at most [`MAX_ENTRIES`]) even
+    /// on the coarsest grid, or the light is not finite.
     pub fn of(
         light: DVec3,
         magnitude: f64,
         boxes: impl Iterator<Item = (u32, Aabb)>,
+        max_entries: usize,
     ) -> Option<LightBuffer> {
+        let max_entries = max_entries.min(MAX_ENTRIES);
         if !light.is_finite() || !magnitude.is_finite() {
             return None;
         }
@@ -195,7 +202,7 @@ impl LightBuffer {
                 w
             })
             .collect();
-        // 3. The finest grid whose lists fit in MAX_ENTRIES.
+        // 3. The finest grid whose lists fit in `max_entries`.
         let faces_of = |n: u32| -> Vec<Face> {
             windows
                 .iter()
@@ -227,7 +234,7 @@ impl LightBuffer {
         let mut faces = [CELLS, CELLS / 2, CELLS / 4, CELLS / 8]
             .into_iter()
             .map(faces_of)
-            .find(|faces| total(faces) <= MAX_ENTRIES)?;
+            .find(|faces| total(faces) <= max_entries)?;
         // 4. Per face, per cell, its list: counted, then placed in the order
         //    of the one sort above (nearest first).
         for (f, face) in faces.iter_mut().enumerate() {
@@ -368,7 +375,7 @@ mod tests {
                 light + DVec3::new(3.0, 3.0, 3.0),
             ),
         ));
-        let lb = LightBuffer::of(light, 10.0, boxes.iter().copied()).unwrap();
+        let lb = LightBuffer::of(light, 10.0, boxes.iter().copied(), MAX_ENTRIES).unwrap();
         assert_eq!(lb.always, vec![60]);
         for (object, b) in &boxes[..60] {
             for n in 0..200 {

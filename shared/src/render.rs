@@ -8,7 +8,7 @@ use crate::camera::Camera;
 use crate::counters::Counters;
 use crate::error::{Error, Result};
 use crate::item_buffer::ItemBuffer;
-use crate::light_buffer::LightBuffer;
+use crate::light_buffer::{LightBuffer, MAX_ENTRIES_ALL};
 use crate::nff::limits::MAX_RESOLUTION;
 use crate::outline::Span;
 use crate::plan::Plan;
@@ -251,12 +251,17 @@ impl Renderer {
         let light_buffers: Vec<Option<LightBuffer>> = if scene.materials.iter().any(|m| m.t > 0.0) {
             Vec::new()
         } else {
+            let mut budget = MAX_ENTRIES_ALL;
             scene
                 .lights
                 .iter()
                 .enumerate()
                 .filter(|(k, _)| !plan.lights_left_out.contains(k))
-                .map(|(_, l)| accel.light_buffer(&scene.objects, l.position))
+                .map(|(_, l)| {
+                    let lb = accel.light_buffer(&scene.objects, l.position, budget);
+                    budget = budget.saturating_sub(lb.as_ref().map_or(0, LightBuffer::len));
+                    lb
+                })
                 .collect()
         };
         let build_time = started.elapsed();

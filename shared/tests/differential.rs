@@ -958,7 +958,7 @@ fn shadow_rays_from_the_light_buffer_are_blocked_exactly_when_brute_force_says()
         let inside = objs[rng.below(objs.len())].shape.bounds();
         lights.push((inside.min + inside.max) * 0.5);
         for light in lights {
-            let Some(lb) = accel.light_buffer(objs, light) else {
+            let Some(lb) = accel.light_buffer(objs, light, usize::MAX) else {
                 continue;
             };
             let mut c = Counters::default();

@@ -276,16 +276,17 @@ impl Accel {
 
     /// The light buffer of a light at `light` (`crate::light_buffer`):
     /// per direction from it, the tree's objects a shadow ray may meet,
-    /// nearest the light first; `None` for brute force (it stays the
-    /// oracle) and where the octree gives none.
+    /// nearest the light first, in at most `max_entries` entries; `None`
+    /// for brute force (it stays the oracle) and where the octree gives none.
     pub fn light_buffer(
         &self,
         objects: &[Object],
         light: glam::DVec3,
+        max_entries: usize,
     ) -> Option<crate::light_buffer::LightBuffer> {
         match self {
             Accel::Brute(_) => None,
-            Accel::Octree(o) => o.light_buffer(objects, light),
+            Accel::Octree(o) => o.light_buffer(objects, light, max_entries),
         }
     }
 

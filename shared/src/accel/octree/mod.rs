@@ -290,12 +290,13 @@ impl Octree {
     /// The light buffer of a light at `light` over the objects in the tree
     /// (those kept apart are tested by every shadow ray, see
     /// [`Octree::occluder_listed`]): each object's box is its bounds grown
-    /// by the tree's tolerance. `None` where
+    /// by the tree's tolerance; at most `max_entries` entries. `None` where
     /// [`LightBuffer::of`](crate::light_buffer::LightBuffer::of) says.
     pub fn light_buffer(
         &self,
         objects: &[Object],
         light: glam::DVec3,
+        max_entries: usize,
     ) -> Option<crate::light_buffer::LightBuffer> {
         let tol = self.tree.tol;
         let apart = &self.tree.apart;
@@ -314,7 +315,7 @@ impl Octree {
                     crate::geometry::Aabb::new(b.min - tol, b.max + tol),
                 )
             });
-        crate::light_buffer::LightBuffer::of(light, magnitude, boxes)
+        crate::light_buffer::LightBuffer::of(light, magnitude, boxes, max_entries)
     }
 
     /// Some object hit with `tmin < t < tmax` by a shadow ray towards the
