@@ -850,16 +850,7 @@ fn eye_rays_from_the_item_buffer_hit_what_brute_force_hits() {
     // hit, hits what brute force over every object hits, on every shipped
     // scene and on random scenes (objects kept apart included), from the
     // scene's camera and from random cameras inside, near and far from it.
-    let mut scenes: Vec<(String, Scene)> = scene_files()
-        .iter()
-        .map(|p| {
-            (
-                p.display().to_string(),
-                octofarm_shared::nff::load(p).expect("load"),
-            )
-        })
-        .collect();
-    scenes.extend((0..6u64).map(|seed| (format!("random scene {seed}"), random_scene(seed))));
+    let scenes = shipped_and_random_scenes();
     let (mut views, mut rays, mut hits, mut stopped) = (0, 0u64, 0u64, 0u64);
     let (w, h) = (32, 24);
     for (k, (label, scene)) in scenes.iter().enumerate() {
@@ -930,16 +921,7 @@ fn shadow_rays_from_the_light_buffer_are_blocked_exactly_when_brute_force_says()
     // inside objects); the rays leave hit points moved off their surface as
     // the tracer moves them (which tilts them a hair off the light's line)
     // and random points of the scene's bounds.
-    let mut scenes: Vec<(String, Scene)> = scene_files()
-        .iter()
-        .map(|p| {
-            (
-                p.display().to_string(),
-                octofarm_shared::nff::load(p).expect("load"),
-            )
-        })
-        .collect();
-    scenes.extend((0..6u64).map(|seed| (format!("random scene {seed}"), random_scene(seed))));
+    let scenes = shipped_and_random_scenes();
     let (mut rays, mut blocked, mut listed) = (0u64, 0u64, 0u64);
     for (k, (label, scene)) in scenes.iter().enumerate() {
         let accel = Accel::build(scene, AccelKind::Threaded, &OctreeParams::default());
@@ -1056,6 +1038,21 @@ fn check_outline(
     (left_out, later)
 }
 
+/// Every shipped scene and six random ones, with their names.
+fn shipped_and_random_scenes() -> Vec<(String, Scene)> {
+    let mut scenes: Vec<(String, Scene)> = scene_files()
+        .iter()
+        .map(|p| {
+            (
+                p.display().to_string(),
+                octofarm_shared::nff::load(p).expect("load"),
+            )
+        })
+        .collect();
+    scenes.extend((0..6u64).map(|seed| (format!("random scene {seed}"), random_scene(seed))));
+    scenes
+}
+
 /// Views of `scene` from random points inside, near and far from its
 /// bounds `b`, looking near its centre, with random up vectors and angles.
 fn views_around(scene: &Scene, b: (DVec3, DVec3), rng: &mut Rng, n: usize) -> Vec<View> {
@@ -1090,16 +1087,7 @@ fn eye_rays_left_out_by_the_outline_or_started_at_its_near_hit_the_same() {
     // `near`, on every shipped scene and on random scenes (objects kept
     // apart included), from the scene's camera and from random cameras
     // inside, near and far from the scene.
-    let mut scenes: Vec<(String, Scene)> = scene_files()
-        .iter()
-        .map(|p| {
-            (
-                p.display().to_string(),
-                octofarm_shared::nff::load(p).expect("load"),
-            )
-        })
-        .collect();
-    scenes.extend((0..6u64).map(|seed| (format!("random scene {seed}"), random_scene(seed))));
+    let scenes = shipped_and_random_scenes();
     let (mut left_out, mut later, mut seen) = (0, 0, 0);
     for (k, (label, scene)) in scenes.iter().enumerate() {
         let accel = Accel::build(scene, AccelKind::Threaded, &OctreeParams::default());

@@ -257,20 +257,7 @@ impl Octree {
         objects: &[Object],
         cam: &crate::camera::Camera,
     ) -> Option<crate::item_buffer::ItemBuffer> {
-        let tol = self.tree.tol;
-        let apart = &self.tree.apart;
-        let boxes = objects
-            .iter()
-            .enumerate()
-            .filter(|(j, _)| apart.binary_search(&(*j as u32)).is_err())
-            .map(|(j, o)| {
-                let b = o.shape.bounds();
-                (
-                    j as u32,
-                    crate::geometry::Aabb::new(b.min - tol, b.max + tol),
-                )
-            });
-        crate::item_buffer::ItemBuffer::of(cam, boxes)
+        crate::item_buffer::ItemBuffer::of(cam, self.tree_boxes(objects))
     }
 
     /// Nearest hit with `tmin < t < tmax` of an eye ray through a point of
@@ -298,24 +285,33 @@ impl Octree {
         light: glam::DVec3,
         max_entries: usize,
     ) -> Option<crate::light_buffer::LightBuffer> {
-        let tol = self.tree.tol;
-        let apart = &self.tree.apart;
         let magnitude = objects
             .iter()
             .map(|o| o.shape.magnitude())
             .fold(0.0, f64::max);
-        let boxes = objects
+        let boxes = self.tree_boxes(objects);
+        crate::light_buffer::LightBuffer::of(light, magnitude, boxes, max_entries)
+    }
+
+    /// The objects in the tree (not kept apart), each with its bounds grown
+    /// by the tree's tolerance, as the leaves' content bounds are: every
+    /// point where a ray can hit it lies inside.
+    fn tree_boxes<'o>(
+        &'o self,
+        objects: &'o [Object],
+    ) -> impl Iterator<Item = (u32, crate::geometry::Aabb)> + 'o {
+        let (tol, apart) = (self.tree.tol, &self.tree.apart);
+        objects
             .iter()
             .enumerate()
             .filter(|(j, _)| apart.binary_search(&(*j as u32)).is_err())
-            .map(|(j, o)| {
+            .map(move |(j, o)| {
                 let b = o.shape.bounds();
                 (
                     j as u32,
                     crate::geometry::Aabb::new(b.min - tol, b.max + tol),
                 )
-            });
-        crate::light_buffer::LightBuffer::of(light, magnitude, boxes, max_entries)
+            })
     }
 
     /// Some object hit with `tmin < t < tmax` by a shadow ray towards the
