@@ -135,7 +135,7 @@ impl LightBuffer {
                 *rect = match ahead {
                     0 => None,
                     8 => {
-                        let (mut r, mut used) = (
+                        let (mut r, mut finite) = (
                             [
                                 f64::INFINITY,
                                 f64::NEG_INFINITY,
@@ -147,11 +147,11 @@ impl LightBuffer {
                         for c in &corners {
                             let w = sign * c[axis];
                             let (u, v) = (c[bx] / w, c[cx] / w);
-                            used &= u.is_finite() && v.is_finite();
+                            finite &= u.is_finite() && v.is_finite();
                             r = [r[0].min(u), r[1].max(u), r[2].min(v), r[3].max(v)];
                         }
                         // Corners too close to the face's plane: the whole face.
-                        Some(if used { r } else { [-1.0, 1.0, -1.0, 1.0] })
+                        Some(if finite { r } else { [-1.0, 1.0, -1.0, 1.0] })
                     }
                     // The box reaches across the face's plane: its part of
                     // the face is bounded by the face itself.
