@@ -248,7 +248,7 @@ impl Renderer {
         } else {
             outline_rows(&accel, &camera)
         };
-        let light_buffers: Vec<Option<LightBuffer>> = if scene.materials.iter().any(|m| m.t > 0.0) {
+        let light_buffers: Vec<Option<LightBuffer>> = if scene.transmits() {
             Vec::new()
         } else {
             let mut budget = MAX_ENTRIES_ALL;

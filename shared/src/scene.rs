@@ -118,4 +118,10 @@ impl Scene {
     pub fn material_of(&self, i: u32) -> &Material {
         &self.materials[self.objects[i as usize].material as usize]
     }
+
+    /// True when some material transmits (T > 0): shadow rays then look
+    /// for every surface they cross, not for any one.
+    pub fn transmits(&self) -> bool {
+        self.materials.iter().any(|m| m.t > 0.0)
+    }
 }

@@ -113,7 +113,7 @@ impl<'a> Tracer<'a> {
             .iter()
             .map(|l| (l.position, l.color.unwrap_or(DVec3::splat(default))))
             .collect();
-        let filter_shadows = scene.materials.iter().any(|m| m.t > 0.0);
+        let filter_shadows = scene.transmits();
         let mut t = Tracer {
             scene,
             accel,

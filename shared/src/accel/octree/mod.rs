@@ -68,6 +68,10 @@ pub struct Octree {
     tree: Tree,
     search: Search,
     seen: Seen,
+    /// The largest [`crate::geometry::Shape::magnitude`] of the scene's
+    /// objects (what bounds a shadow ray's origin offset, see
+    /// [`Octree::light_buffer`]).
+    magnitude: f64,
 }
 
 /// What [`Octree::outline`] projects, found once at the build: the hull's
@@ -105,6 +109,11 @@ impl Octree {
             seen: Seen::of(&tree),
             tree,
             search,
+            magnitude: scene
+                .objects
+                .iter()
+                .map(|o| o.shape.magnitude())
+                .fold(0.0, f64::max),
         }
     }
 
@@ -285,12 +294,8 @@ impl Octree {
         light: glam::DVec3,
         max_entries: usize,
     ) -> Option<crate::light_buffer::LightBuffer> {
-        let magnitude = objects
-            .iter()
-            .map(|o| o.shape.magnitude())
-            .fold(0.0, f64::max);
         let boxes = self.tree_boxes(objects);
-        crate::light_buffer::LightBuffer::of(light, magnitude, boxes, max_entries)
+        crate::light_buffer::LightBuffer::of(light, self.magnitude, boxes, max_entries)
     }
 
     /// The objects in the tree (not kept apart), each with its bounds grown
