@@ -35,7 +35,7 @@ pub struct ReportArgs {
     /// Stratified samples per pixel of the reference render.
     #[arg(long, default_value_t = 64, value_name = "N")]
     pub reference_spp: u32,
-    /// Render each case N times and keep the fastest (pixels never change).
+    /// Render the cases in N rounds, every case once a round, and keep each case's fastest time (a slow spell of the machine then falls on every case alike; pixels never change).
     #[arg(long, default_value_t = 1, value_name = "N")]
     pub repeat: u32,
     /// No progress bar.
@@ -67,7 +67,7 @@ pub fn run(args: &ReportArgs) -> Result<()> {
     let bar = if args.quiet {
         ProgressBar::hidden()
     } else {
-        ProgressBar::new(cases.len() as u64 + 1)
+        ProgressBar::new(report::progress_steps(&cases, args.repeat))
     };
     bar.set_style(
         ProgressStyle::with_template("{spinner} report [{bar:30}] {pos}/{len} {msg}  {elapsed}")

@@ -387,10 +387,26 @@ pub struct Report {
     pub rows: Vec<Row>,
 }
 
+/// How many times [`run`] calls `progress` for `cases` and `repeat` rounds:
+/// the reference, each case once a round, and each oracle fraction when a
+/// case is in the ray-tree group.
+pub fn progress_steps(cases: &[Case], repeat: u32) -> u64 {
+    let oracles = if cases.iter().any(|c| c.group == Group::RayTree) {
+        ORACLE_FRACTIONS.len()
+    } else {
+        0
+    };
+    (1 + cases.len() * repeat.max(1) as usize + oracles) as u64
+}
+
 /// Render the reference and every case of `cases` on `scene`, measuring each
 /// against its group's reference (the tree reference is the case named
-/// `cutoff 0`, or the first tree case). `progress(label)` is called before
-/// each render.
+/// `cutoff 0`, or the first tree case). With `repeat` > 1 the cases are
+/// rendered in `repeat` rounds, every case once a round, and each keeps its
+/// fastest time: a slow spell of a shared machine then falls on every case
+/// alike instead of on the few that happened to run in it (the pixels and
+/// counters are the same in every round). `progress(label)` is called
+/// before each render ([`progress_steps`] times in all).
 pub fn run(
     scene: &Scene,
     reference: &RenderSettings,
@@ -401,10 +417,19 @@ pub fn run(
 ) -> Result<Report> {
     progress("reference");
     let reference_render = render_timed(scene, reference, threads, 1)?;
-    let mut timed = Vec::with_capacity(cases.len());
-    for case in cases {
-        progress(&case.name);
-        timed.push(render_timed(scene, &case.settings, threads, repeat)?);
+    let mut timed: Vec<Timed> = Vec::with_capacity(cases.len());
+    for round in 0..repeat.max(1) {
+        for (k, case) in cases.iter().enumerate() {
+            progress(&case.name);
+            let t = render_timed(scene, &case.settings, threads, 1)?;
+            match timed.get_mut(k) {
+                None => timed.push(t),
+                Some(best) => {
+                    debug_assert_eq!(best.counters, t.counters, "round {round}: {}", case.name);
+                    best.time = best.time.min(t.time);
+                }
+            }
+        }
     }
     let tree_ref = cases
         .iter()
@@ -509,7 +534,12 @@ mod tests {
             ..RenderSettings::default()
         };
         let cases = standard_cases(&base);
-        let report = run(&scene, &reference_settings(&base, 16), &cases, 1, 1, |_| {}).unwrap();
+        let mut labels = Vec::new();
+        let report = run(&scene, &reference_settings(&base, 16), &cases, 1, 1, |l| {
+            labels.push(l.to_string())
+        })
+        .unwrap();
+        assert_eq!(labels.len() as u64, progress_steps(&cases, 1));
         assert_eq!(report.rows.len(), cases.len() + ORACLE_FRACTIONS.len());
         let cut0 = report.rows.iter().find(|r| r.name == "cutoff 0").unwrap();
         assert_eq!(cut0.error.rmse, 0.0);
@@ -528,5 +558,51 @@ mod tests {
         let n = report.rows.len();
         assert_eq!(to_csv(&report.rows).lines().count(), n + 1);
         assert_eq!(to_markdown(&report.rows).lines().count(), n + 2);
+    }
+
+    #[test]
+    fn repeats_render_every_case_once_a_round_and_change_no_row_but_its_time() {
+        // Proves: `--repeat` interleaves the cases (round by round, so a slow
+        // spell of the machine cannot fall on one case alone), calls
+        // `progress` as often as `progress_steps` says, and leaves every
+        // pixel-derived figure and counter as a single round gives them.
+        let scene = nff::parse_str(SCENE, "aa.nff").unwrap();
+        let base = RenderSettings {
+            width: Some(10),
+            height: Some(10),
+            ..RenderSettings::default()
+        };
+        // Two antialiasing cases and two ray-tree ones (the oracle too).
+        let all = standard_cases(&base);
+        let aa = all
+            .iter()
+            .filter(|c| c.group == Group::Antialiasing)
+            .take(2);
+        let tree = all.iter().filter(|c| c.group == Group::RayTree).take(2);
+        let cases: Vec<Case> = aa.chain(tree).cloned().collect();
+        assert_eq!(cases.len(), 4);
+        let reference = reference_settings(&base, 16);
+        let once = run(&scene, &reference, &cases, 1, 1, |_| {}).unwrap();
+        let mut labels = Vec::new();
+        let thrice = run(&scene, &reference, &cases, 1, 3, |l| {
+            labels.push(l.to_string())
+        })
+        .unwrap();
+        assert_eq!(labels.len() as u64, progress_steps(&cases, 3));
+        let names: Vec<&str> = cases.iter().map(|c| c.name.as_str()).collect();
+        for round in 0..3 {
+            let at = 1 + round * cases.len();
+            assert_eq!(
+                labels[at..at + cases.len()],
+                names[..],
+                "round {round}: {labels:?}"
+            );
+        }
+        assert_eq!(once.rows.len(), thrice.rows.len());
+        for (a, b) in once.rows.iter().zip(&thrice.rows) {
+            assert_eq!((&a.name, &a.counters), (&b.name, &b.counters));
+            assert_eq!(a.error.rmse.to_bits(), b.error.rmse.to_bits(), "{}", a.name);
+            assert_eq!(a.error.max.to_bits(), b.error.max.to_bits(), "{}", a.name);
+        }
     }
 }
