@@ -190,14 +190,14 @@ fn panel<DB: DrawingBackend>(
         .x_label_area_size(44)
         .y_label_area_size(70)
         .build_cartesian_2d(
-            (tmin / 1.5..tmax * 1.5).log_scale(),
+            decades(tmin / 1.5, tmax * 1.5).log_scale(),
             (emin / 2.0..emax * 2.0).log_scale(),
         )
         .map_err(plot_err)?;
     chart
         .configure_mesh()
         .x_desc("render time (s)")
-        .x_label_formatter(&|v| format!("{v:.2}"))
+        .x_label_formatter(&|v| tick_label(*v))
         .y_desc(format!("RMSE (exact match drawn at {RMSE_FLOOR:.0e})"))
         .label_style(("sans-serif", 14))
         .draw()
@@ -214,7 +214,9 @@ fn panel<DB: DrawingBackend>(
         .map_err(plot_err)?
         .label("Pareto front")
         .legend(|(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], RED.stroke_width(2)));
-    // 2. Every case: filled on the front, hollow off it, with its name.
+    // 2. Every case: filled on the front, hollow off it, with its name
+    //    placed where it covers no name placed before it.
+    let mut placed: Vec<[i32; 4]> = Vec::new();
     for r in rows {
         let colour = if r.group == Group::Oracle {
             GREEN
@@ -231,16 +233,22 @@ fn panel<DB: DrawingBackend>(
         chart
             .draw_series(std::iter::once(Circle::new((t(r), e(r)), 5, style)))
             .map_err(plot_err)?;
+        let at = chart.backend_coord(&(t(r), e(r)));
+        let offset = label_offset(at, &r.name, &mut placed);
         chart
-            .draw_series(std::iter::once(Text::new(
-                r.name.clone(),
-                (t(r), e(r)),
-                ("sans-serif", 13).into_font().color(&colour),
-            )))
+            .draw_series(std::iter::once(
+                EmptyElement::at((t(r), e(r)))
+                    + Text::new(
+                        r.name.clone(),
+                        offset,
+                        ("sans-serif", 13).into_font().color(&colour),
+                    ),
+            ))
             .map_err(plot_err)?;
     }
     chart
         .configure_series_labels()
+        .position(SeriesLabelPosition::LowerLeft)
         .background_style(WHITE.mix(0.8))
         .border_style(BLACK)
         .label_font(("sans-serif", 14))
@@ -249,7 +257,131 @@ fn panel<DB: DrawingBackend>(
     Ok(())
 }
 
+/// Width and height in pixels a label of `text` takes in the 13-pixel font
+/// (an upper bound on DejaVu Sans' advance, 0.6 em a character).
+fn label_size(text: &str) -> (i32, i32) {
+    (text.chars().count() as i32 * 8, 15)
+}
+
+/// Where to draw the label `text` of a point drawn at pixel `at`, as an
+/// offset from it: the first of a few spots around the point (right, then
+/// below, above, further below and above, then the same on the left) whose
+/// box overlaps no box in `placed`, or the first spot when all do; the
+/// chosen box is added to `placed`.
+fn label_offset(at: (i32, i32), text: &str, placed: &mut Vec<[i32; 4]>) -> (i32, i32) {
+    let (w, h) = label_size(text);
+    let rows = [-7, 7, -21, 21, -35, 35];
+    let spots = rows
+        .iter()
+        .map(|&dy| (8, dy))
+        .chain(rows.iter().map(|&dy| (-8 - w, dy)));
+    let boxed = |(dx, dy): (i32, i32)| [at.0 + dx, at.1 + dy, at.0 + dx + w, at.1 + dy + h];
+    let overlaps =
+        |a: &[i32; 4], b: &[i32; 4]| a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3];
+    let chosen = spots
+        .clone()
+        .find(|&o| placed.iter().all(|p| !overlaps(&boxed(o), p)))
+        .unwrap_or((8, -7));
+    placed.push(boxed(chosen));
+    chosen
+}
+
+/// `lo..hi` widened down to the power of ten at or below `lo`: plotters'
+/// log axis places its ticks from the first power of ten inside the range
+/// upwards, so without it the part below that power (or a whole range
+/// within one decade, 0.013 to 0.08 s, say) would have no tick.
+fn decades(lo: f64, hi: f64) -> std::ops::Range<f64> {
+    // A hair under the power, so that rounding in plotters' logarithm keeps it in.
+    10f64.powf(lo.log10().floor()) * (1.0 - 1e-9)..hi
+}
+
+/// A tick label of a log-scale time axis: the value where its leading digit
+/// is 1, 2 or 5 (so labels never run into each other), else nothing.
+fn tick_label(v: f64) -> String {
+    if !(v.is_finite() && v > 0.0) {
+        return String::new();
+    }
+    let mut exp = v.log10().floor();
+    let mut lead = v / 10f64.powf(exp);
+    if lead.round() >= 10.0 {
+        // log10 rounded down a power of ten (0.1 as 9.999... e-2).
+        exp += 1.0;
+        lead /= 10.0;
+    }
+    if [1.0, 2.0, 5.0].contains(&lead.round()) && (lead - lead.round()).abs() < 0.05 {
+        let digits = (-exp).max(0.0) as usize;
+        format!("{v:.digits$}")
+    } else {
+        String::new()
+    }
+}
+
 /// A plotting error as a message.
 fn plot_err<E: std::fmt::Debug>(e: E) -> String {
     format!("plot: {e:?}")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn labels_of_points_drawn_at_one_spot_do_not_cover_each_other() {
+        // Proves: names of cases that land on the same point (as `adaptive
+        // d2 0.1` and `adaptive d3 0.1` do) get boxes apart, and a lone
+        // label keeps the first spot, right of its point.
+        let mut placed = Vec::new();
+        let names = [
+            "adaptive d2 0.1",
+            "adaptive d3 0.1",
+            "spp 4",
+            "max-depth 10",
+        ];
+        let offsets: Vec<(i32, i32)> = names
+            .iter()
+            .map(|n| label_offset((300, 200), n, &mut placed))
+            .collect();
+        assert_eq!(offsets[0], (8, -7));
+        for (i, a) in placed.iter().enumerate() {
+            for b in &placed[i + 1..] {
+                let apart = a[2] <= b[0] || b[2] <= a[0] || a[3] <= b[1] || b[3] <= a[1];
+                assert!(apart, "{a:?} {b:?} ({offsets:?})");
+            }
+        }
+        let mut alone = Vec::new();
+        assert_eq!(label_offset((40, 40), "spp 1", &mut alone), (8, -7));
+    }
+
+    #[test]
+    fn axes_hold_a_power_of_ten() {
+        // Proves: a range is widened down to the power of ten below it
+        // (plotters ticks nothing under the first power in the range).
+        for (lo, hi, power) in [(0.013, 0.08, 0.01), (0.063, 2.7, 0.01), (0.2, 3.0, 0.1)] {
+            let r = decades(lo, hi);
+            assert!(r.start < power && r.start > power * (1.0 - 1e-6), "{r:?}");
+            assert_eq!(r.end, hi);
+        }
+    }
+
+    #[test]
+    fn time_ticks_are_labelled_at_1_2_and_5_only() {
+        // Proves: the log axis shows 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1, 2
+        // and leaves 0.03, 0.07, 0.3, 0.9, 3 blank (they ran together).
+        for (v, want) in [
+            (0.01, "0.01"),
+            (0.02, "0.02"),
+            (0.05, "0.05"),
+            (0.1, "0.1"),
+            (0.2, "0.2"),
+            (0.5, "0.5"),
+            (1.0, "1"),
+            (2.0, "2"),
+            (20.0, "20"),
+        ] {
+            assert_eq!(tick_label(v), want, "{v}");
+        }
+        for v in [0.03, 0.07, 0.3, 0.9, 3.0, 0.0, f64::NAN] {
+            assert_eq!(tick_label(v), "", "{v}");
+        }
+    }
 }
