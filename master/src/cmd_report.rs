@@ -234,7 +234,8 @@ fn panel<DB: DrawingBackend>(
             .draw_series(std::iter::once(Circle::new((t(r), e(r)), 5, style)))
             .map_err(plot_err)?;
         let at = chart.backend_coord(&(t(r), e(r)));
-        let offset = label_offset(at, &r.name, &mut placed);
+        let right = chart.plotting_area().get_pixel_range().0.end;
+        let offset = label_offset(at, &r.name, right, &mut placed);
         chart
             .draw_series(std::iter::once(
                 EmptyElement::at((t(r), e(r)))
@@ -266,9 +267,11 @@ fn label_size(text: &str) -> (i32, i32) {
 /// Where to draw the label `text` of a point drawn at pixel `at`, as an
 /// offset from it: the first of a few spots around the point (right, then
 /// below, above, further below and above, then the same on the left) whose
-/// box overlaps no box in `placed`, or the first spot when all do; the
-/// chosen box is added to `placed`.
-fn label_offset(at: (i32, i32), text: &str, placed: &mut Vec<[i32; 4]>) -> (i32, i32) {
+/// box ends left of pixel column `right` (the plot's edge) and overlaps no
+/// box in `placed`; when none does, the first spot left of the point, or
+/// right of it when that is within `right`. The chosen box is added to
+/// `placed`.
+fn label_offset(at: (i32, i32), text: &str, right: i32, placed: &mut Vec<[i32; 4]>) -> (i32, i32) {
     let (w, h) = label_size(text);
     let rows = [-7, 7, -21, 21, -35, 35];
     let spots = rows
@@ -278,10 +281,16 @@ fn label_offset(at: (i32, i32), text: &str, placed: &mut Vec<[i32; 4]>) -> (i32,
     let boxed = |(dx, dy): (i32, i32)| [at.0 + dx, at.1 + dy, at.0 + dx + w, at.1 + dy + h];
     let overlaps =
         |a: &[i32; 4], b: &[i32; 4]| a[0] < b[2] && b[0] < a[2] && a[1] < b[3] && b[1] < a[3];
+    let fallback = if at.0 + 8 + w <= right {
+        (8, -7)
+    } else {
+        (-8 - w, -7)
+    };
     let chosen = spots
         .clone()
+        .filter(|&o| boxed(o)[2] <= right)
         .find(|&o| placed.iter().all(|p| !overlaps(&boxed(o), p)))
-        .unwrap_or((8, -7));
+        .unwrap_or(fallback);
     placed.push(boxed(chosen));
     chosen
 }
@@ -339,7 +348,7 @@ mod tests {
         ];
         let offsets: Vec<(i32, i32)> = names
             .iter()
-            .map(|n| label_offset((300, 200), n, &mut placed))
+            .map(|n| label_offset((300, 200), n, 1000, &mut placed))
             .collect();
         assert_eq!(offsets[0], (8, -7));
         for (i, a) in placed.iter().enumerate() {
@@ -349,7 +358,11 @@ mod tests {
             }
         }
         let mut alone = Vec::new();
-        assert_eq!(label_offset((40, 40), "spp 1", &mut alone), (8, -7));
+        assert_eq!(label_offset((40, 40), "spp 1", 1000, &mut alone), (8, -7));
+        // Proves: a label that would run past the plot's right edge goes left.
+        let mut edge = Vec::new();
+        let (dx, _) = label_offset((990, 40), "oracle -30 %", 1000, &mut edge);
+        assert!(dx < 0 && edge[0][2] <= 1000, "{dx} {edge:?}");
     }
 
     #[test]
