@@ -111,38 +111,23 @@ impl ItemBuffer {
                 rows,
             });
         }
-        // 2. Per tile, its entries (counted, then placed), nearest first:
-        //    placed in the order of one sort of all objects.
+        // 2. Per tile, its entries, nearest first: in the order of one sort
+        //    of all objects.
         seen.sort_unstable_by(|a, b| a.near.total_cmp(&b.near).then(a.object.cmp(&b.object)));
         let tiles = (tiles_x * tiles_y) as usize;
-        let mut start = vec![0u32; tiles + 1];
-        let each_tile = |e: &Entry, f: &mut dyn FnMut(usize)| {
-            for ty in u32::from(e.rows[0]) / TILE..=u32::from(e.rows[1]) / TILE {
-                for tx in u32::from(e.cols[0]) / TILE..=u32::from(e.cols[1]) / TILE {
-                    f((ty * tiles_x + tx) as usize);
+        let (start, entries) = crate::packed::packed(
+            tiles,
+            &seen,
+            |e| *e,
+            |e, put| {
+                for ty in u32::from(e.rows[0]) / TILE..=u32::from(e.rows[1]) / TILE {
+                    for tx in u32::from(e.cols[0]) / TILE..=u32::from(e.cols[1]) / TILE {
+                        put((ty * tiles_x + tx) as usize);
+                    }
                 }
-            }
-        };
-        for e in &seen {
-            each_tile(e, &mut |t| start[t + 1] += 1);
-        }
-        for t in 0..tiles {
-            start[t + 1] += start[t];
-        }
-        let mut fill: Vec<u32> = start[..tiles].to_vec();
-        let placeholder = Entry {
-            near: 0.0,
-            object: 0,
-            cols: [0; 2],
-            rows: [0; 2],
-        };
-        let mut entries = vec![placeholder; listed];
-        for e in &seen {
-            each_tile(e, &mut |t| {
-                entries[fill[t] as usize] = *e;
-                fill[t] += 1;
-            });
-        }
+            },
+        );
+        debug_assert_eq!(entries.len(), listed);
         Some(ItemBuffer {
             width: w,
             height: h,

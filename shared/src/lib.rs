@@ -32,6 +32,7 @@ pub mod item_buffer;
 pub mod light_buffer;
 pub mod nff;
 pub mod outline;
+pub mod packed;
 pub mod plan;
 pub mod render;
 pub mod report;

@@ -235,49 +235,25 @@ impl LightBuffer {
             .into_iter()
             .map(faces_of)
             .find(|faces| total(faces) <= max_entries)?;
-        // 4. Per face, per cell, its list: counted, then placed in the order
-        //    of the one sort above (nearest first).
+        // 4. Per face, per cell, its list, in the order of the one sort
+        //    above (nearest first).
         for (f, face) in faces.iter_mut().enumerate() {
             let n = face.n;
-            let cells = (n * n) as usize;
-            let mut start = vec![0u32; cells + 1];
-            if face.window[0] > face.window[1] {
-                face.start = start;
-                continue;
-            }
-            for (_, rects) in &seen {
-                if let Some(r) = &rects[f] {
-                    let (i0, i1, j0, j1) = span(face, r);
-                    for j in j0..=j1 {
-                        for i in i0..=i1 {
-                            start[(j * n + i) as usize + 1] += 1;
+            let (start, entries) = crate::packed::packed(
+                (n * n) as usize,
+                &seen,
+                |(e, _)| *e,
+                |(_, rects), put| {
+                    if let Some(r) = &rects[f] {
+                        let (i0, i1, j0, j1) = span(face, r);
+                        for j in j0..=j1 {
+                            for i in i0..=i1 {
+                                put((j * n + i) as usize);
+                            }
                         }
                     }
-                }
-            }
-            for k in 0..cells {
-                start[k + 1] += start[k];
-            }
-            let mut fill: Vec<u32> = start[..cells].to_vec();
-            let mut entries = vec![
-                Entry {
-                    near: 0.0,
-                    object: 0
-                };
-                start[cells] as usize
-            ];
-            for (e, rects) in &seen {
-                if let Some(r) = &rects[f] {
-                    let (i0, i1, j0, j1) = span(face, r);
-                    for j in j0..=j1 {
-                        for i in i0..=i1 {
-                            let k = (j * n + i) as usize;
-                            entries[fill[k] as usize] = *e;
-                            fill[k] += 1;
-                        }
-                    }
-                }
-            }
+                },
+            );
             face.start = start;
             face.entries = entries;
         }

@@ -254,8 +254,6 @@ impl Octree {
         crate::outline::Outline::of(cam, &self.seen.hull, &self.seen.boxes)
     }
 
-    /// True when some objects are kept apart from the tree (tested for
-    /// every ray before the walk, see [`apart`]).
     /// The item buffer of `cam` over the objects in the tree (those kept
     /// apart are tested by every ray, see [`Octree::intersect_listed`]):
     /// each object's box is its bounds grown by the tree's tolerance, as
@@ -338,6 +336,8 @@ impl Octree {
         }
     }
 
+    /// True when some objects are kept apart from the tree (tested for
+    /// every ray before the walk, see [`apart`]).
     pub fn has_apart(&self) -> bool {
         !self.tree.apart.is_empty()
     }
