@@ -11,7 +11,7 @@ use glam::DVec3;
 use octofarm_shared::accel::{Accel, AccelKind, Maps, NONE, OctreeParams};
 use octofarm_shared::camera::Camera;
 use octofarm_shared::counters::Counters;
-use octofarm_shared::geometry::{Cone, Polygon, Ray, Shape, Sphere};
+use octofarm_shared::geometry::{Aabb, Cone, Polygon, Ray, Shape, Sphere};
 use octofarm_shared::scene::{Object, Scene, View};
 use octofarm_shared::{AaMode, RenderSettings, Renderer};
 use std::path::{Path, PathBuf};
@@ -854,12 +854,8 @@ fn eye_rays_from_the_item_buffer_hit_what_brute_force_hits() {
     let (mut views, mut rays, mut hits, mut stopped) = (0, 0u64, 0u64, 0u64);
     let (w, h) = (32, 24);
     for (k, (label, scene)) in scenes.iter().enumerate() {
-        let accel = Accel::build(scene, AccelKind::Threaded, &OctreeParams::default());
+        let (accel, b) = threaded_and_hull(scene);
         let brute = Accel::build(scene, AccelKind::Brute, &OctreeParams::default());
-        let Accel::Octree(o) = &accel else {
-            unreachable!("threaded is an octree")
-        };
-        let b = o.tree().hull.bounds;
         let mut rng = Rng(7000 + k as u64);
         let objs = &scene.objects;
         for view in views_around(scene, (b.min, b.max), &mut rng, 6) {
@@ -924,12 +920,8 @@ fn shadow_rays_from_the_light_buffer_are_blocked_exactly_when_brute_force_says()
     let scenes = shipped_and_random_scenes();
     let (mut rays, mut blocked, mut listed) = (0u64, 0u64, 0u64);
     for (k, (label, scene)) in scenes.iter().enumerate() {
-        let accel = Accel::build(scene, AccelKind::Threaded, &OctreeParams::default());
+        let (accel, b) = threaded_and_hull(scene);
         let brute = Accel::build(scene, AccelKind::Brute, &OctreeParams::default());
-        let Accel::Octree(o) = &accel else {
-            unreachable!("threaded is an octree")
-        };
-        let b = o.tree().hull.bounds;
         let (centre, radius) = ((b.min + b.max) * 0.5, (b.max - b.min).length() * 0.5);
         let objs = &scene.objects;
         let mut rng = Rng(9000 + k as u64);
@@ -1038,6 +1030,16 @@ fn check_outline(
     (left_out, later)
 }
 
+/// The threaded octree of `scene` and the bounds of its hull.
+fn threaded_and_hull(scene: &Scene) -> (Accel, Aabb) {
+    let accel = Accel::build(scene, AccelKind::Threaded, &OctreeParams::default());
+    let Accel::Octree(o) = &accel else {
+        unreachable!("threaded is an octree")
+    };
+    let b = o.tree().hull.bounds;
+    (accel, b)
+}
+
 /// Every shipped scene and six random ones, with their names.
 fn shipped_and_random_scenes() -> Vec<(String, Scene)> {
     let mut scenes: Vec<(String, Scene)> = scene_files()
@@ -1090,11 +1092,7 @@ fn eye_rays_left_out_by_the_outline_or_started_at_its_near_hit_the_same() {
     let scenes = shipped_and_random_scenes();
     let (mut left_out, mut later, mut seen) = (0, 0, 0);
     for (k, (label, scene)) in scenes.iter().enumerate() {
-        let accel = Accel::build(scene, AccelKind::Threaded, &OctreeParams::default());
-        let Accel::Octree(o) = &accel else {
-            unreachable!("threaded is an octree")
-        };
-        let b = o.tree().hull.bounds;
+        let (accel, b) = threaded_and_hull(scene);
         let mut rng = Rng(4000 + k as u64);
         for view in views_around(scene, (b.min, b.max), &mut rng, 6) {
             let (l, n) = check_outline(label, scene, &accel, &view, (32, 24));
