@@ -114,8 +114,9 @@ fn bench_single_rays_find_exactly_the_packet_hits() {
 /// `bench --walk-all` walks every ray, also those the outline of the
 /// scene's bounds leaves out or starts later: the same hits and hit
 /// distances, bit for bit, and it left out none, where `--walk` (the
-/// octree walk with the outline) left many out (a fractal with most rays beside it, a floor kept apart from
-/// the tree beside a sphere cluster, a teapot on a floor).
+/// octree walk with the outline) left many out (a fractal with most rays
+/// beside it, a floor kept apart from the tree beside a sphere cluster, a
+/// teapot on a floor).
 #[test]
 fn bench_walk_all_finds_exactly_the_outlined_hits() {
     for scene_file in ["spd/tetra-3.nff", "spd/balls-2.nff", "spd/teapot-6.nff"] {
