@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""Speed benchmark (issue 11): octofarm against Intel Embree (primary rays) and
+"""Speed benchmark: octofarm against Intel Embree (primary rays) and
 POV-Ray 3.7 (full renders), same machine, same run, one thread each. Writes
 docs/benchmarks.md (the hand-written findings section below the marker is kept).
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The farm's overhead on this machine (issue 4): `octofarm render --workers 1` against
+"""The farm's overhead on this machine: `octofarm render --workers 1` against
 `octofarm render --local --threads 1` (one-row tasks, leased in runs of 8 rows, the
 default; one task a round trip, `--run-rows 1`; 32-row tasks), and `--workers 2` against
 `--workers 1` (effective utilisation), same scene, same run, interleaved so that load from

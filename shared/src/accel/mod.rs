@@ -95,11 +95,11 @@ pub enum Accel {
 
 /// `auto` builds an octree for scenes with more objects than this, brute
 /// force otherwise. Measured in `docs/octree-benchmark.md` section 4 (random
-/// sphere scenes, one thread, with the walk of session 6): whole 512x512
+/// sphere scenes, one thread): whole 512x512
 /// renders, best of 5, brute against threaded: 12 spheres 0.057 / 0.064 s,
 /// 14: 0.058 / 0.056, 16: 0.072 / 0.075, 20: 0.101 / 0.088, 24: 0.121 /
 /// 0.095; primary rays tie at 12 and the octree wins from 14. So brute force
-/// up to 16 (it was 32 before the walk got faster: 20-32 objects rendered
+/// up to 16 (at 32, scenes of 20-32 objects would render
 /// 13-30 % slower); the thesis saw only 5-10 % under 20 objects.
 pub const AUTO_OCTREE_MIN_OBJECTS: usize = 16;
 

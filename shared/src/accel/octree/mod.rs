@@ -55,7 +55,7 @@ pub enum Search {
 /// `OUTLINE_BOXES` boxes (see [`Tree::content_boxes`]). Deeper boxes fit
 /// the objects closer, so fewer pixels walk and walks start nearer their
 /// hits, but every band of rows looks at more of them. Measured (bench
-/// instructions, primary rays, 512x512; docs/benchmarks.md, session 10):
+/// instructions, primary rays, 512x512, each level fixed in turn):
 /// level 3 for gears-4 (2048 boxes at level 4 cost more than they save),
 /// 4 for tetra-6, balls-4, teapot-12, mount-6 and rings-7, 5 for tree-11.
 pub const OUTLINE_DEPTH: u32 = 5;
