@@ -87,7 +87,7 @@ impl Camera {
     #[inline]
     pub fn behind(&self, p: DVec3) -> bool {
         let v = p - self.eye;
-        v.dot(self.forward) < -1e-9 * v.length()
+        v.dot(self.forward) < -crate::geometry::float::BOUND_SLACK * v.length()
     }
 
     /// The ray through the centre of pixel `(i, j)`.

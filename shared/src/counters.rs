@@ -78,11 +78,11 @@ counters! {
     /// `Accel::outline`): their pixel is more than a pixel from where the
     /// camera sees the scene's bounds, so they miss everything in the tree.
     rays_outside_outline,
-    /// Eye rays answered from the item buffer (`crate::item_buffer`):
+    /// Eye rays answered from the item buffer (`crate::accel::item_buffer`):
     /// tested only against the objects their pixel lists, nearest first,
     /// with no walk.
     rays_listed,
-    /// Shadow rays answered from the light buffer (`crate::light_buffer`):
+    /// Shadow rays answered from the light buffer (`crate::accel::light_buffer`):
     /// tested only against the objects their direction from the light
     /// lists, nearest the light first, with no walk.
     shadow_rays_listed,

@@ -3,14 +3,14 @@
 //! rendering of any run of scanlines (a farm task or a whole image). Owns
 //! pixel order and parallelism; must not parse, shade (see `shade`) or write files.
 
+use crate::accel::item_buffer::ItemBuffer;
+use crate::accel::light_buffer::{LightBuffer, MAX_ENTRIES_ALL};
+use crate::accel::outline::Span;
 use crate::accel::{Accel, AccelKind, OctreeParams};
 use crate::camera::Camera;
 use crate::counters::Counters;
 use crate::error::{Error, Result};
-use crate::item_buffer::ItemBuffer;
-use crate::light_buffer::{LightBuffer, MAX_ENTRIES_ALL};
 use crate::nff::limits::MAX_RESOLUTION;
-use crate::outline::Span;
 use crate::plan::Plan;
 use crate::sampling::{AaMode, MAX_AA_DEPTH, MAX_SPP, Sampler, Scratch};
 use crate::scene::Scene;

@@ -5,11 +5,11 @@
 //! cutoff. Owns the shading model and the shadow cache; must not choose
 //! pixels or build accelerators.
 
+use crate::accel::item_buffer::ItemBuffer;
+use crate::accel::light_buffer::LightBuffer;
 use crate::accel::{Accel, Leaves, NONE, test_object};
 use crate::counters::Counters;
 use crate::geometry::{Ray, offset_origin};
-use crate::item_buffer::ItemBuffer;
-use crate::light_buffer::LightBuffer;
 use crate::plan::Plan;
 use crate::scene::Scene;
 use glam::DVec3;
@@ -89,7 +89,7 @@ pub struct Tracer<'a> {
 }
 
 /// What an eye ray's pixel is known to see of the accelerator's tree
-/// (from [`crate::outline`]; every answer gives the same hit).
+/// (from [`crate::accel::outline`]; every answer gives the same hit).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Sight {
     /// Nothing known: the walk starts at the eye.
@@ -170,7 +170,7 @@ impl<'a> Tracer<'a> {
     }
 
     /// This tracer with the camera's item buffer, for eye rays of
-    /// [`Sight::Listed`] (`crate::item_buffer`: the same hits as a walk).
+    /// [`Sight::Listed`] (`crate::accel::item_buffer`: the same hits as a walk).
     pub fn with_items(mut self, items: Option<&'a ItemBuffer>) -> Self {
         self.items = items;
         self
@@ -179,7 +179,7 @@ impl<'a> Tracer<'a> {
     /// This tracer with a light buffer for each of its lights (after
     /// [`Tracer::with_plan`], in the same order; `None` where a light has
     /// none): opaque-only scenes' shadow rays test what it lists instead of
-    /// walking (`crate::light_buffer`: blocked exactly when a walk says so).
+    /// walking (`crate::accel::light_buffer`: blocked exactly when a walk says so).
     pub fn with_light_buffers(mut self, buffers: &'a [Option<LightBuffer>]) -> Self {
         debug_assert!(buffers.is_empty() || buffers.len() == self.lights.len());
         self.light_buffers = buffers;
@@ -233,7 +233,7 @@ impl<'a> Tracer<'a> {
     }
 
     /// [`Tracer::trace`] of an eye ray whose pixel sees the scene as
-    /// `sight` says (see [`crate::outline`]): the same colour, with the
+    /// `sight` says (see [`crate::accel::outline`]): the same colour, with the
     /// walk left out or started later where the outline allows.
     pub fn trace_eye(&self, ray: &Ray, tmin: f64, sight: Sight, c: &mut Counters) -> DVec3 {
         self.trace_from(ray, tmin, 1, 1.0, self.eye_hint.get(), sight, c)

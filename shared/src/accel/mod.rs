@@ -3,9 +3,23 @@
 //! hit ([`Accel::intersect`]) and any hit before a distance
 //! ([`Accel::occluded`], for shadow rays). Owns traversal and its counters;
 //! must not shade or change geometry.
+//!
+//! | module | owns |
+//! |---|---|
+//! | [`octree`] | the thesis' octrees: build, surround pointers, walks |
+//! | [`prims`] | spheres and triangles copied compactly for leaf tests |
+//! | [`outline`] | where in the image a convex body can be seen: the pixels a primary ray may meet it through |
+//! | [`item_buffer`] | per screen tile, the objects an eye ray through it may hit, nearest first |
+//! | [`light_buffer`] | per direction from a light, the objects a shadow ray may meet, nearest the light first |
+//! | `packed` | lists per bucket in one array (the item and light buffers' storage) |
+//! | `brute` | every object tested: the oracle |
 
 mod brute;
+pub mod item_buffer;
+pub mod light_buffer;
 pub mod octree;
+pub mod outline;
+mod packed;
 pub mod prims;
 
 pub use brute::Brute;
@@ -230,27 +244,27 @@ impl Accel {
     }
 
     /// Where `cam` sees what this accelerator walks, for primary rays that
-    /// look past it (see [`crate::outline`]): an eye ray through a pixel
-    /// that [`Outline::spans`](crate::outline::Outline::spans) leaves out
+    /// look past it (see [`crate::accel::outline`]): an eye ray through a pixel
+    /// that [`Outline::spans`](crate::accel::outline::Outline::spans) leaves out
     /// hits nothing but what [`Accel::intersect_outside`] tests, and one
     /// through a piece of them nothing the tree holds before the piece's
     /// `near`. `None` (every pixel walks) for brute force, and when the
     /// scene's bounds reach from in front of the eye to behind it.
-    pub fn outline(&self, cam: &crate::camera::Camera) -> Option<crate::outline::Outline> {
+    pub fn outline(&self, cam: &crate::camera::Camera) -> Option<crate::accel::outline::Outline> {
         match self {
             Accel::Brute(_) => None,
             Accel::Octree(o) => o.outline(cam),
         }
     }
 
-    /// The item buffer of `cam` (`crate::item_buffer`): per pixel, the
+    /// The item buffer of `cam` (`crate::accel::item_buffer`): per pixel, the
     /// tree's objects its eye rays may meet, nearest first; `None` for
     /// brute force (it stays the oracle) and where the octree gives none.
     pub fn items(
         &self,
         objects: &[Object],
         cam: &crate::camera::Camera,
-    ) -> Option<crate::item_buffer::ItemBuffer> {
+    ) -> Option<crate::accel::item_buffer::ItemBuffer> {
         match self {
             Accel::Brute(_) => None,
             Accel::Octree(o) => o.items(objects, cam),
@@ -265,7 +279,7 @@ impl Accel {
         objects: &[Object],
         ray: &Ray,
         range: (f64, f64),
-        listed: impl Iterator<Item = &'e crate::item_buffer::Entry>,
+        listed: impl Iterator<Item = &'e crate::accel::item_buffer::Entry>,
         c: &mut Counters,
     ) -> Option<Hit> {
         match self {
@@ -274,7 +288,7 @@ impl Accel {
         }
     }
 
-    /// The light buffer of a light at `light` (`crate::light_buffer`):
+    /// The light buffer of a light at `light` (`crate::accel::light_buffer`):
     /// per direction from it, the tree's objects a shadow ray may meet,
     /// nearest the light first, in at most `max_entries` entries; `None`
     /// for brute force (it stays the oracle) and where the octree gives none.
@@ -283,7 +297,7 @@ impl Accel {
         objects: &[Object],
         light: glam::DVec3,
         max_entries: usize,
-    ) -> Option<crate::light_buffer::LightBuffer> {
+    ) -> Option<crate::accel::light_buffer::LightBuffer> {
         match self {
             Accel::Brute(_) => None,
             Accel::Octree(o) => o.light_buffer(objects, light, max_entries),
@@ -298,7 +312,7 @@ impl Accel {
         objects: &[Object],
         ray: &Ray,
         range: (f64, f64),
-        lb: &crate::light_buffer::LightBuffer,
+        lb: &crate::accel::light_buffer::LightBuffer,
         hint: u32,
         c: &mut Counters,
     ) -> Option<u32> {

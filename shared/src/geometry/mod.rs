@@ -1,9 +1,11 @@
 //! Geometry: rays, boxes and the closed set of shapes (sphere, polygon,
 //! triangle, cone). Owns ray/shape intersection and surface normals; must not
 //! shade, know materials, or choose which objects a ray is tested against.
+//! [`float`] holds the tolerances the renderer shares and `next_up`.
 
 mod aabb;
 mod cone;
+pub mod float;
 mod polygon;
 mod ray;
 mod shape;

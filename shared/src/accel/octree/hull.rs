@@ -174,7 +174,12 @@ impl Hull {
                     let (a, b, c) = (planes[i], planes[j], planes[k]);
                     let m = glam::DMat3::from_cols(a.0, b.0, c.0).transpose();
                     let det = m.determinant();
-                    if det.abs() <= 1e-9 * a.0.length() * b.0.length() * c.0.length() {
+                    if det.abs()
+                        <= crate::geometry::float::PARALLEL_DET
+                            * a.0.length()
+                            * b.0.length()
+                            * c.0.length()
+                    {
                         continue;
                     }
                     let p = m.inverse() * DVec3::new(a.1, b.1, c.1);

@@ -1,8 +1,8 @@
 //! Searches over lists instead of walks: the nearest hit of an eye ray
 //! among the objects its pixel lists in the item buffer
-//! ([`crate::item_buffer`]), and any hit of a shadow ray among the objects
+//! ([`crate::accel::item_buffer`]), and any hit of a shadow ray among the objects
 //! its direction from the light lists in the light buffer
-//! ([`crate::light_buffer`]), nearest first. The objects kept apart from
+//! ([`crate::accel::light_buffer`]), nearest first. The objects kept apart from
 //! the tree come first (as in the walks), then the listed ones up to the
 //! first whose `near` is past the best hit (or the light). Exactness: every
 //! tree object the ray can hit is listed, an object's hits are no nearer
@@ -13,13 +13,14 @@
 
 use super::apart;
 use super::build::Tree;
-use super::walk::{Nearest, next_up};
+use super::walk::Nearest;
 use crate::accel::Hit;
+use crate::accel::item_buffer::Entry;
+use crate::accel::light_buffer::LightBuffer;
 use crate::accel::prims::PreparedRay;
 use crate::counters::Counters;
 use crate::geometry::Ray;
-use crate::item_buffer::Entry;
-use crate::light_buffer::LightBuffer;
+use crate::geometry::float::next_up;
 use crate::scene::Object;
 
 /// Nearest hit with `tmin < t < tmax` of `ray`, whose pixel lists `listed`

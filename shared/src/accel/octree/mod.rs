@@ -250,21 +250,21 @@ impl Octree {
     /// and of one of the content boxes (see [`OUTLINE_DEPTH`]). An eye ray
     /// through a pixel outside it hits nothing in the tree. `None` when the
     /// hull or a box reaches from in front of the eye to behind it.
-    pub fn outline(&self, cam: &crate::camera::Camera) -> Option<crate::outline::Outline> {
-        crate::outline::Outline::of(cam, &self.seen.hull, &self.seen.boxes)
+    pub fn outline(&self, cam: &crate::camera::Camera) -> Option<crate::accel::outline::Outline> {
+        crate::accel::outline::Outline::of(cam, &self.seen.hull, &self.seen.boxes)
     }
 
     /// The item buffer of `cam` over the objects in the tree (those kept
     /// apart are tested by every ray, see [`Octree::intersect_listed`]):
     /// each object's box is its bounds grown by the tree's tolerance, as
     /// the leaves' content bounds are. `None` where
-    /// [`ItemBuffer::of`](crate::item_buffer::ItemBuffer::of) says.
+    /// [`ItemBuffer::of`](crate::accel::item_buffer::ItemBuffer::of) says.
     pub fn items(
         &self,
         objects: &[Object],
         cam: &crate::camera::Camera,
-    ) -> Option<crate::item_buffer::ItemBuffer> {
-        crate::item_buffer::ItemBuffer::of(cam, self.tree_boxes(objects))
+    ) -> Option<crate::accel::item_buffer::ItemBuffer> {
+        crate::accel::item_buffer::ItemBuffer::of(cam, self.tree_boxes(objects))
     }
 
     /// Nearest hit with `tmin < t < tmax` of an eye ray through a point of
@@ -275,7 +275,7 @@ impl Octree {
         objects: &[Object],
         ray: &Ray,
         range: (f64, f64),
-        listed: impl Iterator<Item = &'e crate::item_buffer::Entry>,
+        listed: impl Iterator<Item = &'e crate::accel::item_buffer::Entry>,
         c: &mut Counters,
     ) -> Option<Hit> {
         listed::nearest(&self.tree, objects, ray, range, listed, c)
@@ -285,15 +285,15 @@ impl Octree {
     /// (those kept apart are tested by every shadow ray, see
     /// [`Octree::occluder_listed`]): each object's box is its bounds grown
     /// by the tree's tolerance; at most `max_entries` entries. `None` where
-    /// [`LightBuffer::of`](crate::light_buffer::LightBuffer::of) says.
+    /// [`LightBuffer::of`](crate::accel::light_buffer::LightBuffer::of) says.
     pub fn light_buffer(
         &self,
         objects: &[Object],
         light: glam::DVec3,
         max_entries: usize,
-    ) -> Option<crate::light_buffer::LightBuffer> {
+    ) -> Option<crate::accel::light_buffer::LightBuffer> {
         let boxes = self.tree_boxes(objects);
-        crate::light_buffer::LightBuffer::of(light, self.magnitude, boxes, max_entries)
+        crate::accel::light_buffer::LightBuffer::of(light, self.magnitude, boxes, max_entries)
     }
 
     /// The objects in the tree (not kept apart), each with its bounds grown
@@ -326,7 +326,7 @@ impl Octree {
         objects: &[Object],
         ray: &Ray,
         range: (f64, f64),
-        lb: &crate::light_buffer::LightBuffer,
+        lb: &crate::accel::light_buffer::LightBuffer,
         hint: u32,
         c: &mut Counters,
     ) -> Option<u32> {

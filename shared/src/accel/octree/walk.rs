@@ -25,6 +25,7 @@ use crate::accel::Hit;
 use crate::accel::prims::PreparedRay;
 use crate::counters::Counters;
 use crate::geometry::Ray;
+use crate::geometry::float::next_up;
 use crate::scene::Object;
 use glam::DVec3;
 
@@ -404,20 +405,6 @@ pub fn inside(b: &crate::geometry::Aabb, q: DVec3) -> bool {
     q.cmpge(b.min).all() && q.cmple(b.max).all()
 }
 
-/// The next representable value above `t` (so `t' < next_up(t)` accepts `t' == t`).
-#[inline]
-pub(super) fn next_up(t: f64) -> f64 {
-    if t.is_nan() || t == f64::INFINITY {
-        t
-    } else if t == 0.0 {
-        f64::from_bits(1)
-    } else if t > 0.0 {
-        f64::from_bits(t.to_bits() + 1)
-    } else {
-        f64::from_bits(t.to_bits() - 1)
-    }
-}
-
 /// The leaves a walk started and ended in (each [`NONE`] when there was no
 /// walk): fed back as the start hint of the next walk from near there.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -708,18 +695,4 @@ fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
             }
         }
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn next_up_is_the_next_float() {
-        assert!(next_up(1.0) > 1.0);
-        assert_eq!(next_up(1.0), 1.0 + f64::EPSILON);
-        assert!(next_up(0.0) > 0.0);
-        assert!(next_up(-1.0) > -1.0);
-        assert_eq!(next_up(f64::INFINITY), f64::INFINITY);
-    }
 }

@@ -13,9 +13,9 @@
 //! Owns the tiles and their lists (the projection itself is
 //! `Camera::project`); must not test objects or trace rays.
 
+use crate::accel::outline::{MARGIN, MAX_EXTENT};
 use crate::camera::Camera;
 use crate::geometry::Aabb;
-use crate::outline::{MARGIN, MAX_EXTENT};
 
 /// Side of a tile in pixels.
 pub const TILE: u32 = 8;
@@ -105,7 +105,7 @@ impl ItemBuffer {
                 return None;
             }
             seen.push(Entry {
-                near: gap.length() * (1.0 - 1e-9),
+                near: crate::geometry::float::below(gap.length()),
                 object,
                 cols,
                 rows,
@@ -115,7 +115,7 @@ impl ItemBuffer {
         //    of all objects.
         seen.sort_unstable_by(|a, b| a.near.total_cmp(&b.near).then(a.object.cmp(&b.object)));
         let tiles = (tiles_x * tiles_y) as usize;
-        let (start, entries) = crate::packed::packed(
+        let (start, entries) = crate::accel::packed::packed(
             tiles,
             &seen,
             |e| *e,

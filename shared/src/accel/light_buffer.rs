@@ -169,7 +169,7 @@ impl LightBuffer {
             }
             seen.push((
                 Entry {
-                    near: near * (1.0 - 1e-9),
+                    near: crate::geometry::float::below(near),
                     object,
                 },
                 rects,
@@ -239,7 +239,7 @@ impl LightBuffer {
         //    above (nearest first).
         for (f, face) in faces.iter_mut().enumerate() {
             let n = face.n;
-            let (start, entries) = crate::packed::packed(
+            let (start, entries) = crate::accel::packed::packed(
                 (n * n) as usize,
                 &seen,
                 |(e, _)| *e,
@@ -283,7 +283,11 @@ impl LightBuffer {
         } else {
             &[]
         };
-        Some((&self.always, cell, dist * (1.0 + 1e-9) + self.slack))
+        Some((
+            &self.always,
+            cell,
+            crate::geometry::float::above(dist) + self.slack,
+        ))
     }
 
     /// Entries in all the cells' lists, and objects every ray tests.

@@ -14,10 +14,10 @@
 //! walk, unless `walk_all`: they miss everything in the tree. Owns timing;
 //! must not shade.
 
+use crate::accel::item_buffer::ItemBuffer;
+use crate::accel::outline::{Outline, Span};
 use crate::accel::{Hit, NONE};
 use crate::counters::Counters;
-use crate::item_buffer::ItemBuffer;
-use crate::outline::{Outline, Span};
 use crate::render::Renderer;
 use rayon::prelude::*;
 use serde::Serialize;

@@ -246,7 +246,7 @@ impl Part {
             poly,
             y_min,
             y_max,
-            near: gap.length() * (1.0 - 1e-9),
+            near: crate::geometry::float::below(gap.length()),
         }))
     }
 
