@@ -39,7 +39,7 @@ if ! docker info >/dev/null 2>&1; then
 fi
 
 if [ -z "$bin_dir" ]; then
-    (cd "$repo" && cargo build --release -p octofarm-master -p octofarm-worker --bins)
+    (cd "$repo" && cargo build --release -p octofarm-cli -p octofarm-worker --bins)
     bin_dir="${CARGO_TARGET_DIR:-$repo/target}/release"
 fi
 for b in octofarm octofarm-worker; do

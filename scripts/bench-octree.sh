@@ -12,7 +12,7 @@ cd "$(dirname "$0")/.."
 OUT=${OUT:-/tmp/bench-octree}
 EMBREE=${EMBREE:-/tmp/embree-bench/embree-bench}
 mkdir -p "$OUT"
-cargo build --release -p octofarm-master --bin octofarm >&2
+cargo build --release -p octofarm-cli --bin octofarm >&2
 B=target/release/octofarm
 
 SCENES="thesis/table5-100sph thesis/table6-500sph spd/balls-4 spd/gears-4 spd/mount-6 spd/rings-7 spd/tetra-6 spd/teapot-12 spd/tree-11"

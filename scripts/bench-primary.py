@@ -42,7 +42,7 @@ def main():
         d = d if os.path.isdir(d) else os.path.join(ROOT, "scenes", "spd")
         scenes = sorted(os.path.join(d, f) for f in os.listdir(d) if f.endswith(".nff"))
     octofarm = os.path.join(ROOT, "target", "release", "octofarm")
-    subprocess.run(["cargo", "build", "--release", "-q", "-p", "octofarm-master", "--bin", "octofarm"], cwd=ROOT, check=True)
+    subprocess.run(["cargo", "build", "--release", "-q", "-p", "octofarm-cli", "--bin", "octofarm"], cwd=ROOT, check=True)
     emb = embree_binary(a.embree)
     w, h = a.size.lower().split("x")
     accels = a.accel.split(",")

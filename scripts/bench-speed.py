@@ -51,7 +51,7 @@ def main():
     ap.add_argument("scenes", nargs="*")
     a = ap.parse_args()
     scenes = a.scenes or DEFAULT
-    subprocess.run(["cargo", "build", "--release", "-q", "-p", "octofarm-master", "--bin", "octofarm"], cwd=ROOT, check=True)
+    subprocess.run(["cargo", "build", "--release", "-q", "-p", "octofarm-cli", "--bin", "octofarm"], cwd=ROOT, check=True)
     octofarm = os.path.join(ROOT, "target", "release", "octofarm")
     emb = embree_binary()
     povray = shutil.which("povray")

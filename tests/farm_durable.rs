@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
-/// The `octofarm` binary of this build (cargo builds it for `master/tests`).
+/// The `octofarm` binary of this build (cargo builds it for `cli/tests`).
 fn master_binary() -> PathBuf {
     let w = worker_binary();
     let bin = w.with_file_name(format!("octofarm{}", std::env::consts::EXE_SUFFIX));

@@ -98,9 +98,6 @@ pub enum FarmError {
     /// The renderer library failed (image encoding, reading a scene).
     #[error("{0}")]
     Render(#[from] octofarm_shared::Error),
-    /// A worker run inside this process failed.
-    #[error("worker: {0}")]
-    Worker(#[from] octofarm_worker::WorkerError),
     /// Anything else, with its explanation.
     #[error("{0}")]
     Other(String),
@@ -131,7 +128,6 @@ impl From<FarmError> for tonic::Status {
             FarmError::Transport(_)
             | FarmError::Io { .. }
             | FarmError::Render(_)
-            | FarmError::Worker(_)
             | FarmError::Other(_) => Status::internal(msg),
         }
     }

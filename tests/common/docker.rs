@@ -154,7 +154,7 @@ pub fn binary(name: &str) -> PathBuf {
     let bin = bin_dir().join(format!("{name}{}", std::env::consts::EXE_SUFFIX));
     assert!(
         bin.exists(),
-        "{} is missing: build it with `cargo test --workspace --release` (master/ and worker/ tests make cargo build it) or `cargo build --release --workspace --bins`",
+        "{} is missing: build it with `cargo test --workspace --release` (cli/ and worker/ tests make cargo build it) or `cargo build --release --workspace --bins`",
         bin.display()
     );
     bin

@@ -3,7 +3,7 @@
 //! has no shell or curl to run), usable by anyone.
 //!
 //! Owns: that one call, bounded by `--timeout`. Must not touch: the farm commands
-//! (`cmd_farm`) or the service.
+//! (`commands::farm`) or the service.
 
 use octofarm_master::FarmError;
 use octofarm_master::farm_client::DEFAULT_MASTER;

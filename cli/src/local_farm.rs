@@ -2,11 +2,11 @@
 //! on loopback, for `octofarm render --workers N`.
 //!
 //! Owns: starting and stopping that private farm around one job. Must not touch: the
-//! renderer (workers render) or flag parsing (`cmd_farm`).
+//! renderer (workers render) or flag parsing (`commands::farm`).
 
-use crate::farm_client;
-use crate::farm_error::FarmError;
-use crate::farm_service::{self, MasterConfig};
+use octofarm_master::FarmError;
+use octofarm_master::farm_client;
+use octofarm_master::farm_service::{self, MasterConfig};
 use octofarm_proto::v1;
 use octofarm_shared::RenderSettings;
 use octofarm_worker::WorkerConfig;

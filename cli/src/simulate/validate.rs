@@ -2,13 +2,13 @@
 //! workers (one render thread each) over real gRPC, under a chosen policy.
 //!
 //! Owns: that run and turning its task records into row costs. Must not touch: the
-//! service or worker code (it starts them as `farm_local` does, with its own policy).
+//! service or worker code (it starts them as `local_farm` does, with its own policy).
 
 use super::RowCosts;
-use crate::farm_client;
-use crate::farm_error::FarmError;
-use crate::farm_scheduler::{SchedulerConfig, TaskPolicy};
-use crate::farm_service::{self, MasterConfig};
+use octofarm_master::FarmError;
+use octofarm_master::farm_client;
+use octofarm_master::farm_scheduler::{SchedulerConfig, TaskPolicy};
+use octofarm_master::farm_service::{self, MasterConfig};
 use octofarm_proto::v1;
 use octofarm_shared::RenderSettings;
 use octofarm_worker::WorkerConfig;

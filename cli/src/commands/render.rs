@@ -1,7 +1,8 @@
 //! `octofarm render --local`: load a scene, render it in this process with
 //! rayon, write PNG / PFM / depth, print stats. Owns the local path only;
-//! must not talk to a master (see `cmd_farm`).
+//! must not talk to a master (see `commands::farm`).
 
+use crate::error::CliError;
 use crate::render_opts::RenderOpts;
 use crate::stats::RenderReport;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -149,5 +150,32 @@ pub fn run(args: &RenderArgs) -> Result<()> {
             started.elapsed().as_secs_f64()
         );
     }
+    Ok(())
+}
+
+/// `octofarm render` without `--local`: a master and local workers over
+/// real gRPC on loopback (the one-command farm).
+pub fn run_on_farm(a: &RenderArgs) -> std::result::Result<(), CliError> {
+    for (set, flag) in [
+        (a.threads.is_some(), "--threads"),
+        (a.pfm_out.is_some(), "--pfm-out"),
+        (a.depth_out.is_some(), "--depth-out"),
+        (a.stats_json.is_some(), "--stats-json"),
+    ] {
+        if set {
+            return Err(CliError::Usage(format!(
+                "{flag} needs --local (a farm render takes --workers N; its summary has the counters)"
+            )));
+        }
+    }
+    let settings = a.opts.to_settings();
+    settings.validate()?;
+    let farm = crate::local_farm::LocalFarm {
+        workers: a.workers.unwrap_or(0),
+        threads_per_worker: 1,
+        rows_per_task: a.rows_per_task.unwrap_or(0),
+        run_rows: a.run_rows,
+    };
+    crate::commands::farm::render_on_local_farm(&a.scene, &settings, farm, &a.out, a.quiet)?;
     Ok(())
 }

@@ -3,12 +3,12 @@
 //! against real 1- and 2-worker farm runs.
 //!
 //! Owns: flag parsing and printing for those four subcommands. Must not touch: the
-//! simulation itself (`octofarm_master::simulate`) or the scheduler.
+//! simulation itself ([`crate::simulate`]) or the scheduler.
 
-use crate::cmd_farm::Results;
+use crate::commands::farm::Results;
+use crate::simulate::{self, Network, RowCosts, SimConfig, plot, validate};
 use octofarm_master::farm_client;
 use octofarm_master::farm_scheduler::TaskPolicy;
-use octofarm_master::simulate::{self, Network, RowCosts, SimConfig, plot, validate};
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Duration;

@@ -38,11 +38,11 @@ pub mod costs;
 pub mod plot;
 pub mod validate;
 
-use crate::farm_scheduler::{
+pub use costs::RowCosts;
+use octofarm_master::farm_scheduler::{
     Assignment, Completion, JobState, ManualClock, Scheduler, SchedulerConfig, Submission,
     TaskPolicy, TaskReport, WorkerId,
 };
-pub use costs::RowCosts;
 use octofarm_proto::v1::PixelEncoding;
 use octofarm_shared::{Counters, RenderSettings};
 use octofarm_worker::runs::RunSizer;
@@ -471,7 +471,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::farm_scheduler::LeaseOutcome;
+    use octofarm_master::farm_scheduler::LeaseOutcome;
 
     fn flat(rows: u32, cost: f64) -> RowCosts {
         RowCosts {

@@ -5,10 +5,10 @@
 //! files and the plot; must not render or measure (the library does).
 //!
 //! The plot is drawn with plotters' bitmap backend; its text uses DejaVu Sans
-//! shipped in `master/assets/` (through plotters' `ab_glyph` feature), so it
+//! shipped in `cli/assets/` (through plotters' `ab_glyph` feature), so it
 //! needs no system fonts.
 
-use crate::cmd_local::load_scene;
+use crate::commands::render::load_scene;
 use crate::render_opts::RenderOpts;
 use indicatif::{ProgressBar, ProgressStyle};
 use octofarm_shared::report::{self, Group, Report, Row};
@@ -133,7 +133,7 @@ const RMSE_FLOOR: f64 = 1e-5;
 
 /// Draw error against time, one panel per group, log-log, Pareto front joined.
 fn plot(path: &std::path::Path, stem: &str, r: &Report) -> std::result::Result<(), String> {
-    static FONT: &[u8] = include_bytes!("../assets/DejaVuSans.ttf");
+    static FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
     // Registering twice just replaces the entry.
     let _ = plotters::style::register_font("sans-serif", FontStyle::Normal, FONT);
     let (w, h) = (1400u32, 620u32);

@@ -2,13 +2,13 @@
 //! and the farm path of `render` ([`render_on_local_farm`]).
 //!
 //! Owns: their flags, progress bars and printing. Thin: every call goes to the
-//! `octofarm_master` library (`farm_service::run`, `farm_client`, `farm_local`). Must not
-//! touch: the local render path (`cmd_local`) or scheduling.
+//! `octofarm_master` library (`farm_service::run`, `farm_client`) and [`crate::local_farm`]. Must not
+//! touch: the local render path (`commands::render`) or scheduling.
 
+use crate::local_farm::{self, LocalFarm};
 use crate::render_opts::RenderOpts;
 use indicatif::{ProgressBar, ProgressStyle};
 use octofarm_master::farm_client::{self, DEFAULT_MASTER};
-use octofarm_master::farm_local::{self, LocalFarm};
 use octofarm_master::farm_scheduler::{DEFAULT_POLICY, SchedulerConfig, TaskPolicy};
 use octofarm_master::{FarmError, MasterConfig};
 use octofarm_proto::v1;
@@ -275,7 +275,7 @@ pub fn render_on_local_farm(
         .max(1);
     let bar = progress_bar(quiet);
     let (job, png) = block_on_with(
-        farm_local::render(&farm, scene, settings, |p| show(&bar, p)),
+        local_farm::render(&farm, scene, settings, |p| show(&bar, p)),
         Some(rpc_threads),
     )?;
     bar.finish_and_clear();

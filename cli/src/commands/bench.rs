@@ -1,7 +1,7 @@
 //! `octofarm bench`: the primary-ray benchmark, one JSON object per run
 //! (comparable with `../shared/tools/embree-bench`). Owns its flags; must not shade.
 
-use crate::cmd_local::{load_scene, pool};
+use crate::commands::render::{load_scene, pool};
 use octofarm_shared::accel::{OctreeParams, octree::params};
 use octofarm_shared::{AccelKind, RenderSettings, Renderer, Result, bench};
 use std::path::PathBuf;

@@ -1,0 +1,18 @@
+//! The `octofarm` command: render locally or on a farm, serve as a master,
+//! submit and watch jobs, benchmark, simulate. Thin: parses flags, calls
+//! [`octofarm_cli::run`], maps errors to exit code 1.
+
+use clap::Parser;
+use octofarm_cli::Cli;
+use std::process::ExitCode;
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    match octofarm_cli::run(&cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
