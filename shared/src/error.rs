@@ -53,6 +53,41 @@ pub enum Error {
     /// Encoding an image failed.
     #[error("image encoding failed: {0}")]
     Image(#[from] image::ImageError),
+    /// f64 cannot resolve what the camera sees: an object's surface is
+    /// much larger than the eye's distance to it (see `precision`).
+    #[error(
+        "object {object} ({kind}) is {distance:.3e} from the eye but has magnitude \
+         {magnitude:.3e}: magnitude / distance = {ratio:.3e}, above the {limit:.3e} \
+         (2^32) that f64 and the secondary-ray offset resolve; the image would be \
+         rounding noise. Move the eye further from it, or make it smaller",
+        limit = crate::precision::MAX_MAGNITUDE_OVER_DISTANCE
+    )]
+    Precision {
+        /// The object, counted from 1 in file order (degenerate ones skipped).
+        object: usize,
+        /// Its shape (`sphere`, `triangle`, `polygon`, `cone`).
+        kind: String,
+        /// Its [`Shape::magnitude`](crate::geometry::Shape::magnitude), camera-relative.
+        magnitude: f64,
+        /// The lower bound on its surface's distance from the eye.
+        distance: f64,
+        /// `magnitude / distance`.
+        ratio: f64,
+    },
+    /// Building the scene's accelerator could take more memory than the
+    /// budget allows (see `accel::memory`): nothing was built.
+    #[error(
+        "the accelerator over {objects} objects may take up to {needed} bytes to build, \
+         over the memory budget of {budget} bytes"
+    )]
+    Memory {
+        /// Objects in the scene.
+        objects: usize,
+        /// The bound on the build's bytes.
+        needed: u64,
+        /// The budget given.
+        budget: u64,
+    },
 }
 
 /// Result with the crate's error.

@@ -13,6 +13,7 @@
 //! | [`shade`] | Whitted shading: lights, shadows, reflection, refraction |
 //! | [`render`] | settings, the [`Renderer`], deterministic parallel rows |
 //! | [`sampling`] | antialiasing: stratified jitter, adaptive subdivision, per-pixel seeds |
+//! | [`precision`] | whether f64 can resolve what the camera sees (magnitude against distance from the eye) |
 //! | [`plan`] | what a scene lets a render leave out, decided exactly at load time |
 //! | [`counters`] | statistics in the thesis' terms |
 //! | [`image_out`] | PNG and PFM output |
@@ -28,6 +29,7 @@ pub mod image_out;
 pub mod measure;
 pub mod nff;
 pub mod plan;
+pub mod precision;
 pub mod render;
 pub mod sampling;
 pub mod scene;

@@ -229,6 +229,32 @@ impl Renderer {
         Self::with_plan(scene, settings, plan)
     }
 
+    /// [`Renderer::new`] when what it builds over the scene fits in
+    /// `max_bytes` by the bound of
+    /// [`Estimate`](crate::accel::memory::Estimate), which is known before
+    /// anything is built; else [`Error::Memory`](crate::Error::Memory),
+    /// having built nothing.
+    pub fn new_within(scene: Scene, settings: &RenderSettings, max_bytes: u64) -> Result<Self> {
+        settings.validate()?;
+        let (width, height) = settings.output_size(scene.view.resolution);
+        let bound = crate::accel::memory::Estimate::of(
+            &scene,
+            settings.accel,
+            &settings.octree,
+            width,
+            height,
+        )
+        .total();
+        if bound > max_bytes {
+            return Err(crate::Error::Memory {
+                objects: scene.objects.len(),
+                needed: bound,
+                budget: max_bytes,
+            });
+        }
+        Self::new(scene, settings)
+    }
+
     /// [`Renderer::new`] with a given plan ([`Plan::everything`] leaves nothing out).
     pub fn with_plan(scene: Scene, settings: &RenderSettings, mut plan: Plan) -> Result<Self> {
         settings.validate()?;
@@ -237,6 +263,7 @@ impl Renderer {
         // precision of one near it (the input's own rounding aside).
         let mut scene = scene;
         scene.translate(-scene.view.from);
+        crate::precision::check(&scene)?;
         let camera = Camera::new(&scene.view, width, height);
         let started = Instant::now();
         let accel = Accel::build(&scene, settings.accel, &settings.octree);

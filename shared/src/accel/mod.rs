@@ -11,12 +11,14 @@
 //! | [`outline`] | where in the image a convex body can be seen: the pixels a primary ray may meet it through |
 //! | [`item_buffer`] | per screen tile, the objects an eye ray through it may hit, nearest first |
 //! | [`light_buffer`] | per direction from a light, the objects a shadow ray may meet, nearest the light first |
+//! | [`memory`] | a bound on what an accelerator's build may take, known before it builds |
 //! | `packed` | lists per bucket in one array (the item and light buffers' storage) |
 //! | `brute` | every object tested: the oracle |
 
 mod brute;
 pub mod item_buffer;
 pub mod light_buffer;
+pub mod memory;
 pub mod octree;
 pub mod outline;
 mod packed;

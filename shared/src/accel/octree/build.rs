@@ -7,6 +7,7 @@
 //! `Vec<u32>`, and per leaf the bounds of its objects' surfaces inside it.
 //! Owns storage and build statistics; must not walk rays.
 
+use super::budget::{Limits, UNSEPARATED_LEVELS};
 use super::hull::Hull;
 use super::overlap::{octant_mask, surface_bounds_in_box, surface_meets_box};
 use super::params::{Maps, OctreeParams};
@@ -116,6 +117,20 @@ pub struct BuildStats {
     pub hull_slabs: usize,
     /// Objects kept apart from the tree (see `apart`).
     pub apart: usize,
+    /// The limits the build worked under (see `budget`).
+    pub limits: Limits,
+    /// Voxels over `max_objects` left unsplit because their last splits
+    /// separated nothing (see [`UNSEPARATED_LEVELS`]).
+    pub refused_unseparated: usize,
+    /// Most splits in a row on one path that separated nothing (the
+    /// separation rule stops at [`UNSEPARATED_LEVELS`]).
+    pub longest_unseparated: u32,
+    /// Voxels over `max_objects` left unsplit by the node and reference
+    /// budgets.
+    pub refused_budget: usize,
+    /// Object-against-child-box tests made choosing children's lists (the
+    /// build's work), refused splits included.
+    pub overlap_tests: u64,
     /// Bytes of the node array, object lists and surround pointers.
     pub memory_bytes: usize,
     /// Wall time of the build.
@@ -153,6 +168,19 @@ impl BuildStats {
             ("octree leaves", self.leaves.to_string()),
             ("octree empty leaves", self.empty_leaves.to_string()),
             ("octree depth reached", self.depth.to_string()),
+            ("octree depth cap", self.limits.depth.to_string()),
+            (
+                "octree splits refused (unseparated)",
+                self.refused_unseparated.to_string(),
+            ),
+            (
+                "octree longest unseparated run",
+                self.longest_unseparated.to_string(),
+            ),
+            (
+                "octree splits refused (budget)",
+                self.refused_budget.to_string(),
+            ),
             (
                 "octree smallest voxel side",
                 format!("{:.6e}", self.min_len),
@@ -244,11 +272,54 @@ struct Pending {
     parent: u32,
     octant: usize,
     list: Vec<u32>,
+    /// Splits in a row on the node's path that separated nothing (see
+    /// [`UNSEPARATED_LEVELS`]).
+    unseparated: u32,
+}
+
+/// Why [`Tree::build_within`] built nothing.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct OverBudget {
+    /// The bound on the build's bytes ([`Limits::bytes`]).
+    pub needed: u64,
+    /// The budget it was given.
+    pub budget: u64,
 }
 
 impl Tree {
     /// Build over `scene`; surround pointers with `maps` when given.
     pub fn build(scene: &Scene, params: &OctreeParams, maps: Option<Maps>) -> Tree {
+        let limits = Limits::for_objects(scene.objects.len(), params);
+        Tree::build_limited(scene, params, maps, limits)
+    }
+
+    /// [`Tree::build`] when its bound ([`Limits::bytes`]) is within
+    /// `max_bytes`; else nothing is built.
+    pub fn build_within(
+        scene: &Scene,
+        params: &OctreeParams,
+        maps: Option<Maps>,
+        max_bytes: u64,
+    ) -> Result<Tree, OverBudget> {
+        let n = scene.objects.len();
+        let limits = Limits::for_objects(n, params);
+        let needed = limits.bytes(n);
+        if needed > max_bytes {
+            return Err(OverBudget {
+                needed,
+                budget: max_bytes,
+            });
+        }
+        Ok(Tree::build_limited(scene, params, maps, limits))
+    }
+
+    /// Build under `limits` (see `budget`).
+    fn build_limited(
+        scene: &Scene,
+        params: &OctreeParams,
+        maps: Option<Maps>,
+        limits: Limits,
+    ) -> Tree {
         let started = Instant::now();
         // 1. The objects kept apart (see `apart`), then the bounding cube of
         //    the others, slightly enlarged, centred on them.
@@ -301,57 +372,93 @@ impl Tree {
             stats: BuildStats {
                 params: *params,
                 maps,
+                limits,
                 ..Default::default()
             },
         };
 
-        // 2. Level by level: split every full voxel, then thread the new level.
+        // 2. Level by level: split every full voxel the limits let split,
+        //    then thread the new level.
         let mut level = vec![Pending {
             node: 0,
             parent: NONE,
             octant: 0,
             list: kept,
+            unseparated: 0,
         }];
         let mut depth = 0u32;
+        let (mut refs_now, mut nodes_now) = (level[0].list.len(), 1usize);
+        let mut exhausted = false;
         loop {
-            let split = depth < params.max_depth;
-            // 2a. Children's lists of every voxel that splits (in parallel).
-            let lists: Vec<Option<Vec<Vec<u32>>>> = level
-                .par_iter()
-                .map(|p| {
-                    (split && p.list.len() > params.max_objects).then(|| {
-                        let n = tree.nodes[p.node as usize];
-                        let half = n.size * 0.5;
-                        (0..8)
-                            .map(|i| {
-                                let lo = DVec3::select(
-                                    octant_mask(i),
-                                    n.min + DVec3::splat(half),
-                                    n.min,
-                                );
-                                let bx = Aabb::new(lo - tol, lo + DVec3::splat(half) + tol);
-                                p.list
-                                    .iter()
-                                    .copied()
-                                    .filter(|&j| {
-                                        all[j as usize].overlaps(&bx)
-                                            && surface_meets_box(
-                                                &scene.objects[j as usize].shape,
-                                                &bx,
-                                            )
-                                    })
-                                    .collect()
-                            })
-                            .collect()
-                    })
-                })
-                .collect();
-            // 2b. Allocate children; leaves keep their lists.
+            let split = depth < limits.depth && !exhausted;
+            // 2a. The voxels that may split, most objects first.
+            let mut candidates: Vec<usize> = Vec::new();
+            for (k, p) in level.iter().enumerate() {
+                if !split || p.list.len() <= params.max_objects {
+                    continue;
+                }
+                if p.unseparated >= UNSEPARATED_LEVELS {
+                    tree.stats.refused_unseparated += 1;
+                } else {
+                    candidates.push(k);
+                }
+            }
+            candidates.sort_by_key(|&k| std::cmp::Reverse(level[k].list.len()));
+            // 2b. Their children's lists, in batches computed in parallel. A
+            //     split joins a batch while the budgets hold even if each of
+            //     its objects goes to all 8 children (so the lists being made
+            //     never exceed them either); one that does not fit with the
+            //     tree as it is (an empty batch) is refused.
+            let mut children: Vec<Option<Vec<Vec<u32>>>> = (0..level.len()).map(|_| None).collect();
+            let mut at = 0;
+            while at < candidates.len() {
+                let (mut batch, mut reserved) = (Vec::new(), refs_now);
+                while at < candidates.len() {
+                    let k = candidates[at];
+                    let worst = reserved + 7 * level[k].list.len();
+                    if worst <= limits.refs && nodes_now + 8 <= limits.nodes {
+                        (reserved, nodes_now) = (worst, nodes_now + 8);
+                        batch.push(k);
+                    } else if batch.is_empty() {
+                        tree.stats.refused_budget += 1;
+                        exhausted = true;
+                    } else {
+                        break;
+                    }
+                    at += 1;
+                }
+                let lists: Vec<Vec<Vec<u32>>> = batch
+                    .par_iter()
+                    .map(|&k| tree.children_lists(scene, &all, &level[k].list, level[k].node))
+                    .collect();
+                for (&k, lists) in batch.iter().zip(lists) {
+                    let m = level[k].list.len();
+                    tree.stats.overlap_tests += 8 * m as u64;
+                    refs_now = refs_now - m + lists.iter().map(Vec::len).sum::<usize>();
+                    children[k] = Some(lists);
+                }
+            }
+            // 2c. Allocate children, in level order; leaves keep their lists.
             let mut next = Vec::new();
-            for (p, children) in level.into_iter().zip(lists) {
+            for (p, children) in level.into_iter().zip(children) {
                 match children {
                     None => tree.finish_leaf(p.node, p.list),
                     Some(children) => {
+                        // Separated nothing: every child lists all the
+                        // objects or none. With two children or more listing
+                        // all, a run grows; with one (the voxel shrank around
+                        // them) it goes on as it was; it ends where a child
+                        // lists some of them.
+                        let m = p.list.len();
+                        let full = children.iter().filter(|l| l.len() == m).count();
+                        let apart = children.iter().any(|l| !l.is_empty() && l.len() < m);
+                        let unseparated = match (apart, full) {
+                            (true, _) => 0,
+                            (false, 0 | 1) => p.unseparated,
+                            (false, _) => p.unseparated + 1,
+                        };
+                        tree.stats.longest_unseparated =
+                            tree.stats.longest_unseparated.max(unseparated);
                         let n = tree.nodes[p.node as usize];
                         let first = tree.nodes.len() as u32;
                         tree.nodes[p.node as usize].child = first;
@@ -373,6 +480,7 @@ impl Tree {
                                 parent: p.node,
                                 octant: i,
                                 list,
+                                unseparated,
                             });
                         }
                     }
@@ -511,6 +619,33 @@ impl Tree {
             u = u.union(if b.is_empty() { &bx } else { &b });
         }
         [u.min - self.tol, u.max + self.tol]
+    }
+
+    /// The lists of the eight children of `node`, which lists `list`: the
+    /// objects whose surface meets the child's box grown by the tolerance.
+    fn children_lists(
+        &self,
+        scene: &Scene,
+        all: &[Aabb],
+        list: &[u32],
+        node: u32,
+    ) -> Vec<Vec<u32>> {
+        let n = self.nodes[node as usize];
+        let (half, tol) = (n.size * 0.5, self.tol);
+        (0..8)
+            .into_par_iter()
+            .map(|i| {
+                let lo = DVec3::select(octant_mask(i), n.min + DVec3::splat(half), n.min);
+                let bx = Aabb::new(lo - tol, lo + DVec3::splat(half) + tol);
+                list.iter()
+                    .copied()
+                    .filter(|&j| {
+                        all[j as usize].overlaps(&bx)
+                            && surface_meets_box(&scene.objects[j as usize].shape, &bx)
+                    })
+                    .collect()
+            })
+            .collect()
     }
 
     /// Make `node` a leaf listing `list`.

@@ -6,6 +6,7 @@
 //! | module | owns |
 //! |---|---|
 //! | [`params`] | `max_objects`, `max_depth`, `maps` and their defaults |
+//! | [`budget`] | how far a build may go: depth cap, node and reference budgets, the separation rule, the memory bound |
 //! | [`apart`] | the few objects far larger than the rest, kept out of the tree and tested first |
 //! | [`build`] | the flattened node arrays, object lists, surround pointers (Maps 1 and 2), leaf content bounds |
 //! | [`hull`] | where the scene is (box and diagonal slabs) and clipping rays to it |
@@ -21,6 +22,7 @@
 //! decide which accelerator a scene gets (see `accel::Accel::build`).
 
 mod apart;
+pub mod budget;
 pub mod build;
 mod glassner;
 pub mod hull;
@@ -32,7 +34,8 @@ pub mod params;
 mod threaded;
 mod walk;
 
-pub use build::{BuildStats, NONE, Tree};
+pub use budget::Limits;
+pub use build::{BuildStats, NONE, OverBudget, Tree};
 pub use params::{Maps, OctreeParams};
 pub use walk::Leaves;
 

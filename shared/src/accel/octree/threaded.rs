@@ -140,3 +140,122 @@ impl Surround {
         leaf_from(tree, n, q, c)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::accel::octree::params::OctreeParams;
+    use crate::measure::adversarial::{Family, scene};
+
+    /// A tree over 300 overlapping spheres, split several levels deep.
+    fn tree(maps: Maps) -> Tree {
+        let s = scene(Family::Overlapping, 300, 3);
+        let params = OctreeParams {
+            max_objects: 4,
+            max_depth: 5,
+            maps,
+        };
+        Tree::build(&s, &params, Some(maps))
+    }
+
+    /// Per leaf, the points half a smallest-voxel side past the middle of
+    /// each face, edge and corner, with the exit axes and their signs.
+    fn exits(tree: &Tree) -> Vec<(u32, u32, [bool; 3], DVec3)> {
+        let mut out = Vec::new();
+        for (i, n) in tree.nodes.iter().enumerate() {
+            if !n.is_leaf() {
+                continue;
+            }
+            for k in 1..27u32 {
+                // Per axis: 0 = below, 1 = through the middle, 2 = above.
+                let d = [k % 3, k / 3 % 3, k / 9];
+                if d == [1, 1, 1] {
+                    continue;
+                }
+                let (mut q, mut exits, mut positive) = (n.center(), 0, [false; 3]);
+                for a in 0..3 {
+                    if d[a] != 1 {
+                        exits |= 1 << a;
+                        positive[a] = d[a] == 2;
+                        let s = if positive[a] { 1.0 } else { -1.0 };
+                        q[a] += s * (n.size * 0.5 + tree.step);
+                    }
+                }
+                out.push((i as u32, exits, positive, q));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn every_exit_reaches_the_leaf_a_root_descent_finds() {
+        // Proves: with each set of maps, the surround-pointer search lands
+        // in the leaf that holds the point past a face, edge or corner exit
+        // (the leaf Glassner's descent from the root finds), and reports a
+        // point outside the cube as such.
+        for maps in [Maps::M1, Maps::M12, Maps::M123] {
+            let t = tree(maps);
+            assert!(t.stats().depth >= 3, "{maps}: too shallow to test");
+            let search = Surround { maps };
+            let (mut inside_cube, mut outside) = (0, 0);
+            for (leaf, exits, positive, q) in exits(&t) {
+                let mut c = Counters::default();
+                let got = search.next_in_cube(&t, leaf, exits, positive, q, &mut c);
+                if !inside(&t.root, q) {
+                    assert_eq!(got, None, "{maps}: leaf {leaf} to {q} left the cube");
+                    outside += 1;
+                    continue;
+                }
+                let want = t.descend(0, q, &mut 0);
+                assert_eq!(
+                    got,
+                    Some(want),
+                    "{maps}: leaf {leaf}, exits {exits:03b}, {q}"
+                );
+                let mut c = Counters::default();
+                assert_eq!(search.next(&t, leaf, exits, positive, q, &mut c), want);
+                inside_cube += 1;
+            }
+            assert!(
+                inside_cube > 1000 && outside > 100,
+                "{inside_cube} / {outside}"
+            );
+        }
+    }
+
+    #[test]
+    fn map_three_hops_where_map_one_searches_from_the_root() {
+        // Proves: Map 3 answers edge and corner exits by pointer hops (no
+        // search from the root inside the cube), where Map 1 searches from
+        // the root for every one of them; face exits hop with either.
+        let mut counts = Vec::new();
+        for maps in [Maps::M1, Maps::M123] {
+            let t = tree(maps);
+            let search = Surround { maps };
+            let (mut faces, mut others) = (Counters::default(), Counters::default());
+            for (leaf, exits, positive, q) in exits(&t) {
+                if !inside(&t.root, q) {
+                    continue;
+                }
+                let c = if exits.count_ones() == 1 {
+                    &mut faces
+                } else {
+                    &mut others
+                };
+                search.next(&t, leaf, exits, positive, q, c);
+            }
+            counts.push((
+                faces.tree_searches_root,
+                others.tree_searches_root,
+                others.pointer_hops,
+            ));
+            assert!(
+                faces.pointer_hops > 0 && faces.tree_searches_root == 0,
+                "{maps}: {faces:?}"
+            );
+        }
+        let (m1, m123) = (counts[0], counts[1]);
+        assert!(m1.1 > 1000 && m1.2 == 0, "map 1: {m1:?}");
+        assert!(m123.1 == 0 && m123.2 > 1000, "map 123: {m123:?}");
+    }
+}
