@@ -1,7 +1,7 @@
 //! The build's limits leave every shipped scene's octree as the thesis'
-//! rule alone builds it: no shipped scene but the two `shells` (nested
-//! spheres) meets the separation rule, the node or reference budget or the
-//! depth cap, for either search; the `shells` trees stay within the budgets.
+//! rule alone builds it: no shipped scene but shells-2 (721 nested spheres)
+//! meets the separation rule, a budget or the depth cap, for either search;
+//! shells-2's tree stays within the budgets.
 
 use octofarm_shared::accel::AccelKind;
 use octofarm_shared::{RenderSettings, Renderer, nff};
@@ -48,18 +48,19 @@ fn shipped_scenes_meet_no_build_limit_but_the_shells_budget() {
                     stat(&s, "octree object references"),
                 );
                 println!(
-                    "{sub}/{name} {accel:?}: n {n} nodes {nodes} refs {refs} depth {} cap {} refused {refused_sep}/{refused_budget} run {}",
+                    "{sub}/{name} {accel:?}: n {n} nodes {nodes} refs {refs} depth {} cap {} refused {refused_sep}/{refused_budget} run {} tests {}",
                     stat(&s, "octree depth reached"),
                     stat(&s, "octree depth cap"),
                     stat(&s, "octree longest unseparated run"),
+                    stat(&s, "octree overlap tests"),
                 );
                 assert!(
                     stat(&s, "octree depth cap") >= stat(&s, "octree max tree depth"),
                     "{name}: depth cap binds"
                 );
-                if name.starts_with("shells") {
+                if name == "shells-2" {
                     assert!(refused_budget > 0.0, "{name}: the budget should bind");
-                    assert!(nodes <= 4.0 * n + 65536.0 && refs <= 24.0 * n + 262144.0);
+                    assert!(nodes <= 4.0 * n + 262144.0 && refs <= 24.0 * n + 2097152.0);
                 } else {
                     assert_eq!(
                         (refused_sep, refused_budget),

@@ -23,9 +23,10 @@
 //!   objects that share a point or overlap over large areas (each split
 //!   separates some of them, and the references multiply).
 //!
-//! The shipped scenes meet none of the last three limits except the two
-//! `shells` scenes (hundreds of spheres nested in a spiral, 900-4100
-//! references an object without the budget), whose trees the reference
+//! The build's overlap tests (its time) are budgeted the same way,
+//! [`TESTS_PER_OBJECT`]` n + `[`TESTS_FLOOR`]. The shipped scenes meet none
+//! of these limits except shells-2 (721 spheres nested in a spiral, 4,100
+//! references an object without the budget), whose tree the reference
 //! budget caps.
 
 use super::params::OctreeParams;
@@ -42,15 +43,23 @@ pub const UNSEPARATED_LEVELS: u32 = 3;
 /// Node budget per object in the tree: the shipped scenes use at most 4.1
 /// (teapot-6, within the floor), most under 3.
 pub const NODES_PER_OBJECT: usize = 4;
-/// Nodes every tree may have, however few its objects (at most 16 MB):
+/// Nodes every tree may have, however few its objects (at most 64 MB):
 /// room for a small scene whose objects need a deep tree, as shells-1's
-/// 361 spheres do.
-pub const NODES_FLOOR: usize = 65536;
+/// 361 spheres do (75,289 nodes).
+pub const NODES_FLOOR: usize = 1 << 18;
 /// Leaf-reference budget per object in the tree: the shipped scenes use at
 /// most 10.4 (tetra-3), most under 8.
 pub const REFS_PER_OBJECT: usize = 24;
-/// References every tree may have, however few its objects (1 MB).
-pub const REFS_FLOOR: usize = 262144;
+/// References every tree may have, however few its objects (8 MB;
+/// shells-1 has 352,566).
+pub const REFS_FLOOR: usize = 1 << 21;
+
+/// Overlap-test budget per object in the tree (the build's time): the
+/// shipped scenes make at most 107 (teapot-6), most under 80.
+pub const TESTS_PER_OBJECT: u64 = 160;
+/// Overlap tests every build may make, however few its objects (about a
+/// second): shells-1 makes 0.9 million.
+pub const TESTS_FLOOR: u64 = 1 << 23;
 
 /// Depth cap `8 + 1.3 log2 n` (pbrt's kd-tree): base levels.
 const DEPTH_BASE: f64 = 8.0;
@@ -84,6 +93,9 @@ pub struct Limits {
     /// Most object references in all leaves (and in the lists of a level
     /// being built).
     pub refs: usize,
+    /// Most object-against-child-box tests choosing children's lists (the
+    /// build's work).
+    pub tests: u64,
 }
 
 impl Limits {
@@ -95,6 +107,9 @@ impl Limits {
                 .saturating_mul(n)
                 .saturating_add(NODES_FLOOR),
             refs: REFS_PER_OBJECT.saturating_mul(n).saturating_add(REFS_FLOOR),
+            tests: TESTS_PER_OBJECT
+                .saturating_mul(n as u64)
+                .saturating_add(TESTS_FLOOR),
         }
     }
 

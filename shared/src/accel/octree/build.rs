@@ -177,6 +177,7 @@ impl BuildStats {
                 "octree longest unseparated run",
                 self.longest_unseparated.to_string(),
             ),
+            ("octree overlap tests", self.overlap_tests.to_string()),
             (
                 "octree splits refused (budget)",
                 self.refused_budget.to_string(),
@@ -388,9 +389,9 @@ impl Tree {
         }];
         let mut depth = 0u32;
         let (mut refs_now, mut nodes_now) = (level[0].list.len(), 1usize);
-        let mut exhausted = false;
+        let mut tests_now = 0u64;
         loop {
-            let split = depth < limits.depth && !exhausted;
+            let split = depth < limits.depth;
             // 2a. The voxels that may split, most objects first.
             let mut candidates: Vec<usize> = Vec::new();
             for (k, p) in level.iter().enumerate() {
@@ -407,21 +408,27 @@ impl Tree {
             // 2b. Their children's lists, in batches computed in parallel. A
             //     split joins a batch while the budgets hold even if each of
             //     its objects goes to all 8 children (so the lists being made
-            //     never exceed them either); one that does not fit with the
-            //     tree as it is (an empty batch) is refused.
+            //     never exceed them either) and the build's overlap tests
+            //     stay within theirs; one that does not fit with the tree as
+            //     it is (an empty batch) is refused, and smaller ones after
+            //     it may still fit.
             let mut children: Vec<Option<Vec<Vec<u32>>>> = (0..level.len()).map(|_| None).collect();
             let mut at = 0;
             while at < candidates.len() {
                 let (mut batch, mut reserved) = (Vec::new(), refs_now);
                 while at < candidates.len() {
                     let k = candidates[at];
-                    let worst = reserved + 7 * level[k].list.len();
-                    if worst <= limits.refs && nodes_now + 8 <= limits.nodes {
-                        (reserved, nodes_now) = (worst, nodes_now + 8);
+                    let m = level[k].list.len();
+                    let worst = reserved + 7 * m;
+                    let tests = tests_now + 8 * m as u64;
+                    if worst <= limits.refs
+                        && nodes_now + 8 <= limits.nodes
+                        && tests <= limits.tests
+                    {
+                        (reserved, nodes_now, tests_now) = (worst, nodes_now + 8, tests);
                         batch.push(k);
                     } else if batch.is_empty() {
                         tree.stats.refused_budget += 1;
-                        exhausted = true;
                     } else {
                         break;
                     }
