@@ -37,7 +37,7 @@ fn an_eye_nanometres_above_a_huge_sphere_is_refused_naming_it() {
     };
     assert_eq!((object, kind.as_str()), (1, "sphere"));
     assert!(
-        ratio > MAX_MAGNITUDE_OVER_DISTANCE && ratio > 1e17,
+        ratio > 1e17 && 1e17 > MAX_MAGNITUDE_OVER_DISTANCE,
         "ratio {ratio:e}"
     );
     assert!(distance < 1e-8, "distance {distance:e}");
