@@ -60,7 +60,7 @@ fn shipped_scenes_meet_no_build_limit_but_the_shells_budget() {
                 );
                 if name == "shells-2" {
                     assert!(refused_budget > 0.0, "{name}: the budget should bind");
-                    assert!(nodes <= 4.0 * n + 262144.0 && refs <= 24.0 * n + 2097152.0);
+                    assert!(nodes <= 4.0 * n + 131072.0 && refs <= 12.0 * n + 524288.0);
                 } else {
                     assert_eq!(
                         (refused_sep, refused_budget),

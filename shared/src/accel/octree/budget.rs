@@ -43,23 +43,23 @@ pub const UNSEPARATED_LEVELS: u32 = 3;
 /// Node budget per object in the tree: the shipped scenes use at most 4.1
 /// (teapot-6, within the floor), most under 3.
 pub const NODES_PER_OBJECT: usize = 4;
-/// Nodes every tree may have, however few its objects (at most 64 MB):
+/// Nodes every tree may have, however few its objects (at most 32 MB):
 /// room for a small scene whose objects need a deep tree, as shells-1's
 /// 361 spheres do (75,289 nodes).
-pub const NODES_FLOOR: usize = 1 << 18;
+pub const NODES_FLOOR: usize = 1 << 17;
 /// Leaf-reference budget per object in the tree: the shipped scenes use at
-/// most 10.4 (tetra-3), most under 8.
-pub const REFS_PER_OBJECT: usize = 24;
-/// References every tree may have, however few its objects (8 MB;
+/// most 10.4 (tetra-3, within the floor), 8 or less from 2,000 objects up.
+pub const REFS_PER_OBJECT: usize = 12;
+/// References every tree may have, however few its objects (2 MB;
 /// shells-1 has 352,566).
-pub const REFS_FLOOR: usize = 1 << 21;
+pub const REFS_FLOOR: usize = 1 << 19;
 
 /// Overlap-test budget per object in the tree (the build's time): the
 /// shipped scenes make at most 107 (teapot-6), most under 80.
 pub const TESTS_PER_OBJECT: u64 = 160;
-/// Overlap tests every build may make, however few its objects (about a
-/// second): shells-1 makes 0.9 million.
-pub const TESTS_FLOOR: u64 = 1 << 23;
+/// Overlap tests every build may make, however few its objects (well
+/// under a second): shells-1 makes 0.9 million.
+pub const TESTS_FLOOR: u64 = 1 << 21;
 
 /// Depth cap `8 + 1.3 log2 n` (pbrt's kd-tree): base levels.
 const DEPTH_BASE: f64 = 8.0;
