@@ -18,16 +18,16 @@
 //!   [`NODES_PER_OBJECT`]` n + `[`NODES_FLOOR`] and `references <=`
 //!   [`REFS_PER_OBJECT`]` n + `[`REFS_FLOOR`], even if each of its objects
 //!   went to all 8 children (so that the lists being made stay within them
-//!   too). Within a level the voxels listing the most objects split first;
-//!   once one is refused, no level after it splits. This is what stops
-//!   objects that share a point or overlap over large areas (each split
-//!   separates some of them, and the references multiply).
+//!   too), and the overlap tests made so far plus its own stay within
+//!   [`TESTS_PER_OBJECT`]` n + `[`TESTS_FLOOR`] (the build's time). Within
+//!   a level the voxels listing the most objects go first; a refused split
+//!   does not stop smaller ones that fit. This is what stops objects that
+//!   share a point or overlap over large areas (each split separates some
+//!   of them, and the references multiply).
 //!
-//! The build's overlap tests (its time) are budgeted the same way,
-//! [`TESTS_PER_OBJECT`]` n + `[`TESTS_FLOOR`]. The shipped scenes meet none
-//! of these limits except shells-2 (721 spheres nested in a spiral, 4,100
-//! references an object without the budget), whose tree the reference
-//! budget caps.
+//! The shipped scenes meet none of these limits except shells-2 (721
+//! spheres nested in a spiral, 4,100 references an object without the
+//! budgets), whose tree the node budget caps.
 
 use super::params::OctreeParams;
 

@@ -5,7 +5,10 @@
 //! neighbour is subdivided (Map 2). Stored flat: one node array with u32
 //! links, children of a node contiguous, every leaf's object indices in one
 //! `Vec<u32>`, and per leaf the bounds of its objects' surfaces inside it.
-//! Owns storage and build statistics; must not walk rays.
+//! Splitting stops where the limits of `budget` say (depth cap, separation
+//! rule, node, reference and overlap-test budgets), so that no scene can
+//! make the build run away. Owns storage and build statistics; must not
+//! walk rays.
 
 use super::budget::{Limits, UNSEPARATED_LEVELS};
 use super::hull::Hull;
