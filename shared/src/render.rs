@@ -6,7 +6,7 @@
 use crate::accel::item_buffer::ItemBuffer;
 use crate::accel::light_buffer::{LightBuffer, MAX_ENTRIES_ALL};
 use crate::accel::outline::Span;
-use crate::accel::{Accel, AccelKind, OctreeParams};
+use crate::accel::{Accel, AccelKind, OctreeParams, Query, Sight};
 use crate::camera::Camera;
 use crate::counters::Counters;
 use crate::error::{Error, Result};
@@ -14,7 +14,7 @@ use crate::nff::limits::MAX_RESOLUTION;
 use crate::plan::Plan;
 use crate::sampling::{AaMode, MAX_AA_DEPTH, MAX_SPP, Sampler, Scratch};
 use crate::scene::Scene;
-use crate::shade::{ShadeParams, Sight, Tracer};
+use crate::shade::{ShadeParams, Tracer};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 use std::ops::Range;
@@ -465,7 +465,6 @@ impl Renderer {
                 let mut tracer = Tracer::new(&self.scene, &self.accel, self.params)
                     .with_plan(&self.plan)
                     .with_oracle(self.oracle)
-                    .with_items(self.items.as_ref())
                     .with_light_buffers(&self.light_buffers);
                 for j in y0..y1 {
                     // Each row starts with an empty shadow cache and no start
@@ -475,10 +474,10 @@ impl Renderer {
                     let pieces = self.seen.as_ref().map(|s| &s[j as usize][..]);
                     let mut at = pieces.map_or(0, |p| p.partition_point(|s| s.cols.end <= x0));
                     for i in x0..x1 {
-                        let sight = match pieces {
-                            None if self.items.is_some() => Sight::Listed(i, j),
-                            None => Sight::Anywhere,
-                            Some(p) => {
+                        let sight = match (pieces, &self.items) {
+                            (None, Some(items)) => Sight::Listed(items, i, j),
+                            (None, None) => Sight::Anywhere,
+                            (Some(p), _) => {
                                 while at < p.len() && p[at].cols.end <= i {
                                     at += 1;
                                 }
@@ -515,7 +514,7 @@ impl Renderer {
         tracer: &Tracer,
         i: u32,
         j: u32,
-        sight: Sight,
+        sight: Sight<'_>,
         scratch: &mut Scratch,
         c: &mut Counters,
     ) -> [f32; 3] {
@@ -539,8 +538,10 @@ impl Renderer {
             .map(|index| {
                 let ray = self.camera.pixel_ray(index % w, index / w);
                 let mut c = Counters::default();
+                let q = Query::new(self.camera.hither, f64::INFINITY);
                 self.accel
-                    .intersect(objects, &ray, self.camera.hither, f64::INFINITY, &mut c)
+                    .intersect(objects, &ray, &q, &mut c)
+                    .0
                     .map_or(0.0, |h| h.t as f32)
             })
             .collect()

@@ -5,9 +5,8 @@
 //! cutoff. Owns the shading model and the shadow cache; must not choose
 //! pixels or build accelerators.
 
-use crate::accel::item_buffer::ItemBuffer;
 use crate::accel::light_buffer::LightBuffer;
-use crate::accel::{Accel, Leaves, NONE, test_object};
+use crate::accel::{Accel, NONE, Query, Sight, test_object};
 use crate::counters::Counters;
 use crate::geometry::{Ray, offset_origin};
 use crate::plan::Plan;
@@ -78,30 +77,11 @@ pub struct Tracer<'a> {
     /// [`Tracer::start_row`] for keeping counters split-independent.
     occluders: Vec<Cell<u32>>,
     /// The leaf the last eye ray's walk started in: the next eye ray's start
-    /// hint (see [`Accel::intersect_from`]; changes counters, never a hit).
+    /// hint (see [`Query::hint`]; changes counters, never a hit).
     eye_hint: Cell<u32>,
-    /// The camera's item buffer, when the renderer has one (see
-    /// [`Sight::Listed`]).
-    items: Option<&'a ItemBuffer>,
     /// Per light of `lights`, its light buffer when the renderer has one
     /// (used while no material transmits; see [`Tracer::with_light_buffers`]).
     light_buffers: &'a [Option<LightBuffer>],
-}
-
-/// What an eye ray's pixel is known to see of the accelerator's tree
-/// (from [`crate::accel::outline`]; every answer gives the same hit).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Sight {
-    /// Nothing known: the walk starts at the eye.
-    Anywhere,
-    /// Nothing the tree holds nearer than this distance: the walk starts there.
-    Beyond(f64),
-    /// Nothing the tree holds: only the objects kept apart from it are tested.
-    Apart,
-    /// Nothing the tree holds but what pixel `(i, j)` lists in the item
-    /// buffer ([`Tracer::with_items`]): those are tested, nearest first,
-    /// with no walk (a tracer without a buffer walks from the eye).
-    Listed(u32, u32),
 }
 
 impl<'a> Tracer<'a> {
@@ -125,7 +105,6 @@ impl<'a> Tracer<'a> {
             oracle_floor: 0.0,
             occluders: Vec::new(),
             eye_hint: Cell::new(NONE),
-            items: None,
             light_buffers: &[],
         };
         t.start_row();
@@ -169,13 +148,6 @@ impl<'a> Tracer<'a> {
         self
     }
 
-    /// This tracer with the camera's item buffer, for eye rays of
-    /// [`Sight::Listed`] (`crate::accel::item_buffer`: the same hits as a walk).
-    pub fn with_items(mut self, items: Option<&'a ItemBuffer>) -> Self {
-        self.items = items;
-        self
-    }
-
     /// This tracer with a light buffer for each of its lights (after
     /// [`Tracer::with_plan`], in the same order; `None` where a light has
     /// none): opaque-only scenes' shadow rays test what it lists instead of
@@ -201,13 +173,14 @@ impl<'a> Tracer<'a> {
         hint: u32,
         c: &mut Counters,
     ) -> DVec3 {
+        let q = Query::new(0.0, f64::INFINITY).from_leaf(hint);
         if self.oracle_floor <= 0.0 {
             count(c);
-            return self.trace_from(r, 0.0, depth + 1, weight, hint, Sight::Anywhere, c) * k;
+            return self.trace_from(r, &q, Sight::Anywhere, (depth + 1, weight), c) * k;
         }
         let before = c.clone();
         count(c);
-        let col = self.trace_from(r, 0.0, depth + 1, weight, hint, Sight::Anywhere, c) * k;
+        let col = self.trace_from(r, &q, Sight::Anywhere, (depth + 1, weight), c) * k;
         // `weight` already holds `k`; the pixel sees `weight / k * col`.
         if (col * (weight / k)).max_element() < self.oracle_floor {
             *c = before;
@@ -221,59 +194,31 @@ impl<'a> Tracer<'a> {
     /// the tree (1 = eye ray), `weight` its share of the pixel. Eye rays
     /// start their walk from the last eye ray's start leaf when it holds them.
     pub fn trace(&self, ray: &Ray, tmin: f64, depth: u32, weight: f64, c: &mut Counters) -> DVec3 {
-        self.trace_from(
-            ray,
-            tmin,
-            depth,
-            weight,
-            self.eye_hint.get(),
-            Sight::Anywhere,
-            c,
-        )
+        let q = Query::new(tmin, f64::INFINITY).from_leaf(self.eye_hint.get());
+        self.trace_from(ray, &q, Sight::Anywhere, (depth, weight), c)
     }
 
     /// [`Tracer::trace`] of an eye ray whose pixel sees the scene as
-    /// `sight` says (see [`crate::accel::outline`]): the same colour, with the
-    /// walk left out or started later where the outline allows.
-    pub fn trace_eye(&self, ray: &Ray, tmin: f64, sight: Sight, c: &mut Counters) -> DVec3 {
-        self.trace_from(ray, tmin, 1, 1.0, self.eye_hint.get(), sight, c)
+    /// `sight` says (see [`crate::accel::outline`], [`crate::accel::item_buffer`]): the
+    /// same colour, with the walk left out, started later or replaced by
+    /// the pixel's list where they allow.
+    pub fn trace_eye(&self, ray: &Ray, tmin: f64, sight: Sight<'_>, c: &mut Counters) -> DVec3 {
+        let q = Query::new(tmin, f64::INFINITY).from_leaf(self.eye_hint.get());
+        self.trace_from(ray, &q, sight, (1, 1.0), c)
     }
 
-    /// [`Tracer::trace`] with the walk's start hint `hint` (a leaf, or
-    /// `NONE`), for a ray of which `sight` is known.
-    #[allow(clippy::too_many_arguments)]
+    /// Colour seen along `ray` in `q.range`, for a ray of which `sight` is
+    /// known, at ray-tree level `depth` with `weight` in the pixel.
     fn trace_from(
         &self,
         ray: &Ray,
-        tmin: f64,
-        depth: u32,
-        weight: f64,
-        hint: u32,
-        sight: Sight,
+        q: &Query,
+        sight: Sight<'_>,
+        (depth, weight): (u32, f64),
         c: &mut Counters,
     ) -> DVec3 {
         let objects = &self.scene.objects;
-        let range = (tmin, f64::INFINITY);
-        let (found, leaves) = match sight {
-            Sight::Anywhere => self.accel.intersect_from(objects, ray, range, hint, c),
-            Sight::Beyond(near) => self
-                .accel
-                .intersect_beyond(objects, ray, range, near, hint, c),
-            Sight::Apart => {
-                c.rays_outside_outline += 1;
-                let hit = self.accel.intersect_outside(objects, ray, range, c);
-                (hit, Leaves::NONE)
-            }
-            Sight::Listed(i, j) => match self.items {
-                Some(items) => {
-                    let hit =
-                        self.accel
-                            .intersect_listed(objects, ray, range, items.listed(i, j), c);
-                    (hit, Leaves::NONE)
-                }
-                None => self.accel.intersect_from(objects, ray, range, hint, c),
-            },
-        };
+        let (found, leaves) = self.accel.intersect_eye(objects, ray, q, sight, c);
         if depth == 1 && leaves.start != NONE {
             self.eye_hint.set(leaves.start);
         }
@@ -387,6 +332,7 @@ impl<'a> Tracer<'a> {
         c: &mut Counters,
     ) -> f64 {
         let objects = &self.scene.objects;
+        let q = Query::new(0.0, dist).from_leaf(hint);
         let last = cache.get();
         if last != NO_OCCLUDER && test_object(&objects[last as usize], ray, 0.0, dist, c).is_some()
         {
@@ -394,12 +340,7 @@ impl<'a> Tracer<'a> {
             return 0.0;
         }
         if !self.filter_shadows {
-            let range = (0.0, dist);
-            let found = match listed {
-                Some(lb) => self.accel.occluder_listed(objects, ray, range, lb, hint, c),
-                None => self.accel.occluder(objects, ray, range, hint, c),
-            };
-            return match found {
+            return match self.accel.occluder(objects, ray, &q, listed, c) {
                 Some(j) => {
                     cache.set(j);
                     0.0
@@ -408,14 +349,11 @@ impl<'a> Tracer<'a> {
             };
         }
         let mut pass = 1.0;
-        let mut from = 0.0;
-        let mut hint = hint;
+        let mut q = q;
         loop {
-            let (found, leaves) = self
-                .accel
-                .intersect_from(objects, ray, (from, dist), hint, c);
+            let (found, leaves) = self.accel.intersect(objects, ray, &q, c);
             let Some(hit) = found else { break };
-            hint = leaves.end;
+            q.hint = leaves.end;
             let t = self.scene.material_of(hit.object).t;
             if t == 0.0 {
                 // An opaque object blocks the light whatever else is crossed.
@@ -427,7 +365,7 @@ impl<'a> Tracer<'a> {
                 break;
             }
             // Same ray, past this surface: t > hit.t excludes it exactly.
-            from = hit.t;
+            q.range.0 = hit.t;
         }
         pass
     }

@@ -8,7 +8,7 @@
 //! primary rays leave out or shorten their walk, changes no hit.
 
 use glam::DVec3;
-use octofarm_shared::accel::{Accel, AccelKind, Maps, NONE, OctreeParams};
+use octofarm_shared::accel::{Accel, AccelKind, Maps, NONE, OctreeParams, Query, Sight};
 use octofarm_shared::camera::Camera;
 use octofarm_shared::counters::Counters;
 use octofarm_shared::geometry::{Aabb, Cone, Polygon, Ray, Shape, Sphere};
@@ -114,24 +114,36 @@ fn check(label: &str, scene: &Scene, accels: &[(String, Accel)], q: &Queries) {
     let want: Vec<_> = q
         .nearest
         .iter()
-        .map(|(r, tmin)| key(brute.intersect(objs, r, *tmin, f64::INFINITY, &mut c)))
+        .map(|(r, tmin)| {
+            key(brute
+                .intersect(objs, r, &Query::new(*tmin, f64::INFINITY), &mut c)
+                .0)
+        })
         .collect();
     let want_sh: Vec<_> = q
         .shadow
         .iter()
-        .map(|(r, tmax)| brute.occluded(objs, r, 0.0, *tmax, &mut c))
+        .map(|(r, tmax)| {
+            brute
+                .occluder(objs, r, &Query::new(0.0, *tmax), None, &mut c)
+                .is_some()
+        })
         .collect();
     for (name, a) in accels {
         let mut c = Counters::default();
         for (i, (r, tmin)) in q.nearest.iter().enumerate() {
-            let got = key(a.intersect(objs, r, *tmin, f64::INFINITY, &mut c));
+            let got = key(a
+                .intersect(objs, r, &Query::new(*tmin, f64::INFINITY), &mut c)
+                .0);
             assert_eq!(
                 got, want[i],
                 "{label}: {name} nearest #{i} differs from brute: ray {r:?} tmin {tmin}"
             );
         }
         for (i, (r, tmax)) in q.shadow.iter().enumerate() {
-            let got = a.occluded(objs, r, 0.0, *tmax, &mut c);
+            let got = a
+                .occluder(objs, r, &Query::new(0.0, *tmax), None, &mut c)
+                .is_some();
             assert_eq!(
                 got, want_sh[i],
                 "{label}: {name} occluded #{i} differs from brute: ray {r:?} tmax {tmax}"
@@ -163,15 +175,16 @@ fn check_hints(
     let mut prev = NONE;
     for (i, (r, tmin)) in q.nearest.iter().enumerate() {
         let range = (*tmin, f64::INFINITY);
-        let (h, leaves) = a.intersect_from(objs, r, range, prev, &mut c);
+        let q = Query::new(range.0, range.1);
+        let (h, leaves) = a.intersect(objs, r, &q.from_leaf(prev), &mut c);
         let random = rng.below(nodes + 2) as u32;
         for (hint, h) in [
             (prev, h),
             (
                 leaves.start,
-                a.intersect_from(objs, r, range, leaves.start, &mut c).0,
+                a.intersect(objs, r, &q.from_leaf(leaves.start), &mut c).0,
             ),
-            (random, a.intersect_from(objs, r, range, random, &mut c).0),
+            (random, a.intersect(objs, r, &q.from_leaf(random), &mut c).0),
         ] {
             assert_eq!(
                 key(h),
@@ -186,7 +199,8 @@ fn check_hints(
     for (i, (r, tmax)) in q.shadow.iter().enumerate() {
         let random = rng.below(nodes + 2) as u32;
         for hint in [prev, random] {
-            let got = a.occluder(objs, r, (0.0, *tmax), hint, &mut c).is_some();
+            let q = Query::new(0.0, *tmax).from_leaf(hint);
+            let got = a.occluder(objs, r, &q, None, &mut c).is_some();
             assert_eq!(
                 got, want_sh[i],
                 "{label}: {name} occluder #{i} with start hint {hint} differs from brute"
@@ -246,7 +260,15 @@ fn queries(scene: &Scene, tree_of: &Accel, rng: &mut Rng, n: usize) -> Queries {
         let ray = cam.pixel_ray(rng.below(64) as u32, rng.below(64) as u32);
         q.nearest.push((ray, cam.hither));
         // 2. A secondary ray from its hit, and a shadow ray toward a light or a random point.
-        if let Some(h) = brute.intersect(&scene.objects, &ray, cam.hither, f64::INFINITY, &mut c) {
+        if let Some(h) = brute
+            .intersect(
+                &scene.objects,
+                &ray,
+                &Query::new(cam.hither, f64::INFINITY),
+                &mut c,
+            )
+            .0
+        {
             let p = ray.at(h.t);
             let (ng, _) = scene.objects[h.object as usize]
                 .shape
@@ -662,7 +684,9 @@ fn objects_kept_apart_from_the_tree_agree_with_brute_force() {
             let d = DVec3::new(rng.range(-0.05, 0.05), rng.range(-0.05, 0.05), -1.0).normalize();
             let r = Ray::new(o, d);
             let mut c = Counters::default();
-            let h = brute.intersect(&scene.objects, &r, 1e-9, f64::INFINITY, &mut c);
+            let h = brute
+                .intersect(&scene.objects, &r, &Query::new(1e-9, f64::INFINITY), &mut c)
+                .0;
             hits_floor += h.is_some_and(|h| h.object as usize == floor) as usize;
             q.nearest.push((r, 1e-9));
             q.shadow.push((r, 50.0));
@@ -879,9 +903,12 @@ fn eye_rays_from_the_item_buffer_hit_what_brute_force_hits() {
                     ];
                     for (px, py) in points {
                         let ray = cam.ray_through(px, py);
-                        let want = key(brute.intersect(objs, &ray, range.0, range.1, &mut c));
-                        let got =
-                            accel.intersect_listed(objs, &ray, range, items.listed(i, j), &mut c);
+                        let want = key(brute
+                            .intersect(objs, &ray, &Query::new(range.0, range.1), &mut c)
+                            .0);
+                        let q = Query::new(range.0, range.1);
+                        let sight = Sight::Listed(&items, i, j);
+                        let (got, _) = accel.intersect_eye(objs, &ray, &q, sight, &mut c);
                         assert_eq!(
                             key(got),
                             want,
@@ -943,7 +970,10 @@ fn shadow_rays_from_the_light_buffer_are_blocked_exactly_when_brute_force_says()
                     rng.point(b.min, b.max)
                 } else {
                     let ray = Ray::new(centre + rng.dir() * radius * 2.0, rng.dir());
-                    let Some(h) = brute.intersect(objs, &ray, 0.0, f64::INFINITY, &mut c) else {
+                    let Some(h) = brute
+                        .intersect(objs, &ray, &Query::new(0.0, f64::INFINITY), &mut c)
+                        .0
+                    else {
                         continue;
                     };
                     let p = ray.at(h.t);
@@ -960,9 +990,11 @@ fn shadow_rays_from_the_light_buffer_are_blocked_exactly_when_brute_force_says()
                     origin: p,
                     dir: to / dist,
                 };
-                let want = brute.occluded(objs, &shadow, 0.0, dist, &mut c);
+                let want = brute
+                    .occluder(objs, &shadow, &Query::new(0.0, dist), None, &mut c)
+                    .is_some();
                 let got = accel
-                    .occluder_listed(objs, &shadow, (0.0, dist), &lb, NONE, &mut c)
+                    .occluder(objs, &shadow, &Query::new(0.0, dist), Some(&lb), &mut c)
                     .is_some();
                 assert_eq!(
                     got, want,
@@ -1005,17 +1037,21 @@ fn check_outline(
         for row in rows {
             for i in 0..w {
                 let ray = cam.pixel_ray(i, row);
-                let want = key(accel.intersect(objs, &ray, range.0, range.1, &mut c));
+                let want = key(accel
+                    .intersect(objs, &ray, &Query::new(range.0, range.1), &mut c)
+                    .0);
                 let got = match spans.iter().find(|s| s.cols.contains(&i)) {
                     Some(s) => {
                         later += (s.near > range.0) as u64;
+                        let q = Query::new(range.0, range.1);
                         accel
-                            .intersect_beyond(objs, &ray, range, s.near, NONE, &mut c)
+                            .intersect_eye(objs, &ray, &q, Sight::Beyond(s.near), &mut c)
                             .0
                     }
                     None => {
                         left_out += 1;
-                        accel.intersect_outside(objs, &ray, range, &mut c)
+                        let q = Query::new(range.0, range.1);
+                        accel.intersect_eye(objs, &ray, &q, Sight::Apart, &mut c).0
                     }
                 };
                 assert_eq!(

@@ -5,7 +5,7 @@
 //! for quads with rays that miss the cube, and for every octree search.
 
 use glam::DVec3;
-use octofarm_shared::accel::{Accel, AccelKind, Hit, Maps, NONE, OctreeParams};
+use octofarm_shared::accel::{Accel, AccelKind, Hit, Maps, NONE, OctreeParams, Query};
 use octofarm_shared::counters::Counters;
 use octofarm_shared::geometry::Ray;
 use octofarm_shared::scene::Scene;
@@ -52,9 +52,10 @@ fn check(label: &str, scene: &Scene, quads: &[[Ray; 4]], tmin: f64) {
         let mut hint = NONE;
         let mut hits = 0;
         for (n, quad) in quads.iter().enumerate() {
-            let got = a.intersect4(objs, quad, tmin, f64::INFINITY, &mut cp);
-            let hinted =
-                a.intersect4_from(objs, quad, (tmin, f64::INFINITY), tmin, &mut hint, &mut cp);
+            let q = Query::new(tmin, f64::INFINITY);
+            let (got, _) = a.intersect4(objs, quad, &q, tmin, &mut cp);
+            let (hinted, last) = a.intersect4(objs, quad, &q.from_leaf(hint), tmin, &mut cp);
+            hint = last;
             hits += got.iter().flatten().count();
             for k in 0..4 {
                 assert_eq!(
@@ -62,8 +63,12 @@ fn check(label: &str, scene: &Scene, quads: &[[Ray; 4]], tmin: f64) {
                     key(got[k]),
                     "{label}: {name} packet #{n} ray {k} differs with start hint"
                 );
-                let want = key(brute.intersect(objs, &quad[k], tmin, f64::INFINITY, &mut c));
-                let single = key(a.intersect(objs, &quad[k], tmin, f64::INFINITY, &mut c));
+                let want = key(brute
+                    .intersect(objs, &quad[k], &Query::new(tmin, f64::INFINITY), &mut c)
+                    .0);
+                let single = key(a
+                    .intersect(objs, &quad[k], &Query::new(tmin, f64::INFINITY), &mut c)
+                    .0);
                 assert_eq!(
                     single, want,
                     "{label}: {name} single ray differs from brute"

@@ -5,7 +5,7 @@
 //! agreeing with brute force hit for hit, and rendering finite pixels.
 
 use glam::DVec3;
-use octofarm_shared::accel::{Accel, AccelKind};
+use octofarm_shared::accel::{Accel, AccelKind, Query};
 use octofarm_shared::counters::Counters;
 use octofarm_shared::geometry::Ray;
 use octofarm_shared::{RenderSettings, Renderer, Scene, nff};
@@ -49,8 +49,22 @@ fn agree_with_brute(name: &str, scene: &Scene, focus: DVec3, spread: f64) {
             }
             let ray = Ray::new(o, target - o);
             let (a, b) = (
-                accel.intersect(&scene.objects, &ray, 0.0, f64::INFINITY, &mut c),
-                brute.intersect(&scene.objects, &ray, 0.0, f64::INFINITY, &mut c),
+                accel
+                    .intersect(
+                        &scene.objects,
+                        &ray,
+                        &Query::new(0.0, f64::INFINITY),
+                        &mut c,
+                    )
+                    .0,
+                brute
+                    .intersect(
+                        &scene.objects,
+                        &ray,
+                        &Query::new(0.0, f64::INFINITY),
+                        &mut c,
+                    )
+                    .0,
             );
             assert_eq!(
                 a.map(|h| (h.object, h.t.to_bits())),
@@ -59,8 +73,12 @@ fn agree_with_brute(name: &str, scene: &Scene, focus: DVec3, spread: f64) {
             );
             let far = (target - o).length();
             assert_eq!(
-                accel.occluded(&scene.objects, &ray, 0.0, far, &mut c),
-                brute.occluded(&scene.objects, &ray, 0.0, far, &mut c),
+                accel
+                    .occluder(&scene.objects, &ray, &Query::new(0.0, far), None, &mut c)
+                    .is_some(),
+                brute
+                    .occluder(&scene.objects, &ray, &Query::new(0.0, far), None, &mut c)
+                    .is_some(),
                 "{name}, {kind}: shadow ray {k}"
             );
         }

@@ -1,7 +1,10 @@
 //! Acceleration structures: which objects a ray is tested against. The closed
-//! set of accelerators is the [`Accel`] enum; every one answers the nearest
-//! hit ([`Accel::intersect`]) and any hit before a distance
-//! ([`Accel::occluded`], for shadow rays). Owns traversal and its counters;
+//! set of accelerators is the [`Accel`] enum; every one answers one entry
+//! per ray kind, each taking the ray and a small [`Query`] (range, start
+//! hint): the nearest hit of an eye ray ([`Accel::intersect_eye`], with what
+//! its pixel is known to see, [`Sight`]), of any other ray
+//! ([`Accel::intersect`]), and any hit of a shadow ray ([`Accel::occluder`]),
+//! as pbrt's `Intersect` and `IntersectP`. Owns traversal and its counters;
 //! must not shade or change geometry.
 //!
 //! | module | owns |
@@ -23,13 +26,17 @@ pub mod octree;
 pub mod outline;
 mod packed;
 pub mod prims;
+mod query;
 
 pub use brute::Brute;
 pub use octree::{Leaves, Maps, NONE, Octree, OctreeParams};
+pub use query::{Query, Sight};
 
 use crate::counters::Counters;
 use crate::geometry::{Ray, ShapeKind, SurfaceHit};
 use crate::scene::{Object, Scene};
+use item_buffer::ItemBuffer;
+use light_buffer::LightBuffer;
 use serde::{Deserialize, Serialize};
 
 /// The nearest hit of a ray.
@@ -156,102 +163,106 @@ impl Accel {
         }
     }
 
-    /// Nearest hit with `tmin < t < tmax`.
+    /// Nearest hit of a secondary ray (or any ray nothing is known of)
+    /// in `q.range`; an octree tries leaf `q.hint` first as its start leaf
+    /// and says where its walk started and ended ([`Leaves`], fed back as
+    /// the hint of a walk from near there). The hit is the same whatever
+    /// the hint: brute force's.
     #[inline]
     pub fn intersect(
         &self,
         objects: &[Object],
         ray: &Ray,
-        tmin: f64,
-        tmax: f64,
+        q: &Query,
         c: &mut Counters,
-    ) -> Option<Hit> {
-        match self {
-            Accel::Brute(b) => b.intersect(objects, ray, tmin, tmax, c),
-            Accel::Octree(o) => o.intersect(objects, ray, tmin, tmax, c),
-        }
+    ) -> (Option<Hit>, Leaves) {
+        self.intersect_eye(objects, ray, q, Sight::Anywhere, c)
     }
 
-    /// [`Accel::intersect`] for a ray that starts near where an earlier walk
-    /// was: an octree tries leaf `hint` (a [`Leaves`] of that walk, or
-    /// [`NONE`]) first as its start leaf, and says where this walk started
-    /// and ended. The hit is the same whatever the hint.
+    /// [`Accel::intersect`] of an eye ray whose pixel sees the tree as
+    /// `sight` says (from [`Accel::outline`] or [`Accel::items`] of the same
+    /// camera): the same hit, with the walk started later
+    /// ([`Sight::Beyond`]), left out ([`Sight::Apart`]) or replaced by the
+    /// pixel's list ([`Sight::Listed`]; no leaves then).
     #[inline]
-    pub fn intersect_from(
+    pub fn intersect_eye(
         &self,
         objects: &[Object],
         ray: &Ray,
-        range: (f64, f64),
-        hint: u32,
+        q: &Query,
+        sight: Sight<'_>,
         c: &mut Counters,
     ) -> (Option<Hit>, Leaves) {
-        self.intersect_beyond(objects, ray, range, range.0, hint, c)
-    }
-
-    /// [`Accel::intersect_from`] for an eye ray through a piece of
-    /// [`Accel::outline`]'s spans, with its `near`: nothing the tree holds
-    /// is hit before it, so an octree's walk starts there. The hit is the
-    /// same.
-    #[inline]
-    pub fn intersect_beyond(
-        &self,
-        objects: &[Object],
-        ray: &Ray,
-        range: (f64, f64),
-        near: f64,
-        hint: u32,
-        c: &mut Counters,
-    ) -> (Option<Hit>, Leaves) {
+        let (tmin, tmax) = q.range;
+        if let Sight::Apart = sight {
+            c.rays_outside_outline += 1;
+        }
         match self {
-            Accel::Brute(b) => (b.intersect(objects, ray, range.0, range.1, c), Leaves::NONE),
-            Accel::Octree(o) => o.intersect_from(objects, ray, range, near, hint, c),
+            Accel::Brute(b) => (b.intersect(objects, ray, tmin, tmax, c), Leaves::NONE),
+            Accel::Octree(o) => match sight {
+                Sight::Anywhere => o.intersect(objects, ray, q, tmin, c),
+                Sight::Beyond(near) => o.intersect(objects, ray, q, near, c),
+                Sight::Apart => (o.intersect_apart(objects, ray, q.range, c), Leaves::NONE),
+                Sight::Listed(items, i, j) => {
+                    let hit = o.intersect_listed(objects, ray, q.range, items.listed(i, j), c);
+                    (hit, Leaves::NONE)
+                }
+            },
         }
     }
 
-    /// Nearest hits of four rays (a 2x2 quad of primary rays): exactly
-    /// [`Accel::intersect`] of each; the octree walks them as a packet.
+    /// Nearest hits of four eye rays (a 2x2 quad), none of which hits
+    /// anything the tree holds before `near` (`q.range.0` when nothing is
+    /// known): exactly [`Accel::intersect`] of each; the octree walks them
+    /// as a packet. Each ray tries the previous ray's start leaf first (the
+    /// first ray `q.hint`); also returns the last start leaf, the hint of
+    /// the next quad of a row.
     pub fn intersect4(
         &self,
         objects: &[Object],
         rays: &[Ray; 4],
-        tmin: f64,
-        tmax: f64,
+        q: &Query,
+        near: f64,
         c: &mut Counters,
-    ) -> [Option<Hit>; 4] {
-        let mut no_hint = NONE;
-        self.intersect4_from(objects, rays, (tmin, tmax), tmin, &mut no_hint, c)
+    ) -> ([Option<Hit>; 4], u32) {
+        let (tmin, tmax) = q.range;
+        match self {
+            Accel::Brute(b) => (
+                std::array::from_fn(|k| b.intersect(objects, &rays[k], tmin, tmax, c)),
+                q.hint,
+            ),
+            Accel::Octree(o) => o.intersect4(objects, rays, q, near, c),
+        }
     }
 
-    /// [`Accel::intersect4`] for the next quad of a row: each ray tries the
-    /// previous ray's start leaf first (the first ray `*hint`, a
-    /// [`Leaves::start`] or [`NONE`]), and `*hint` becomes the last start
-    /// leaf. The hits are the same whatever the hint. None of the rays hits
-    /// anything an octree holds before `near` (see
-    /// [`Accel::intersect_beyond`]; `range.0` when nothing is known).
-    pub fn intersect4_from(
+    /// An object hit in `q.range` by a shadow ray (the first one found:
+    /// which one depends on the accelerator, whether there is one does
+    /// not). An octree tests what `lights` lists first when it can answer
+    /// (the light buffer of the light the ray goes to, `q.range.1` its
+    /// distance, from [`Accel::light_buffer`]), else walks from leaf
+    /// `q.hint` as [`Accel::intersect`] does.
+    #[inline]
+    pub fn occluder(
         &self,
         objects: &[Object],
-        rays: &[Ray; 4],
-        range: (f64, f64),
-        near: f64,
-        hint: &mut u32,
+        ray: &Ray,
+        q: &Query,
+        lights: Option<&LightBuffer>,
         c: &mut Counters,
-    ) -> [Option<Hit>; 4] {
+    ) -> Option<u32> {
         match self {
-            Accel::Brute(b) => {
-                std::array::from_fn(|k| b.intersect(objects, &rays[k], range.0, range.1, c))
-            }
-            Accel::Octree(o) => o.intersect4(objects, rays, range, near, hint, c),
+            Accel::Brute(b) => b.occluder(objects, ray, q.range.0, q.range.1, c),
+            Accel::Octree(o) => o.occluder(objects, ray, q, lights, c),
         }
     }
 
     /// Where `cam` sees what this accelerator walks, for primary rays that
     /// look past it (see [`crate::accel::outline`]): an eye ray through a pixel
     /// that [`Outline::spans`](crate::accel::outline::Outline::spans) leaves out
-    /// hits nothing but what [`Accel::intersect_outside`] tests, and one
-    /// through a piece of them nothing the tree holds before the piece's
-    /// `near`. `None` (every pixel walks) for brute force, and when the
-    /// scene's bounds reach from in front of the eye to behind it.
+    /// hits nothing but what [`Sight::Apart`] tests, and one through a
+    /// piece of them nothing the tree holds before the piece's `near`
+    /// ([`Sight::Beyond`]). `None` (every pixel walks) for brute force, and
+    /// when the scene's bounds reach from in front of the eye to behind it.
     pub fn outline(&self, cam: &crate::camera::Camera) -> Option<crate::accel::outline::Outline> {
         match self {
             Accel::Brute(_) => None,
@@ -260,33 +271,13 @@ impl Accel {
     }
 
     /// The item buffer of `cam` (`crate::accel::item_buffer`): per pixel, the
-    /// tree's objects its eye rays may meet, nearest first; `None` for
-    /// brute force (it stays the oracle) and where the octree gives none.
-    pub fn items(
-        &self,
-        objects: &[Object],
-        cam: &crate::camera::Camera,
-    ) -> Option<crate::accel::item_buffer::ItemBuffer> {
+    /// tree's objects its eye rays may meet, nearest first ([`Sight::Listed`]);
+    /// `None` for brute force (it stays the oracle) and where the octree
+    /// gives none.
+    pub fn items(&self, objects: &[Object], cam: &crate::camera::Camera) -> Option<ItemBuffer> {
         match self {
             Accel::Brute(_) => None,
             Accel::Octree(o) => o.items(objects, cam),
-        }
-    }
-
-    /// Nearest hit of an eye ray through a point of the pixel square whose
-    /// item-buffer entries are `listed` (from [`Accel::items`] of the same
-    /// camera): the same hit as [`Accel::intersect`].
-    pub fn intersect_listed<'e>(
-        &self,
-        objects: &[Object],
-        ray: &Ray,
-        range: (f64, f64),
-        listed: impl Iterator<Item = &'e crate::accel::item_buffer::Entry>,
-        c: &mut Counters,
-    ) -> Option<Hit> {
-        match self {
-            Accel::Brute(b) => b.intersect(objects, ray, range.0, range.1, c),
-            Accel::Octree(o) => o.intersect_listed(objects, ray, range, listed, c),
         }
     }
 
@@ -299,28 +290,10 @@ impl Accel {
         objects: &[Object],
         light: glam::DVec3,
         max_entries: usize,
-    ) -> Option<crate::accel::light_buffer::LightBuffer> {
+    ) -> Option<LightBuffer> {
         match self {
             Accel::Brute(_) => None,
             Accel::Octree(o) => o.light_buffer(objects, light, max_entries),
-        }
-    }
-
-    /// [`Accel::occluder`] of a shadow ray towards the light of `lb` (from
-    /// [`Accel::light_buffer`]; `range.1` is the light's distance):
-    /// blocked exactly when [`Accel::occluder`] says so.
-    pub fn occluder_listed(
-        &self,
-        objects: &[Object],
-        ray: &Ray,
-        range: (f64, f64),
-        lb: &crate::accel::light_buffer::LightBuffer,
-        hint: u32,
-        c: &mut Counters,
-    ) -> Option<u32> {
-        match self {
-            Accel::Brute(b) => b.occluder(objects, ray, range.0, range.1, c),
-            Accel::Octree(o) => o.occluder_listed(objects, ray, range, lb, hint, c),
         }
     }
 
@@ -330,52 +303,6 @@ impl Accel {
         match self {
             Accel::Brute(_) => true,
             Accel::Octree(o) => o.has_apart(),
-        }
-    }
-
-    /// The nearest hit of an eye ray outside [`Accel::outline`]: that of
-    /// [`Accel::intersect`], found among the objects an octree keeps apart.
-    pub fn intersect_outside(
-        &self,
-        objects: &[Object],
-        ray: &Ray,
-        range: (f64, f64),
-        c: &mut Counters,
-    ) -> Option<Hit> {
-        match self {
-            Accel::Brute(b) => b.intersect(objects, ray, range.0, range.1, c),
-            Accel::Octree(o) => o.intersect_apart(objects, ray, range, c),
-        }
-    }
-
-    /// True when anything is hit with `tmin < t < tmax` (stops at the first).
-    #[inline]
-    pub fn occluded(
-        &self,
-        objects: &[Object],
-        ray: &Ray,
-        tmin: f64,
-        tmax: f64,
-        c: &mut Counters,
-    ) -> bool {
-        self.occluder(objects, ray, (tmin, tmax), NONE, c).is_some()
-    }
-
-    /// An object hit with `tmin < t < tmax`, the first one found (which one
-    /// depends on the accelerator; whether there is one does not); an octree
-    /// tries leaf `hint` first as its start leaf (see [`Accel::intersect_from`]).
-    #[inline]
-    pub fn occluder(
-        &self,
-        objects: &[Object],
-        ray: &Ray,
-        range: (f64, f64),
-        hint: u32,
-        c: &mut Counters,
-    ) -> Option<u32> {
-        match self {
-            Accel::Brute(b) => b.occluder(objects, ray, range.0, range.1, c),
-            Accel::Octree(o) => o.occluder(objects, ray, range, hint, c),
         }
     }
 }

@@ -16,7 +16,7 @@
 
 use crate::accel::item_buffer::ItemBuffer;
 use crate::accel::outline::{Outline, Span};
-use crate::accel::{Hit, NONE};
+use crate::accel::{Hit, NONE, Query, Sight};
 use crate::counters::Counters;
 use crate::render::Renderer;
 use rayon::prelude::*;
@@ -150,13 +150,14 @@ pub fn bench_primary(r: &Renderer, repeat: usize, mode: BenchMode) -> BenchResul
 fn listed_row(r: &Renderer, j: u32, items: &ItemBuffer) -> (u64, f64, Counters) {
     let objects = &r.scene().objects;
     let cam = r.camera();
-    let range = (cam.hither, f64::INFINITY);
+    let q = Query::new(cam.hither, f64::INFINITY);
     let mut out = (0u64, 0f64, Counters::default());
     for i in 0..r.width() {
         let ray = cam.pixel_ray(i, j);
-        let hit = r
+        let sight = Sight::Listed(items, i, j);
+        let (hit, _) = r
             .accel()
-            .intersect_listed(objects, &ray, range, items.listed(i, j), &mut out.2);
+            .intersect_eye(objects, &ray, &q, sight, &mut out.2);
         if let Some(hit) = hit {
             out.0 += 1;
             out.1 += hit.t;
@@ -189,7 +190,8 @@ fn row_pair(
     };
     // Every walk tries the last eye ray's start leaf first (as the
     // renderer's eye rays do; the hits are the same).
-    let range = (cam.hither, f64::INFINITY);
+    let query = Query::new(cam.hither, f64::INFINITY);
+    let range = query.range;
     let spans = outline.map_or_else(
         || {
             vec![Span {
@@ -201,21 +203,23 @@ fn row_pair(
     );
     let outside_tested = r.accel().tests_outside();
     let outside = |i: u32, row: usize, c: &mut Counters| {
-        c.rays_outside_outline += 1;
-        outside_tested
-            .then(|| {
-                r.accel()
-                    .intersect_outside(objects, &cam.pixel_ray(i, j + row as u32), range, c)
-            })
-            .flatten()
+        if !outside_tested {
+            c.rays_outside_outline += 1;
+            return None;
+        }
+        let ray = cam.pixel_ray(i, j + row as u32);
+        r.accel()
+            .intersect_eye(objects, &ray, &query, Sight::Apart, c)
+            .0
     };
     // Each row's pixels in order: before, in and after each span.
     let mut hint = NONE;
     let single = |i: u32, j: u32, near: f64, hint: &mut u32, c: &mut Counters| {
         let ray = cam.pixel_ray(i, j);
+        let q = query.from_leaf(*hint);
         let (hit, leaves) = r
             .accel()
-            .intersect_beyond(objects, &ray, range, near, *hint, c);
+            .intersect_eye(objects, &ray, &q, Sight::Beyond(near), c);
         if leaves.start != NONE {
             *hint = leaves.start;
         }
@@ -238,9 +242,9 @@ fn row_pair(
                     cam.pixel_ray(i, j + 1),
                     cam.pixel_ray(i + 1, j + 1),
                 ];
-                let [a, b, d, e] = r
-                    .accel()
-                    .intersect4_from(objects, &rays, range, near, &mut hint, &mut c);
+                let q = query.from_leaf(hint);
+                let ([a, b, d, e], last) = r.accel().intersect4(objects, &rays, &q, near, &mut c);
+                hint = last;
                 add(0, a);
                 add(0, b);
                 add(1, d);

@@ -39,10 +39,11 @@ pub use build::{BuildStats, NONE, OverBudget, Tree};
 pub use params::{Maps, OctreeParams};
 pub use walk::Leaves;
 
-use super::Hit;
+use super::{Hit, Query};
 use crate::counters::Counters;
 use crate::geometry::Ray;
 use crate::scene::{Object, Scene};
+use walk::Scope;
 
 /// How the walk finds the next voxel.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -140,43 +141,37 @@ impl Octree {
         }
     }
 
-    /// Nearest hit with `tmin < t < tmax`: exactly the brute-force answer.
+    /// Nearest hit in `q.range`, trying leaf `q.hint` first as the start
+    /// leaf (see [`walk::Leaves`]; Glassner's search takes none), for a ray
+    /// that hits nothing in the tree up to `from` (the walk starts there;
+    /// pass `q.range.0` when nothing is known): exactly the brute-force
+    /// answer; also returns where the walk started and ended.
     #[inline]
     pub fn intersect(
         &self,
         objects: &[Object],
         ray: &Ray,
-        tmin: f64,
-        tmax: f64,
-        c: &mut Counters,
-    ) -> Option<Hit> {
-        self.intersect_from(objects, ray, (tmin, tmax), tmin, NONE, c)
-            .0
-    }
-
-    /// [`Octree::intersect`], trying leaf `hint` first as the start leaf
-    /// (see [`walk::Leaves`]; Glassner's search takes none), for a ray that
-    /// hits nothing in the tree up to `from` (the walk starts there; pass
-    /// `range.0` when nothing is known); also returns where the walk started
-    /// and ended.
-    #[inline]
-    pub fn intersect_from(
-        &self,
-        objects: &[Object],
-        ray: &Ray,
-        range: (f64, f64),
+        q: &Query,
         from: f64,
-        hint: u32,
         c: &mut Counters,
     ) -> (Option<Hit>, Leaves) {
         let tree = &self.tree;
         match self.search {
             Search::Glassner => {
-                walk::nearest(tree, &glassner::TopDown, objects, ray, range, from, hint, c)
+                let s = Scope {
+                    tree,
+                    search: &glassner::TopDown,
+                    objects,
+                };
+                walk::nearest(&s, ray, q, from, c)
             }
             Search::Threaded(maps) => {
-                let search = threaded::Surround { maps };
-                walk::nearest(tree, &search, objects, ray, range, from, hint, c)
+                let s = Scope {
+                    tree,
+                    search: &threaded::Surround { maps },
+                    objects,
+                };
+                walk::nearest(&s, ray, q, from, c)
             }
         }
     }
@@ -184,67 +179,75 @@ impl Octree {
     /// Nearest hits of four rays (a 2x2 quad of primary rays), walked as a
     /// packet while they share leaves: exactly [`Octree::intersect`] of each.
     /// Each ray tries the previous one's start leaf first (the first ray
-    /// `*hint`), and `*hint` becomes the last start leaf; Glassner's search
-    /// takes no hint. None of the rays hits anything in the tree up to
-    /// `from` (see [`Octree::intersect_from`]).
+    /// `q.hint`); also returns the last start leaf. Glassner's search takes
+    /// no hint. None of the rays hits anything in the tree up to `from`
+    /// (see [`Octree::intersect`]).
     pub fn intersect4(
         &self,
         objects: &[Object],
         rays: &[Ray; 4],
-        range: (f64, f64),
+        q: &Query,
         from: f64,
-        hint: &mut u32,
         c: &mut Counters,
-    ) -> [Option<Hit>; 4] {
+    ) -> ([Option<Hit>; 4], u32) {
         let tree = &self.tree;
         match self.search {
-            Search::Glassner => packet::nearest4(
-                tree,
-                &glassner::TopDown,
-                objects,
-                rays,
-                range,
-                from,
-                hint,
-                c,
-            ),
+            Search::Glassner => {
+                let s = Scope {
+                    tree,
+                    search: &glassner::TopDown,
+                    objects,
+                };
+                packet::nearest4(&s, rays, q, from, c)
+            }
             Search::Threaded(maps) => {
-                let search = threaded::Surround { maps };
-                packet::nearest4(tree, &search, objects, rays, range, from, hint, c)
+                let s = Scope {
+                    tree,
+                    search: &threaded::Surround { maps },
+                    objects,
+                };
+                packet::nearest4(&s, rays, q, from, c)
             }
         }
     }
 
-    /// True when anything is hit with `tmin < t < tmax`.
-    #[inline]
-    pub fn occluded(
-        &self,
-        objects: &[Object],
-        ray: &Ray,
-        tmin: f64,
-        tmax: f64,
-        c: &mut Counters,
-    ) -> bool {
-        self.occluder(objects, ray, (tmin, tmax), NONE, c).is_some()
-    }
-
-    /// The first object the walk finds hit with `tmin < t < tmax`, trying
-    /// leaf `hint` first as the start leaf (not with Glassner's search).
+    /// Some object hit in `q.range` by a shadow ray: what `lights` (the
+    /// light buffer of the light at `q.range.1`, see
+    /// [`Octree::light_buffer`]) lists, where it can answer, else the first
+    /// object the walk finds, trying leaf `q.hint` first as the start leaf
+    /// (not with Glassner's search). Blocked exactly when brute force says
+    /// so (which object may differ).
     #[inline]
     pub fn occluder(
         &self,
         objects: &[Object],
         ray: &Ray,
-        range: (f64, f64),
-        hint: u32,
+        q: &Query,
+        lights: Option<&crate::accel::light_buffer::LightBuffer>,
         c: &mut Counters,
     ) -> Option<u32> {
         let tree = &self.tree;
+        if let Some(lb) = lights
+            && let Some(found) = listed::any(tree, objects, ray, q.range, lb, c)
+        {
+            return found;
+        }
         match self.search {
-            Search::Glassner => walk::any(tree, &glassner::TopDown, objects, ray, range, hint, c),
+            Search::Glassner => {
+                let s = Scope {
+                    tree,
+                    search: &glassner::TopDown,
+                    objects,
+                };
+                walk::any(&s, ray, q, c)
+            }
             Search::Threaded(maps) => {
-                let search = threaded::Surround { maps };
-                walk::any(tree, &search, objects, ray, range, hint, c)
+                let s = Scope {
+                    tree,
+                    search: &threaded::Surround { maps },
+                    objects,
+                };
+                walk::any(&s, ray, q, c)
             }
         }
     }
@@ -270,9 +273,9 @@ impl Octree {
         crate::accel::item_buffer::ItemBuffer::of(cam, self.tree_boxes(objects))
     }
 
-    /// Nearest hit with `tmin < t < tmax` of an eye ray through a point of
-    /// the pixel square whose entries in [`Octree::items`] are `listed`:
-    /// exactly [`Octree::intersect`]'s, without a walk.
+    /// Nearest hit in `range` of an eye ray through a point of the pixel
+    /// square whose entries in [`Octree::items`] are `listed`: exactly
+    /// [`Octree::intersect`]'s, without a walk.
     pub fn intersect_listed<'e>(
         &self,
         objects: &[Object],
@@ -286,7 +289,7 @@ impl Octree {
 
     /// The light buffer of a light at `light` over the objects in the tree
     /// (those kept apart are tested by every shadow ray, see
-    /// [`Octree::occluder_listed`]): each object's box is its bounds grown
+    /// [`Octree::occluder`]): each object's box is its bounds grown
     /// by the tree's tolerance; at most `max_entries` entries. `None` where
     /// [`LightBuffer::of`](crate::accel::light_buffer::LightBuffer::of) says.
     pub fn light_buffer(
@@ -320,34 +323,15 @@ impl Octree {
             })
     }
 
-    /// Some object hit with `tmin < t < tmax` by a shadow ray towards the
-    /// light of `lb` (`tmax` its distance): blocked exactly when
-    /// [`Octree::occluder`] says so (which object may differ), without a
-    /// walk where the light buffer can answer.
-    pub fn occluder_listed(
-        &self,
-        objects: &[Object],
-        ray: &Ray,
-        range: (f64, f64),
-        lb: &crate::accel::light_buffer::LightBuffer,
-        hint: u32,
-        c: &mut Counters,
-    ) -> Option<u32> {
-        match listed::any(&self.tree, objects, ray, range, lb, c) {
-            Some(found) => found,
-            None => self.occluder(objects, ray, range, hint, c),
-        }
-    }
-
     /// True when some objects are kept apart from the tree (tested for
     /// every ray before the walk, see [`apart`]).
     pub fn has_apart(&self) -> bool {
         !self.tree.apart.is_empty()
     }
 
-    /// Nearest hit with `tmin < t < tmax` among the objects kept apart from
-    /// the tree only: [`Octree::intersect`] of a ray known to miss the
-    /// tree's hull (it would find nothing in the walk).
+    /// Nearest hit in `(tmin, tmax)` among the objects kept apart from the
+    /// tree only: [`Octree::intersect`] of a ray known to miss the tree's
+    /// hull (it would find nothing in the walk).
     pub fn intersect_apart(
         &self,
         objects: &[Object],

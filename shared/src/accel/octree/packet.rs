@@ -16,37 +16,34 @@
 //! packet walk; must not shade or build.
 
 use super::apart;
-use super::build::{NONE, Tree};
+use super::build::NONE;
 use super::mailbox;
 use super::walk::{
-    Nearest, NextLeaf, Step, Walker, nearest_in_tree, reciprocal, to_test, walk_alone,
+    Nearest, NextLeaf, Scope, Step, Walker, nearest_in_tree, reciprocal, to_test, walk_alone,
 };
-use crate::accel::Hit;
 use crate::accel::prims::PreparedRay;
+use crate::accel::{Hit, Query};
 use crate::counters::Counters;
 use crate::geometry::Ray;
-use crate::scene::Object;
 use glam::DVec3;
 
-/// Nearest hits of four rays with `tmin < t < tmax`: exactly what
+/// Nearest hits of four rays in `q.range`: exactly what
 /// [`super::walk::nearest`] returns for each (with the same `from`: none of
 /// them hits anything in the tree up to it). Each ray tries the previous
-/// one's start leaf as its start hint (the first tries `*hint`: see
-/// [`super::walk::Leaves`]); `*hint` becomes the last start leaf.
-#[allow(clippy::too_many_arguments)]
+/// one's start leaf as its start hint (the first tries `q.hint`: see
+/// [`super::walk::Leaves`]); also returns the last start leaf.
 pub fn nearest4<N: NextLeaf>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
+    s: &Scope<'_, N>,
     rays: &[Ray; 4],
-    (tmin, tmax): (f64, f64),
+    q: &Query,
     from: f64,
-    hint: &mut u32,
     c: &mut Counters,
-) -> [Option<Hit>; 4] {
+) -> ([Option<Hit>; 4], u32) {
+    let (tree, objects, (tmin, tmax)) = (s.tree, s.objects, q.range);
     let walk = (tmin.max(from), tmax);
+    let mut hint = q.hint;
     if tree.apart.is_empty() {
-        return nearest4_in_tree(tree, search, objects, rays, walk, hint, c);
+        return (nearest4_in_tree(s, rays, walk, &mut hint, c), hint);
     }
     // The objects kept apart from the tree first (see `apart`); the packet
     // walks the whole range (its rays share it: walking each ray only up to
@@ -55,16 +52,14 @@ pub fn nearest4<N: NextLeaf>(
     let outside = rays
         .each_ref()
         .map(|r| apart::nearest(&tree.apart, objects, r, tmin, tmax, c));
-    let inside = nearest4_in_tree(tree, search, objects, rays, walk, hint, c);
-    std::array::from_fn(|k| apart::nearer(inside[k], outside[k]))
+    let inside = nearest4_in_tree(s, rays, walk, &mut hint, c);
+    let hits = std::array::from_fn(|k| apart::nearer(inside[k], outside[k]));
+    (hits, hint)
 }
 
-/// [`nearest4`] among the objects in the tree.
-#[allow(clippy::too_many_arguments)]
+/// [`nearest4`] among the objects in the tree; `*hint` in and out.
 fn nearest4_in_tree<N: NextLeaf>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
+    s: &Scope<'_, N>,
     rays: &[Ray; 4],
     (tmin, tmax): (f64, f64),
     hint: &mut u32,
@@ -75,14 +70,14 @@ fn nearest4_in_tree<N: NextLeaf>(
     if rays.iter().any(|r| octant(r) != o) {
         return std::array::from_fn(|k| {
             let range = (tmin, tmax);
-            let (hit, leaves) = nearest_in_tree(tree, search, objects, &rays[k], range, *hint, c);
+            let (hit, leaves) = nearest_in_tree(s, &rays[k], range, *hint, c);
             if leaves.start != NONE {
                 *hint = leaves.start;
             }
             hit
         });
     }
-    let args = (tree, search, objects, rays, (tmin, tmax), hint, c);
+    let args = (s, rays, (tmin, tmax), hint, c);
     match o {
         (false, false, false) => nearest4_in::<N, false, false, false>(args),
         (true, false, false) => nearest4_in::<N, true, false, false>(args),
@@ -105,12 +100,9 @@ struct Lanes<const PX: bool, const PY: bool, const PZ: bool> {
     st: [Nearest; 4],
 }
 
-/// A packet query: the tree, the search, the objects, the rays, `(tmin,
-/// tmax)`, the start hint.
+/// A packet query: the walks' scope, the rays, `(tmin, tmax)`, the start hint.
 type Packet<'a, N> = (
-    &'a Tree,
-    &'a N,
-    &'a [Object],
+    &'a Scope<'a, N>,
     &'a [Ray; 4],
     (f64, f64),
     &'a mut u32,
@@ -122,8 +114,9 @@ type Packet<'a, N> = (
 #[allow(clippy::needless_range_loop)]
 #[inline(never)]
 fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
-    (tree, search, objects, rays, range, hint, c): Packet<'_, N>,
+    (s, rays, range, hint, c): Packet<'_, N>,
 ) -> [Option<Hit>; 4] {
+    let (tree, objects) = (s.tree, s.objects);
     // 1. Each ray clipped to the scene's bounds and started in its first leaf.
     let tri = tree.prims.has_triangles();
     let mut start = |ray: &Ray| {
@@ -168,29 +161,17 @@ fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
         let together = l.w.iter().flatten().all(|w| w.leaf == leaf);
         mailbox::with(objects.len(), |mb| {
             if together {
-                lockstep(
-                    tree,
-                    search,
-                    objects,
-                    leaf,
-                    &mut l,
-                    range,
-                    &mut gave_up,
-                    mb,
-                    c,
-                );
+                lockstep(s, leaf, &mut l, range, &mut gave_up, mb, c);
             }
             if let Some(k) = (0..4).find(|&k| l.w[k].is_some()) {
-                gave_up[k] = !finish(tree, search, objects, &mut l, k, range, mb, c);
+                gave_up[k] = !finish(s, &mut l, (k, range), mb, c);
             }
         });
     }
     // 3. The others alone, each with a fresh mailbox stamp.
     for k in 0..4 {
         if l.w[k].is_some() {
-            gave_up[k] = !mailbox::with(objects.len(), |mb| {
-                finish(tree, search, objects, &mut l, k, range, mb, c)
-            });
+            gave_up[k] = !mailbox::with(objects.len(), |mb| finish(s, &mut l, (k, range), mb, c));
         }
     }
     let mut out = [l.st[0].best, l.st[1].best, l.st[2].best, l.st[3].best];
@@ -204,31 +185,17 @@ fn nearest4_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
 }
 
 /// Lane `k`'s walk alone from its current leaf to the end (the lane is
-/// emptied); false when it gave up.
-#[allow(clippy::too_many_arguments)]
+/// emptied) in `range`; false when it gave up.
 #[inline(always)]
 fn finish<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
+    s: &Scope<'_, N>,
     l: &mut Lanes<PX, PY, PZ>,
-    k: usize,
-    range: (f64, f64),
+    (k, range): (usize, (f64, f64)),
     mb: &mut mailbox::Mailbox,
     c: &mut Counters,
 ) -> bool {
     let Some(w) = &mut l.w[k] else { return true };
-    let done = walk_alone(
-        tree,
-        search,
-        objects,
-        &l.pr[k],
-        range,
-        w,
-        &mut l.st[k],
-        mb,
-        c,
-    );
+    let done = walk_alone(s, &l.pr[k], range, w, &mut l.st[k], mb, c);
     l.w[k] = None;
     done
 }
@@ -236,12 +203,10 @@ fn finish<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
 /// The packet's walk from `leaf`, where every lane is: lanes that finish
 /// are emptied (marked in `gave_up` when they gave up); returns when at most
 /// one is left or the rest part (each lane then at its own next leaf).
-#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+#[allow(clippy::needless_range_loop)]
 #[inline(always)]
 fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
+    s: &Scope<'_, N>,
     mut leaf: u32,
     l: &mut Lanes<PX, PY, PZ>,
     range: (f64, f64),
@@ -249,6 +214,7 @@ fn lockstep<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
     mb: &mut mailbox::Mailbox,
     c: &mut Counters,
 ) {
+    let (tree, search, objects) = (s.tree, s.search, s.objects);
     let mut live = l.w.iter().flatten().count();
     loop {
         let node = &tree.nodes[leaf as usize];

@@ -21,8 +21,8 @@
 use super::apart;
 use super::build::{EmptyBox, NONE, Node, Tree};
 use super::mailbox;
-use crate::accel::Hit;
 use crate::accel::prims::PreparedRay;
+use crate::accel::{Hit, Query};
 use crate::counters::Counters;
 use crate::geometry::Ray;
 use crate::geometry::float::next_up;
@@ -75,6 +75,17 @@ pub trait NextLeaf {
         }
         Some(self.next(tree, leaf, exits, positive, q, c))
     }
+}
+
+/// What every walk over one tree shares: the tree, the search that finds
+/// the next leaf, and the scene's objects (the tree lists their indices).
+pub struct Scope<'a, N> {
+    /// The tree.
+    pub tree: &'a Tree,
+    /// How the walk finds the next leaf.
+    pub search: &'a N,
+    /// The scene's objects.
+    pub objects: &'a [Object],
 }
 
 /// A ray prepared for plane tests: components as arrays (a runtime
@@ -423,46 +434,42 @@ impl Leaves {
     };
 }
 
-/// Nearest hit with `tmin < t < tmax`: exactly the brute-force answer
-/// (whatever `hint`, a leaf to try first as the start leaf), for a ray that
-/// hits nothing in the tree up to `from` (`tmin` when nothing is known; the
+/// Nearest hit in `q.range`: exactly the brute-force answer (whatever
+/// `q.hint`, a leaf to try first as the start leaf), for a ray that hits
+/// nothing in the tree up to `from` (`q.range.0` when nothing is known; the
 /// walk starts there). The objects kept apart from the tree first, then the
 /// walk up to their nearest hit.
-#[allow(clippy::too_many_arguments)]
 pub fn nearest<N: NextLeaf>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
+    s: &Scope<'_, N>,
     ray: &Ray,
-    (tmin, tmax): (f64, f64),
+    q: &Query,
     from: f64,
-    hint: u32,
     c: &mut Counters,
 ) -> (Option<Hit>, Leaves) {
+    let (tmin, tmax) = q.range;
     let walk_from = tmin.max(from);
+    let tree = s.tree;
     if tree.apart.is_empty() {
-        return nearest_in_tree(tree, search, objects, ray, (walk_from, tmax), hint, c);
+        return nearest_in_tree(s, ray, (walk_from, tmax), q.hint, c);
     }
-    let outside = apart::nearest(&tree.apart, objects, ray, tmin, tmax, c);
+    let outside = apart::nearest(&tree.apart, s.objects, ray, tmin, tmax, c);
     // Up to and including the apart hit's `t`: a tree object as near with a
     // lower index still wins.
     let until = outside.map_or(tmax, |h| next_up(h.t).min(tmax));
-    let (hit, leaves) = nearest_in_tree(tree, search, objects, ray, (walk_from, until), hint, c);
+    let (hit, leaves) = nearest_in_tree(s, ray, (walk_from, until), q.hint, c);
     (apart::nearer(hit, outside), leaves)
 }
 
 /// [`nearest`] among the objects in the tree (a walk that gives up falls
 /// back to brute force over all of them).
-#[allow(clippy::too_many_arguments)]
 pub(super) fn nearest_in_tree<N: NextLeaf>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
+    s: &Scope<'_, N>,
     ray: &Ray,
     (tmin, tmax): (f64, f64),
     hint: u32,
     c: &mut Counters,
 ) -> (Option<Hit>, Leaves) {
+    let tree = s.tree;
     // Rays that miss the scene's bounds hit nothing; the walk runs only
     // between where they enter and leave them.
     let inv = reciprocal(ray);
@@ -470,13 +477,11 @@ pub(super) fn nearest_in_tree<N: NextLeaf>(
         return (None, Leaves::NONE);
     };
     let range = (tmin, tmax, t0, t1);
-    match by_octant!(
-        ray.dir, nearest_in, N, tree, search, objects, ray, inv, range, hint, c
-    ) {
+    match by_octant!(ray.dir, nearest_in, N, s, ray, inv, range, hint, c) {
         Some(found) => found,
         None => {
             c.octree_fallbacks += 1;
-            let hit = crate::accel::Brute.intersect(objects, ray, tmin, tmax, c);
+            let hit = crate::accel::Brute.intersect(s.objects, ray, tmin, tmax, c);
             (hit, Leaves::NONE)
         }
     }
@@ -484,34 +489,22 @@ pub(super) fn nearest_in_tree<N: NextLeaf>(
 
 /// [`nearest`] for one direction octant, inside the cube from `t0` to `t1`;
 /// `None` when the walk gave up.
-#[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
+    s: &Scope<'_, N>,
     ray: &Ray,
     inv: [f64; 3],
     (tmin, tmax, t0, t1): (f64, f64, f64, f64),
     hint: u32,
     c: &mut Counters,
 ) -> Option<(Option<Hit>, Leaves)> {
+    let tree = s.tree;
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
-    mailbox::with(objects.len(), |mb| {
+    mailbox::with(s.objects.len(), |mb| {
         let mut w = Walker::<PX, PY, PZ>::new::<N>(tree, ray, inv, (t0, t1), hint, c);
         let start = w.leaf;
         let mut st = Nearest::new(tmax);
-        let found = walk_alone(
-            tree,
-            search,
-            objects,
-            &pr,
-            (tmin, tmax),
-            &mut w,
-            &mut st,
-            mb,
-            c,
-        );
+        let found = walk_alone(s, &pr, (tmin, tmax), &mut w, &mut st, mb, c);
         found.then_some((st.best, Leaves { start, end: w.leaf }))
     })
 }
@@ -573,12 +566,9 @@ impl Nearest {
 
 /// The single-ray nearest-hit walk from the walker's current leaf to the
 /// end: true when it finished (the answer in `st`), false when it gave up.
-#[allow(clippy::too_many_arguments)]
 #[inline(always)]
 pub(super) fn walk_alone<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
+    s: &Scope<'_, N>,
     pr: &PreparedRay,
     range: (f64, f64),
     w: &mut Walker<PX, PY, PZ>,
@@ -586,6 +576,7 @@ pub(super) fn walk_alone<N: NextLeaf, const PX: bool, const PY: bool, const PZ: 
     mb: &mut mailbox::Mailbox,
     c: &mut Counters,
 ) -> bool {
+    let (tree, search, objects) = (s.tree, s.search, s.objects);
     loop {
         c.voxel_visits += 1;
         let node = &tree.nodes[w.leaf as usize];
@@ -615,51 +606,39 @@ pub(super) fn walk_alone<N: NextLeaf, const PX: bool, const PY: bool, const PZ: 
     }
 }
 
-/// The first object found hit with `tmin < t < tmax` (the walk stops at
-/// it; which one is found first depends on the walk, whether one is not).
-/// `hint`: a leaf to try first as the start leaf.
-#[allow(clippy::too_many_arguments)]
-pub fn any<N: NextLeaf>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
-    ray: &Ray,
-    (tmin, tmax): (f64, f64),
-    hint: u32,
-    c: &mut Counters,
-) -> Option<u32> {
+/// The first object found hit in `q.range` (the walk stops at it; which
+/// one is found first depends on the walk, whether one is not), trying
+/// leaf `q.hint` first as the start leaf.
+pub fn any<N: NextLeaf>(s: &Scope<'_, N>, ray: &Ray, q: &Query, c: &mut Counters) -> Option<u32> {
+    let (tree, (tmin, tmax)) = (s.tree, q.range);
     if !tree.apart.is_empty()
-        && let Some(j) = apart::any(&tree.apart, objects, ray, tmin, tmax, c)
+        && let Some(j) = apart::any(&tree.apart, s.objects, ray, tmin, tmax, c)
     {
         return Some(j);
     }
     let inv = reciprocal(ray);
     let (t0, t1) = tree.hull.clip(ray, inv, tmin, tmax)?;
     let range = (tmin, tmax, t0, t1);
-    match by_octant!(
-        ray.dir, any_in, N, tree, search, objects, ray, inv, range, hint, c
-    ) {
+    match by_octant!(ray.dir, any_in, N, s, ray, inv, range, q.hint, c) {
         Some(hit) => hit,
         None => {
             c.octree_fallbacks += 1;
-            crate::accel::Brute.occluder(objects, ray, tmin, tmax, c)
+            crate::accel::Brute.occluder(s.objects, ray, tmin, tmax, c)
         }
     }
 }
 
 /// [`any`] for one direction octant; `None` when the walk gave up.
-#[allow(clippy::too_many_arguments)]
 #[inline(never)]
 fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
-    tree: &Tree,
-    search: &N,
-    objects: &[Object],
+    s: &Scope<'_, N>,
     ray: &Ray,
     inv: [f64; 3],
     (tmin, tmax, t0, t1): (f64, f64, f64, f64),
     hint: u32,
     c: &mut Counters,
 ) -> Option<Option<u32>> {
+    let (tree, search, objects) = (s.tree, s.search, s.objects);
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
         let mut w = Walker::<PX, PY, PZ>::new::<N>(tree, ray, inv, (t0, t1), hint, c);
