@@ -218,7 +218,10 @@ impl<'a> Tracer<'a> {
         c: &mut Counters,
     ) -> DVec3 {
         let objects = &self.scene.objects;
-        let (found, leaves) = self.accel.intersect_eye(objects, ray, q, sight, c);
+        let (found, leaves) = match sight {
+            Sight::Anywhere => self.accel.intersect(objects, ray, q, c),
+            _ => self.accel.intersect_eye(objects, ray, q, sight, c),
+        };
         if depth == 1 && leaves.start != NONE {
             self.eye_hint.set(leaves.start);
         }

@@ -55,6 +55,11 @@ pub struct RenderArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Measurement: eye and shadow rays walk the octree instead of using the
+    /// item and light buffers (the same image; shows what the buffers save and
+    /// times the walk itself, as `bench --walk` does for primary rays).
+    #[arg(long, requires = "local")]
+    pub walk: bool,
 }
 
 /// Load a scene file, printing its warnings to stderr.
@@ -82,7 +87,10 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let mut settings = args.opts.to_settings();
     settings.threads = args.threads.unwrap_or(0);
     let pool = pool(args.threads);
-    let renderer = pool.install(|| Renderer::new(scene, &settings))?;
+    let mut renderer = pool.install(|| Renderer::new(scene, &settings))?;
+    if args.walk {
+        renderer.without_items();
+    }
     let (w, h) = (renderer.width(), renderer.height());
 
     let bar = if args.quiet {

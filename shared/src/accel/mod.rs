@@ -176,7 +176,13 @@ impl Accel {
         q: &Query,
         c: &mut Counters,
     ) -> (Option<Hit>, Leaves) {
-        self.intersect_eye(objects, ray, q, Sight::Anywhere, c)
+        match self {
+            Accel::Brute(b) => {
+                let hit = b.intersect(objects, ray, q.range.0, q.range.1, c);
+                (hit, Leaves::NONE)
+            }
+            Accel::Octree(o) => o.intersect(objects, ray, q, q.range.0, c),
+        }
     }
 
     /// [`Accel::intersect`] of an eye ray whose pixel sees the tree as

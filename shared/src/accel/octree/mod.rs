@@ -275,7 +275,10 @@ impl Octree {
 
     /// Nearest hit in `range` of an eye ray through a point of the pixel
     /// square whose entries in [`Octree::items`] are `listed`: exactly
-    /// [`Octree::intersect`]'s, without a walk.
+    /// [`Octree::intersect`]'s, without a walk. Out of line: inlined into
+    /// [`crate::accel::Accel::intersect_eye`], listed eye rays took ~8 %
+    /// more instructions (teapot-12).
+    #[inline(never)]
     pub fn intersect_listed<'e>(
         &self,
         objects: &[Object],

@@ -476,8 +476,11 @@ pub(super) fn nearest_in_tree<N: NextLeaf>(
     let Some((t0, t1)) = tree.hull.clip(ray, inv, tmin, tmax) else {
         return (None, Leaves::NONE);
     };
-    let range = (tmin, tmax, t0, t1);
-    match by_octant!(ray.dir, nearest_in, N, s, ray, inv, range, hint, c) {
+    let range = (tmin, tmax, t0, t1, hint);
+    let (tree, search, objects) = (s.tree, s.search, s.objects);
+    match by_octant!(
+        ray.dir, nearest_in, N, tree, search, objects, ray, inv, range, c
+    ) {
         Some(found) => found,
         None => {
             c.octree_fallbacks += 1;
@@ -487,24 +490,31 @@ pub(super) fn nearest_in_tree<N: NextLeaf>(
     }
 }
 
-/// [`nearest`] for one direction octant, inside the cube from `t0` to `t1`;
-/// `None` when the walk gave up.
+/// [`nearest`] for one direction octant, inside the cube from `t0` to `t1`,
+/// trying leaf `hint` first; `None` when the walk gave up. The scope comes
+/// as three arguments, not a [`Scope`]: the walk's loop then keeps them in
+/// registers (through one, gears-4 renders took 2 % more instructions).
 #[inline(never)]
 fn nearest_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
-    s: &Scope<'_, N>,
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
     ray: &Ray,
     inv: [f64; 3],
-    (tmin, tmax, t0, t1): (f64, f64, f64, f64),
-    hint: u32,
+    (tmin, tmax, t0, t1, hint): (f64, f64, f64, f64, u32),
     c: &mut Counters,
 ) -> Option<(Option<Hit>, Leaves)> {
-    let tree = s.tree;
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
-    mailbox::with(s.objects.len(), |mb| {
+    mailbox::with(objects.len(), |mb| {
         let mut w = Walker::<PX, PY, PZ>::new::<N>(tree, ray, inv, (t0, t1), hint, c);
         let start = w.leaf;
         let mut st = Nearest::new(tmax);
-        let found = walk_alone(s, &pr, (tmin, tmax), &mut w, &mut st, mb, c);
+        let s = Scope {
+            tree,
+            search,
+            objects,
+        };
+        let found = walk_alone(&s, &pr, (tmin, tmax), &mut w, &mut st, mb, c);
         found.then_some((st.best, Leaves { start, end: w.leaf }))
     })
 }
@@ -618,8 +628,11 @@ pub fn any<N: NextLeaf>(s: &Scope<'_, N>, ray: &Ray, q: &Query, c: &mut Counters
     }
     let inv = reciprocal(ray);
     let (t0, t1) = tree.hull.clip(ray, inv, tmin, tmax)?;
-    let range = (tmin, tmax, t0, t1);
-    match by_octant!(ray.dir, any_in, N, s, ray, inv, range, q.hint, c) {
+    let range = (tmin, tmax, t0, t1, q.hint);
+    let (tree, search, objects) = (s.tree, s.search, s.objects);
+    match by_octant!(
+        ray.dir, any_in, N, tree, search, objects, ray, inv, range, c
+    ) {
         Some(hit) => hit,
         None => {
             c.octree_fallbacks += 1;
@@ -628,17 +641,18 @@ pub fn any<N: NextLeaf>(s: &Scope<'_, N>, ray: &Ray, q: &Query, c: &mut Counters
     }
 }
 
-/// [`any`] for one direction octant; `None` when the walk gave up.
+/// [`any`] for one direction octant, trying leaf `hint` first; `None` when
+/// the walk gave up (the scope as three arguments, as in [`nearest_in`]).
 #[inline(never)]
 fn any_in<N: NextLeaf, const PX: bool, const PY: bool, const PZ: bool>(
-    s: &Scope<'_, N>,
+    tree: &Tree,
+    search: &N,
+    objects: &[Object],
     ray: &Ray,
     inv: [f64; 3],
-    (tmin, tmax, t0, t1): (f64, f64, f64, f64),
-    hint: u32,
+    (tmin, tmax, t0, t1, hint): (f64, f64, f64, f64, u32),
     c: &mut Counters,
 ) -> Option<Option<u32>> {
-    let (tree, search, objects) = (s.tree, s.search, s.objects);
     let pr = PreparedRay::new(ray, tree.prims.has_triangles());
     mailbox::with(objects.len(), |mb| {
         let mut w = Walker::<PX, PY, PZ>::new::<N>(tree, ray, inv, (t0, t1), hint, c);
