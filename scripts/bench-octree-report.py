@@ -214,6 +214,39 @@ def report(out, old=None):
               f"{float(e['checksum']):.1f} | {em / o['mrays_per_s']:.1f}x |" if em else
               f"| {n} | {o['mrays_per_s']:.2f} | {fmt(o['hits'])} | {o['checksum']:.1f} | - | - | - | - |")
 
+    p()
+    p("## 6. The thesis' side by side: threaded against Glassner's top-down walk")
+    p()
+    p("As the thesis measured it: the walk alone, and whole renders whose every ray walks. "
+      "*Walk alone*: `octofarm bench SCENE --accel glassner|threaded --walk --single --threads 1 --repeat 5` "
+      "(primary rays at the scene's resolution, one at a time, every ray the outline keeps walks from its "
+      "start; no item buffer), best of 5. *Renders, buffers off*: `octofarm render SCENE --local --threads 1 "
+      "--accel glassner|threaded --walk` (512x512, depth 10: eye and shadow rays walk instead of using the "
+      "item and light buffers), CPU seconds less parse and build, least of 3. Searches as the thesis counted "
+      "them: *root searches* = voxel-to-voxel searches that descend from the root (every step of Glassner's "
+      "walk; none with Map 3); *neighbour descents* = descents from the node a surround pointer reached when "
+      "it is subdivided, counted apart; each ray's first voxel (a root search unless a start hint holds) is "
+      "in neither.")
+    p()
+    p("| scene | walk alone: glassner Mrays/s | threaded Mrays/s | threaded / glassner | glassner root searches | threaded root searches | threaded neighbour descents | renders, buffers off: glassner s | threaded s | threaded / glassner | glassner root searches | threaded root searches | threaded neighbour descents |")
+    p("|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    for s in SCENES:
+        n = os.path.basename(s)
+        wg, wt = load(f"{out}/walk-{n}-glassner.json"), load(f"{out}/walk-{n}-threaded.json")
+        rg, rt = r(s, "glassner-walk-512"), r(s, "threaded-walk-512")
+        if not (wg and wt and rg and rt):
+            continue
+        p(f"| {n} | {wg['mrays_per_s']:.2f} | {wt['mrays_per_s']:.2f} | {wt['mrays_per_s'] / wg['mrays_per_s']:.2f}x | "
+          f"{fmt(c(wg, 'tree_searches_root'))} | {fmt(c(wt, 'tree_searches_root'))} | {fmt(c(wt, 'tree_searches_neighbour'))} | "
+          f"{rg['render_s']:.2f} | {rt['render_s']:.2f} | {rg['render_s'] / rt['render_s']:.2f}x | "
+          f"{fmt(c(rg, 'tree_searches_root'))} | {fmt(c(rt, 'tree_searches_root'))} | {fmt(c(rt, 'tree_searches_neighbour'))} |")
+    p()
+    p("The thesis measured 1.74x for the threaded walk at 500 spheres against a hash-table octree "
+      "(Glassner's own layout: every descent step a hash look-up of the child's name). Our Glassner "
+      "baseline descends a flattened node array instead (a step is a load and three compares against the "
+      "node's stored centre, children contiguous), and shares everything else with the threaded walk "
+      "(the exit computation, the leaf content bounds, the hull clip, mailboxes), so the ratio above is "
+      "the pointer hops against the root descents alone.")
 
     # The hand-written findings of the previous report, if any.
     if old and os.path.exists(old):

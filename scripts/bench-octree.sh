@@ -19,13 +19,14 @@ SCENES="thesis/table5-100sph thesis/table6-500sph spd/balls-4 spd/gears-4 spd/mo
 
 # Each render is timed in process CPU seconds too (other jobs preempting us
 # inflate wall time, not CPU time); the report keeps the run with the least.
-render() { # scene accel maps size depth tag [repetitions]
+render() { # scene accel maps size depth tag [repetitions [extra render args]]
   local s=$1 a=$2 m=$3 size=$4 d=$5 tag=$6 reps=${7:-1}
+  shift $(( $# < 7 ? $# : 7 ))
   for i in $(seq 1 "$reps"); do
     /usr/bin/time -f "%e %U %S" -o "$OUT/render-$(basename "$s")-$tag-r$i.time" \
       "$B" render --local --threads 1 -q "scenes/$s.nff" -o "$OUT/img-$(basename "$s")-$tag.png" \
       --size "$size" --accel "$a" --maps "$m" --max-tree-depth "$d" \
-      --stats-json "$OUT/render-$(basename "$s")-$tag-r$i.json"
+      --stats-json "$OUT/render-$(basename "$s")-$tag-r$i.json" "$@"
   done
 }
 
@@ -64,6 +65,17 @@ for s in $SCENES; do
   if [ -x "$EMBREE" ]; then
     "$EMBREE" "scenes/$s.nff" --threads 1 --repeat 5 --no-shadow | grep '^RESULT' > "$OUT/embree-$n.txt" || true
   fi
+done
+
+# 5. The thesis' side by side: the walk alone (primary rays, single rays, no item
+#    buffer) and full renders with the item and light buffers off, Glassner's top-down
+#    search against the threaded octree (maps 1+2+3).
+for s in $SCENES; do
+  n=$(basename "$s")
+  for a in glassner threaded; do
+    "$B" bench "scenes/$s.nff" --accel "$a" --threads 1 --repeat 5 --walk --single --json > "$OUT/walk-$n-$a.json"
+    render "$s" "$a" 123 512x512 10 "$a-walk-512" 3 --walk
+  done
 done
 
 python3 scripts/bench-octree-report.py report "$OUT" docs/octree-benchmark.md > "$OUT/report.md"

@@ -288,3 +288,56 @@ fn size_flag_overrides_the_scene_resolution() {
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("outside 1..=32768"));
 }
+
+/// `render --local` of `scene_file` at 64x64 with `extra` flags: the PNG's
+/// bytes and the stats JSON's counters.
+fn render_png_and_counters(
+    scene_file: &str,
+    extra: &[&str],
+    tag: &str,
+) -> (Vec<u8>, serde_json::Value) {
+    let (png, json) = (tmp(&format!("{tag}.png")), tmp(&format!("{tag}.json")));
+    let out = octofarm()
+        .args([
+            "render",
+            "--local",
+            "-q",
+            "--threads",
+            "1",
+            "--size",
+            "64x64",
+        ])
+        .args(extra)
+        .arg(scene(scene_file))
+        .arg("-o")
+        .arg(&png)
+        .arg("--stats-json")
+        .arg(&json)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stats: serde_json::Value = serde_json::from_slice(&std::fs::read(&json).unwrap()).unwrap();
+    (std::fs::read(&png).unwrap(), stats["counters"].clone())
+}
+
+// Proves: `render --walk` (eye and shadow rays walk the octree instead of
+// using the item and light buffers) gives the same image, and really walks:
+// no ray uses either buffer, while without the flag both are used.
+#[test]
+fn render_walk_gives_the_same_image_without_the_buffers() {
+    let (png, buffered) = render_png_and_counters("spd/balls-3.nff", &[], "buffered");
+    let (walked_png, walked) = render_png_and_counters("spd/balls-3.nff", &["--walk"], "walked");
+    assert_eq!(png, walked_png, "--walk changed the image");
+    assert!(buffered["rays_listed"].as_u64().unwrap() > 0);
+    assert!(buffered["shadow_rays_listed"].as_u64().unwrap() > 0);
+    assert_eq!(walked["rays_listed"].as_u64(), Some(0));
+    assert_eq!(walked["shadow_rays_listed"].as_u64(), Some(0));
+    assert!(
+        walked["voxel_visits"].as_u64().unwrap() > buffered["voxel_visits"].as_u64().unwrap(),
+        "--walk visited no more voxels"
+    );
+}
