@@ -48,6 +48,18 @@ def searches(d):
     return c(d, "tree_searches_root") + c(d, "tree_searches_neighbour")
 
 
+# Renders shorter than this (CPU seconds) are below the method's resolution:
+# parse and build are wall times, and under load they eat a short render's CPU time.
+MIN_RENDER_S = 0.02
+
+
+def speedup(a, b):
+    """a's render time over b's, or "-" when either is below MIN_RENDER_S."""
+    if min(a["render_s"], b["render_s"]) < MIN_RENDER_S:
+        return "-"
+    return f"{a['render_s'] / b['render_s']:.2f}x"
+
+
 def fmt(n):
     return f"{n:,}"
 
@@ -85,7 +97,8 @@ def report(out, old=None):
       "(`shared/tests/differential.rs`), so the images are byte-identical and all "
       "differences below are speed. *Render s* is CPU seconds of the render (process user+sys "
       "time, less parse and build), the least of 3 runs (brute force: 1 run): other jobs shared the "
-      "machine's 2 cores (load ~3), which inflates wall time but much less CPU time. Expect ~5-10 % "
+      f"machine's 2 cores (load average {os.getloadavg()[0]:.1f} when the report was written), which inflates wall time but much less CPU time; "
+      "a speed-up is left out (-) where a render took under 0.02 CPU seconds (below the method's resolution). Expect ~5-10 % "
       "noise still (cache and memory-bandwidth contention); the counters are exact and repeatable.")
     p()
     p("Counters, in the thesis' terms: *object tests* = ray-object intersection tests; "
@@ -111,7 +124,7 @@ def report(out, old=None):
             d = r(s, tag + "-512")
             if d is None:
                 continue
-            sp = f"{g['render_s'] / d['render_s']:.2f}x" if g else "-"
+            sp = speedup(g, d) if g else "-"
             p(f"| {os.path.basename(s)} | {fmt(objects(s))} | {name} | {d['render_s']:.2f} | {sp} | {fmt(d['object_tests'])} | "
               f"{fmt(c(d, 'voxel_visits'))} | {fmt(searches(d))} | {fmt(c(d, 'pointer_hops'))} | "
               f"{fmt(c(d, 'exits_edge'))} / {fmt(c(d, 'exits_corner'))} | {fmt(c(d, 'mailbox_skips'))} |")
@@ -125,7 +138,7 @@ def report(out, old=None):
         if not (g and t):
             continue
         ratio = f"{searches(g) / searches(t):,.0f}x" if searches(t) else "all"
-        p(f"| {os.path.basename(s)} | {g['render_s']:.2f} | {t['render_s']:.2f} | {g['render_s'] / t['render_s']:.2f}x | "
+        p(f"| {os.path.basename(s)} | {g['render_s']:.2f} | {t['render_s']:.2f} | {speedup(g, t)} | "
           f"{fmt(searches(g))} | {fmt(searches(t))} | {ratio} | {fmt(c(g, 'descent_steps'))} | "
           f"{fmt(c(t, 'descent_steps'))} | {fmt(t['rays'])} |")
     p()
