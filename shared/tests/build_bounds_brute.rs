@@ -3,7 +3,7 @@
 //! distance, bit for bit) and shadow answers of seeded rays agree for both
 //! searches, and small scenes render the same image as with brute force.
 
-use octofarm_shared::accel::{Accel, AccelKind, OctreeParams};
+use octofarm_shared::accel::{Accel, AccelKind, OctreeParams, Query};
 use octofarm_shared::counters::Counters;
 use octofarm_shared::geometry::Ray;
 use octofarm_shared::measure::adversarial::{FAMILIES, Family, Rng, scene};
@@ -30,8 +30,12 @@ fn agree(name: &str, s: &Scene, rays: usize) {
             }
             let ray = Ray::new(o, target - o);
             let (a, b) = (
-                accel.intersect(&s.objects, &ray, 0.0, f64::INFINITY, &mut c),
-                brute.intersect(&s.objects, &ray, 0.0, f64::INFINITY, &mut c),
+                accel
+                    .intersect(&s.objects, &ray, &Query::new(0.0, f64::INFINITY), &mut c)
+                    .0,
+                brute
+                    .intersect(&s.objects, &ray, &Query::new(0.0, f64::INFINITY), &mut c)
+                    .0,
             );
             assert_eq!(
                 a.map(|h| (h.object, h.t.to_bits())),
@@ -40,8 +44,12 @@ fn agree(name: &str, s: &Scene, rays: usize) {
             );
             let far = (target - o).length();
             assert_eq!(
-                accel.occluded(&s.objects, &ray, 0.0, far, &mut c),
-                brute.occluded(&s.objects, &ray, 0.0, far, &mut c),
+                accel
+                    .occluder(&s.objects, &ray, &Query::new(0.0, far), None, &mut c)
+                    .is_some(),
+                brute
+                    .occluder(&s.objects, &ray, &Query::new(0.0, far), None, &mut c)
+                    .is_some(),
                 "{name}, {kind}: shadow ray {k}"
             );
         }
