@@ -11,7 +11,7 @@ mod common;
 mod docker;
 
 use docker::{PROJECT_PREFIX, Project};
-use octofarm_master::farm_client::{self, JobClient};
+use octofarm_master::client::{self, JobClient};
 use octofarm_proto::v1;
 use std::io::{BufRead, BufReader, Read};
 use std::path::PathBuf;
@@ -261,7 +261,7 @@ impl Farm {
     fn new(url: &str, dir_name: &str) -> Farm {
         let rt = tokio::runtime::Runtime::new().expect("tokio runtime");
         let client = rt
-            .block_on(farm_client::connect(url))
+            .block_on(client::connect(url))
             .expect("the published master port answers");
         let dir = std::env::temp_dir().join(dir_name);
         let _ = std::fs::remove_dir_all(&dir);
@@ -364,12 +364,12 @@ impl Farm {
             assert!(
                 !job.state().is_final(),
                 "job {job_id} ended before {what}: {}",
-                farm_client::format_summary(&job)
+                client::format_summary(&job)
             );
             assert!(
                 Instant::now() < deadline,
                 "no {what} within {TIMEOUT:?}: {}",
-                farm_client::format_summary(&job)
+                client::format_summary(&job)
             );
             std::thread::sleep(Duration::from_millis(20));
         }
@@ -381,7 +381,7 @@ impl Farm {
             job.state(),
             v1::JobState::Finished,
             "{}",
-            farm_client::format_summary(job)
+            client::format_summary(job)
         );
         let farm = std::fs::read(self.outputs(job.job_id)).expect("the submitted job's image");
         assert!(

@@ -32,7 +32,7 @@ async fn a_dashboard_cancel_survives_a_master_restart() {
     .await
     .unwrap();
     assert_eq!(answer.status, 303, "{answer:?}");
-    let state = |c: &mut octofarm_master::farm_client::JobClient, id| {
+    let state = |c: &mut octofarm_master::client::JobClient, id| {
         let mut c = c.clone();
         async move {
             c.get_job(v1::GetJobRequest { job_id: id })

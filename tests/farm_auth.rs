@@ -110,7 +110,7 @@ async fn every_rpc_refuses_a_missing_or_wrong_token_and_changes_nothing() {
         token: Some(TOKEN.into()),
         ca: None,
     };
-    let mut client = octofarm_master::farm_client::connect_with(&master.url, &access)
+    let mut client = octofarm_master::client::connect_with(&master.url, &access)
         .await
         .unwrap();
     let jobs = client
@@ -158,7 +158,7 @@ async fn a_worker_with_the_token_renders_and_one_without_gets_nothing() {
     let intruder = Worker::start(&master.url, "intruder", 1);
     // A client without the token cannot submit.
     let mut anon = master.client().await;
-    let refused = octofarm_master::farm_client::submit(
+    let refused = octofarm_master::client::submit(
         &mut anon,
         std::fs::read(&path).unwrap(),
         "x.nff",
@@ -169,7 +169,7 @@ async fn a_worker_with_the_token_renders_and_one_without_gets_nothing() {
     .unwrap_err();
     assert!(refused.to_string().contains("token"), "{refused}");
 
-    let mut client = octofarm_master::farm_client::connect_with(&master.url, &access)
+    let mut client = octofarm_master::client::connect_with(&master.url, &access)
         .await
         .unwrap();
     let job = submit(&mut client, &path, &settings).await;
@@ -207,14 +207,14 @@ async fn over_tls_with_a_token_a_job_renders_and_plain_text_is_refused() {
         token: Some(TOKEN.into()),
         ca: None,
     };
-    let plain = octofarm_master::farm_client::connect_with(&master.url, &no_tls)
+    let plain = octofarm_master::client::connect_with(&master.url, &no_tls)
         .await
         .map(|mut c| async move { c.list_jobs(v1::ListJobsRequest {}).await });
     match plain {
         Err(_) => {}
         Ok(call) => assert!(call.await.is_err(), "plain text refused by a TLS master"),
     }
-    let mut client = octofarm_master::farm_client::connect_with(&url, &access)
+    let mut client = octofarm_master::client::connect_with(&url, &access)
         .await
         .expect("TLS client connects");
     let w = Worker::start_with(&url, "tls", 1, access.clone());

@@ -47,9 +47,9 @@ fn serve(port: u16, dir: &Path) -> Child {
         .expect("octofarm serve starts")
 }
 
-async fn connect(url: &str) -> octofarm_master::farm_client::JobClient {
+async fn connect(url: &str) -> octofarm_master::client::JobClient {
     for _ in 0..200 {
-        if let Ok(c) = octofarm_master::farm_client::connect(url).await {
+        if let Ok(c) = octofarm_master::client::connect(url).await {
             return c;
         }
         tokio::time::sleep(Duration::from_millis(25)).await;

@@ -71,7 +71,7 @@ async fn load(data_dir: Option<std::path::PathBuf>) {
         let url = master.url.clone();
         let settings = settings.clone();
         clients.push(tokio::spawn(async move {
-            let mut client = octofarm_master::farm_client::connect(&url).await.unwrap();
+            let mut client = octofarm_master::client::connect(&url).await.unwrap();
             let (mut submits, mut gets, mut jobs) = (Vec::new(), Vec::new(), Vec::new());
             for j in 0..JOBS_PER_CLIENT {
                 let k = (c + j) % 3;
@@ -82,7 +82,7 @@ async fn load(data_dir: Option<std::path::PathBuf>) {
             }
             // GetJob under load: once per job while the farm is busy, once when it is done
             // (the end itself is awaited on the watch stream, not polled).
-            let mut get = async |client: &mut octofarm_master::farm_client::JobClient, id| {
+            let mut get = async |client: &mut octofarm_master::client::JobClient, id| {
                 let t = Instant::now();
                 let job = client
                     .get_job(v1::GetJobRequest { job_id: id })

@@ -5,8 +5,8 @@
 //! renderer (workers render) or flag parsing (`commands::farm`).
 
 use octofarm_master::FarmError;
-use octofarm_master::farm_client;
-use octofarm_master::farm_service::{self, MasterConfig};
+use octofarm_master::MasterConfig;
+use octofarm_master::client;
 use octofarm_proto::v1;
 use octofarm_shared::RenderSettings;
 use octofarm_worker::WorkerConfig;
@@ -53,7 +53,7 @@ pub async fn render(
         data_dir: None,
         ..MasterConfig::default()
     };
-    let master = tokio::spawn(farm_service::run(config, listener, async {
+    let master = tokio::spawn(octofarm_master::run(config, listener, async {
         let _ = master_stopped.await;
     }));
 
@@ -74,20 +74,19 @@ pub async fn render(
     }
 
     let result = async {
-        let mut client = farm_client::connect(&url).await?;
+        let mut client = client::connect(&url).await?;
         let name = scene_path.display().to_string();
-        let job =
-            farm_client::submit(&mut client, scene, &name, settings, farm.rows_per_task).await?;
-        let job = farm_client::wait(&mut client, job.job_id, on_progress).await?;
+        let job = client::submit(&mut client, scene, &name, settings, farm.rows_per_task).await?;
+        let job = client::wait(&mut client, job.job_id, on_progress).await?;
         if job.state() != v1::JobState::Finished {
             return Err(FarmError::Other(format!(
                 "job {} ended {}: {}",
                 job.job_id,
-                farm_client::state_name(&job),
+                client::state_name(&job),
                 job.error
             )));
         }
-        let png = farm_client::fetch_image(&mut client, job.job_id).await?;
+        let png = client::fetch_image(&mut client, job.job_id).await?;
         Ok((job, png))
     }
     .await;

@@ -6,7 +6,7 @@
 //! Owns: [`RequireToken`], the tonic interceptor that checks the header before the request
 //! body is decoded or any handler runs (a refused call changes nothing), comparing in
 //! constant time. Must not touch: what a call does once let in, or TLS (that is the
-//! transport's, set up in `farm_service::run`).
+//! transport's, set up in `server::run`).
 
 use octofarm_proto::auth::{AUTHORIZATION, BEARER_PREFIX};
 use std::sync::Arc;

@@ -5,32 +5,41 @@
 //! The master never renders. The `octofarm` binary (crate `octofarm-cli`) serves, submits
 //! and watches through this library.
 //!
-//! Module map:
+//! Module map (each module uses only those above it, except `server`, which starts them all):
 //!
 //! | module | owns |
 //! |---|---|
-//! | [`farm_scheduler`] | jobs, tasks, leases, expiry, summaries: synchronous, injected clock |
-//! | [`farm_service`] | gRPC services, health, reflection, [`farm_service::run`] on a bound listener |
-//! | [`farm_convert`] | scheduler snapshots -> wire messages |
-//! | [`farm_client`] | client calls and the job summary text |
-//! | [`auth`] | the token every RPC but health must carry (`serve --token`) |
+//! | [`error`] | the crate's one error enum |
+//! | [`job`] | job, worker and lease ids, job states, submissions, task policies, job and worker views |
 //! | [`limits`] | what the master accepts from a peer: sizes, names, finite pixels |
 //! | [`store`] | the durable store of `--data-dir`: per-job append-only logs with CRC32 records |
-//! | [`farm_error`] | the crate's one error enum and its gRPC `Status` mapping |
-//! | [`http`] | the web dashboard (live job pages, farm, job list), `/metrics`, on `serve --http` |
+//! | [`scheduler`] | tasks, leases, runs, cutting, expiry, summaries: synchronous, injected clock |
+//! | [`metrics`] | gRPC call latencies and the Prometheus text of `/metrics` |
+//! | [`config`] | [`MasterConfig`]: how a master runs |
+//! | `farm` | the scheduler behind one lock, the store, change events: submit, lease, complete, cancel, assemble, durable before acknowledged |
+//! | [`grpc`] | `JobService` and `WorkerService` adapters, wire conversions, the `FarmError` <-> `Status` mapping |
+//! | [`auth`] | the token every RPC but health must carry (`serve --token`) |
+//! | [`dashboard`] | the web dashboard (live job pages, farm, job list) and `/metrics`, on `serve --http` |
+//! | [`server`] | [`run`]: the farm, gRPC, dashboard and lease-expiry ticker on a bound listener |
+//! | [`client`] | client calls and the job summary text |
 //!
 //! Must not touch: the renderer's internals (`octofarm-shared`), the worker's loop
 //! (`octofarm-worker`).
 
 pub mod auth;
-pub mod farm_client;
-pub mod farm_convert;
-pub mod farm_error;
-pub mod farm_scheduler;
-pub mod farm_service;
-pub mod http;
+pub mod client;
+pub mod config;
+pub mod dashboard;
+pub mod error;
+mod farm;
+pub mod grpc;
+pub mod job;
 pub mod limits;
+pub mod metrics;
+pub mod scheduler;
+pub mod server;
 pub mod store;
 
-pub use farm_error::FarmError;
-pub use farm_service::{MasterConfig, TlsIdentity, run};
+pub use config::{HttpConfig, HttpListen, MasterConfig, TlsIdentity};
+pub use error::FarmError;
+pub use server::{run, run_with_clock};

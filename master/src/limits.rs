@@ -7,7 +7,7 @@
 //! RESOURCE_EXHAUSTED). Must not touch: render settings' own ranges
 //! (`RenderSettings::validate` in `octofarm-shared`) or scheduling.
 
-use crate::farm_error::FarmError;
+use crate::error::FarmError;
 
 /// Longest scene or worker name, in bytes (listings and parser messages show it).
 pub const MAX_NAME_BYTES: usize = 1024;

@@ -4,8 +4,8 @@
 #![allow(dead_code)]
 
 use octofarm_master::MasterConfig;
-pub use octofarm_master::farm_client::{self, JobClient};
-use octofarm_master::farm_scheduler::SchedulerConfig;
+pub use octofarm_master::client::{self, JobClient};
+use octofarm_master::scheduler::SchedulerConfig;
 use octofarm_proto::v1;
 use octofarm_shared::{RenderSettings, Renderer, image_out, nff};
 use octofarm_worker::WorkerConfig;
@@ -120,7 +120,7 @@ impl Master {
 
     /// A client of its JobService.
     pub async fn client(&self) -> JobClient {
-        farm_client::connect(&self.url).await.expect("connect")
+        client::connect(&self.url).await.expect("connect")
     }
 
     /// A raw client of its WorkerService, for tests that play the worker by hand.
@@ -215,7 +215,7 @@ impl Worker {
 pub async fn submit(client: &mut JobClient, path: &Path, settings: &RenderSettings) -> u64 {
     let bytes = std::fs::read(path).unwrap();
     let name = path.file_name().unwrap().to_string_lossy().to_string();
-    farm_client::submit(client, bytes, &name, settings, 0)
+    client::submit(client, bytes, &name, settings, 0)
         .await
         .expect("submit")
         .job_id
@@ -282,7 +282,7 @@ pub async fn poll_until(
 
 /// The finished job's PNG.
 pub async fn fetch(client: &mut JobClient, job_id: u64) -> Vec<u8> {
-    farm_client::fetch_image(client, job_id)
+    client::fetch_image(client, job_id)
         .await
         .expect("fetch image")
 }

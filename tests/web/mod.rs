@@ -4,7 +4,7 @@
 #![allow(dead_code)]
 
 use octofarm_master::MasterConfig;
-use octofarm_master::http::{HttpConfig, HttpListen};
+use octofarm_master::{HttpConfig, HttpListen};
 use serde_json::{Value, json};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::net::{SocketAddr, TcpStream};

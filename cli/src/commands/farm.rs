@@ -2,14 +2,15 @@
 //! and the farm path of `render` ([`render_on_local_farm`]).
 //!
 //! Owns: their flags, progress bars and printing. Thin: every call goes to the
-//! `octofarm_master` library (`farm_service::run`, `farm_client`) and [`crate::local_farm`]. Must not
+//! `octofarm_master` library (`run`, `client`) and [`crate::local_farm`]. Must not
 //! touch: the local render path (`commands::render`) or scheduling.
 
 use crate::local_farm::{self, LocalFarm};
 use crate::render_opts::RenderOpts;
 use indicatif::{ProgressBar, ProgressStyle};
-use octofarm_master::farm_client::{self, DEFAULT_MASTER};
-use octofarm_master::farm_scheduler::{DEFAULT_POLICY, SchedulerConfig, TaskPolicy};
+use octofarm_master::client::{self, DEFAULT_MASTER};
+use octofarm_master::job::{DEFAULT_POLICY, TaskPolicy};
+use octofarm_master::scheduler::SchedulerConfig;
 use octofarm_master::{FarmError, MasterConfig};
 use octofarm_proto::v1;
 use octofarm_shared::RenderSettings;
@@ -58,12 +59,12 @@ pub struct MasterArg {
 
 impl MasterArg {
     /// Connect to the master's client face with this token and CA.
-    pub async fn connect(&self) -> Result<farm_client::JobClient, FarmError> {
+    pub async fn connect(&self) -> Result<client::JobClient, FarmError> {
         let access = octofarm_proto::auth::Access {
             token: self.token.clone().filter(|t| !t.is_empty()),
             ca: self.ca.clone(),
         };
-        farm_client::connect_with(&self.master, &access).await
+        client::connect_with(&self.master, &access).await
     }
 }
 
@@ -280,7 +281,7 @@ pub fn render_on_local_farm(
     )?;
     bar.finish_and_clear();
     write_file(out, &png)?;
-    print!("{}", farm_client::format_summary(&job));
+    print!("{}", client::format_summary(&job));
     Ok(())
 }
 
@@ -311,8 +312,8 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
                 source,
             })?;
             eprintln!("octofarm dashboard on http://{at}/ (metrics at /metrics)");
-            Some(octofarm_master::http::HttpConfig {
-                listen: octofarm_master::http::HttpListen::Bound(std::sync::Arc::new(l)),
+            Some(octofarm_master::HttpConfig {
+                listen: octofarm_master::HttpListen::Bound(std::sync::Arc::new(l)),
                 // None: the dashboard wants the master's --token, when there is one.
                 token: None,
             })
@@ -380,7 +381,7 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
     })?;
     let mut client = a.master.connect().await?;
     let name = a.scene.display().to_string();
-    let job = farm_client::submit(
+    let job = client::submit(
         &mut client,
         scene,
         &name,
@@ -395,7 +396,7 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
     eprintln!("job {}", job.job_id);
     let job = follow(&mut client, job.job_id, a.quiet).await?;
     if let Some(out) = &a.out {
-        let png = farm_client::fetch_image(&mut client, job.job_id).await?;
+        let png = client::fetch_image(&mut client, job.job_id).await?;
         write_file(out, &png)?;
     }
     Ok(())
@@ -408,7 +409,7 @@ async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
         eprintln!("no jobs");
     }
     for job in &list.jobs {
-        println!("{}", farm_client::format_job_line(job));
+        println!("{}", client::format_job_line(job));
     }
     Ok(())
 }
@@ -423,7 +424,7 @@ async fn fetch(a: &FetchArgs) -> Result<(), FarmError> {
     if a.wait {
         follow(&mut client, a.job, a.quiet).await?;
     }
-    let png = farm_client::fetch_image(&mut client, a.job).await?;
+    let png = client::fetch_image(&mut client, a.job).await?;
     write_file(&a.out, &png)
 }
 
@@ -433,7 +434,7 @@ async fn cancel(a: &JobArgs) -> Result<(), FarmError> {
         .cancel_job(v1::CancelJobRequest { job_id: a.job })
         .await?
         .into_inner();
-    println!("job {} {}", job.job_id, farm_client::state_name(&job));
+    println!("job {} {}", job.job_id, client::state_name(&job));
     Ok(())
 }
 
@@ -448,19 +449,19 @@ async fn rm(a: &JobArgs) -> Result<(), FarmError> {
 
 /// Watch a job with a progress bar, print its summary; an unfinished end is an error.
 async fn follow(
-    client: &mut farm_client::JobClient,
+    client: &mut client::JobClient,
     job_id: u64,
     quiet: bool,
 ) -> Result<v1::Job, FarmError> {
     let bar = progress_bar(quiet);
-    let job = farm_client::wait(client, job_id, |p| show(&bar, p)).await?;
+    let job = client::wait(client, job_id, |p| show(&bar, p)).await?;
     bar.finish_and_clear();
-    print!("{}", farm_client::format_summary(&job));
+    print!("{}", client::format_summary(&job));
     if job.state() != v1::JobState::Finished {
         return Err(FarmError::Other(format!(
             "job {} ended {}{}",
             job.job_id,
-            farm_client::state_name(&job),
+            client::state_name(&job),
             if job.error.is_empty() {
                 String::new()
             } else {
@@ -496,7 +497,7 @@ fn show(bar: &ProgressBar, p: &v1::JobProgress) {
     bar.set_message(format!(
         "{} workers, {rate:.1} rows/s, {}",
         job.active_workers,
-        farm_client::state_name(job)
+        client::state_name(job)
     ));
 }
 

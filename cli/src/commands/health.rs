@@ -6,7 +6,7 @@
 //! (`commands::farm`) or the service.
 
 use octofarm_master::FarmError;
-use octofarm_master::farm_client::DEFAULT_MASTER;
+use octofarm_master::client::DEFAULT_MASTER;
 use std::time::Duration;
 use tonic_health::pb::HealthCheckRequest;
 use tonic_health::pb::health_check_response::ServingStatus;

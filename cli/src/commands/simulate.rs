@@ -7,8 +7,8 @@
 
 use crate::commands::farm::Results;
 use crate::simulate::{self, Network, RowCosts, SimConfig, plot, validate};
-use octofarm_master::farm_client;
-use octofarm_master::farm_scheduler::TaskPolicy;
+use octofarm_master::client;
+use octofarm_master::job::TaskPolicy;
 use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -336,7 +336,7 @@ fn validate_cmd(v: &ValidateArgs) -> Result<(), String> {
             .block_on(validate::farm_run(&v.scene, &settings, n, policy))
             .map_err(|e| e.to_string())?;
         if v.summary && jobs.is_empty() {
-            print!("{}", farm_client::format_summary(&job));
+            print!("{}", client::format_summary(&job));
         }
         jobs.push((n, job));
     }

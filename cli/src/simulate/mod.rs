@@ -5,7 +5,7 @@
 //! Owns: the event loop, the worker and network models, per-row cost files ([`costs`]),
 //! the real-farm validation runs ([`validate`]) and the EU-vs-workers plot ([`plot`]).
 //! Must not touch: scheduling decisions (every lease and completion is a call into
-//! `farm_scheduler`, exactly as the gRPC service makes them), sockets, rendering.
+//! `octofarm_master::scheduler`, exactly as the master's farm makes them), sockets, rendering.
 //!
 //! The model, per worker (mirrors `octofarm-worker`):
 //! 1. at t = 0 every worker sends a LeaseTask; it reaches the master one `latency` later;
@@ -39,9 +39,9 @@ pub mod plot;
 pub mod validate;
 
 pub use costs::RowCosts;
-use octofarm_master::farm_scheduler::{
-    Assignment, Completion, JobState, ManualClock, Scheduler, SchedulerConfig, Submission,
-    TaskPolicy, TaskReport, WorkerId,
+use octofarm_master::job::{JobState, Submission, TaskPolicy, WorkerId};
+use octofarm_master::scheduler::{
+    Assignment, Completion, ManualClock, Scheduler, SchedulerConfig, TaskReport,
 };
 use octofarm_proto::v1::PixelEncoding;
 use octofarm_shared::{Counters, RenderSettings};
@@ -471,7 +471,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use octofarm_master::farm_scheduler::LeaseOutcome;
+    use octofarm_master::scheduler::LeaseOutcome;
 
     fn flat(rows: u32, cost: f64) -> RowCosts {
         RowCosts {

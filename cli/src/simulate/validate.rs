@@ -6,9 +6,10 @@
 
 use super::RowCosts;
 use octofarm_master::FarmError;
-use octofarm_master::farm_client;
-use octofarm_master::farm_scheduler::{SchedulerConfig, TaskPolicy};
-use octofarm_master::farm_service::{self, MasterConfig};
+use octofarm_master::MasterConfig;
+use octofarm_master::client;
+use octofarm_master::job::TaskPolicy;
+use octofarm_master::scheduler::SchedulerConfig;
 use octofarm_proto::v1;
 use octofarm_shared::RenderSettings;
 use octofarm_worker::WorkerConfig;
@@ -44,7 +45,7 @@ pub async fn farm_run(
         },
         ..MasterConfig::default()
     };
-    let master = tokio::spawn(farm_service::run(config, listener, async {
+    let master = tokio::spawn(octofarm_master::run(config, listener, async {
         let _ = master_stopped.await;
     }));
     let mut stops = Vec::new();
@@ -62,10 +63,10 @@ pub async fn farm_run(
         })));
     }
     let result = async {
-        let mut client = farm_client::connect(&url).await?;
+        let mut client = client::connect(&url).await?;
         let name = scene.display().to_string();
-        let job = farm_client::submit(&mut client, bytes, &name, settings, 0).await?;
-        farm_client::wait(&mut client, job.job_id, |_| {}).await
+        let job = client::submit(&mut client, bytes, &name, settings, 0).await?;
+        client::wait(&mut client, job.job_id, |_| {}).await
     }
     .await;
     for s in stops {

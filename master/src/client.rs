@@ -2,9 +2,9 @@
 //! in the thesis' terms. Used by the `octofarm` client commands and by the tests.
 //!
 //! Owns: client-side calls and formatting of a job. Must not touch: terminal handling
-//! (progress bars live in `cmd_farm`) or the server.
+//! (progress bars live in `octofarm-cli`) or the server.
 
-use crate::farm_error::FarmError;
+use crate::error::FarmError;
 use octofarm_proto::auth::{Access, Bearer};
 use octofarm_proto::v1::job_service_client::JobServiceClient;
 use octofarm_proto::{MAX_MESSAGE_BYTES, v1};

@@ -14,8 +14,8 @@
 //! snapshot again, so a dropped connection loses nothing.
 
 use super::{App, error, views};
-use crate::farm_scheduler::JobId;
-use crate::farm_service::{Event as FarmEvent, Farm};
+use crate::farm::{Event as FarmEvent, Farm};
+use crate::job::JobId;
 use axum::extract::{Path, State};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::response::{IntoResponse, Response};

@@ -4,7 +4,7 @@
 //! row-to-RGB8 conversion of the live preview (the PNG's own quantisation, so the finished
 //! preview equals the image). Must not touch: the scheduler's state (it only reads views).
 
-use crate::farm_scheduler::{JobState, JobView, WorkerView};
+use crate::job::{JobState, JobView, WorkerView};
 use base64::Engine as _;
 use serde_json::{Value, json};
 use std::time::Duration;

@@ -9,7 +9,7 @@
 //! the exporter crates bring an HTTP server of their own. Must not touch: scheduling, or the
 //! requests and responses it times (the layer only reads the path).
 
-use crate::farm_scheduler::{JobState, JobView, WorkerView};
+use crate::job::{JobState, JobView, WorkerView};
 use std::fmt::Write as _;
 use std::future::Future;
 use std::pin::Pin;

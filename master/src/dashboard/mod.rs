@@ -4,7 +4,7 @@
 //! Owns: the HTTP routes, their token check, the dashboard assets (compiled into the
 //! binary from `master/assets/dashboard/`: plain HTML, CSS and one script, no build step,
 //! nothing from a CDN), the JSON shapes the pages read ([`views`]), the server-sent event
-//! streams ([`sse`]) and the Prometheus text ([`metrics`]). Must not touch: scheduling
+//! streams ([`sse`]) and serving the Prometheus text ([`crate::metrics`]). Must not touch: scheduling
 //! (it reads snapshots and cancels through `Farm::cancel`, as gRPC CancelJob does, so a cancel is stored) or the gRPC services.
 //!
 //! | route | what |
@@ -23,53 +23,24 @@
 //! `?token=<token>` (which also sets a `SameSite=Strict` cookie, so the page's own requests
 //! and event streams carry it) or that cookie.
 
-pub mod metrics;
 pub mod sse;
 pub mod views;
 
-use crate::farm_error::FarmError;
-use crate::farm_service::Farm;
+use crate::config::HttpListen;
+use crate::error::FarmError;
+use crate::farm::Farm;
+use crate::metrics;
 use axum::Router;
 use axum::extract::{Path, Request, State};
 use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
-use std::net::SocketAddr;
 use std::sync::Arc;
 use tokio::task::JoinHandle;
 
 /// Name of the cookie that carries the token after a `?token=` visit.
 pub const TOKEN_COOKIE: &str = "octofarm_token";
-
-/// Where the HTTP server listens.
-#[derive(Debug, Clone)]
-pub enum HttpListen {
-    /// Bind this address when the master starts.
-    Addr(SocketAddr),
-    /// Serve on an already bound listener (tests bind 127.0.0.1:0 and read the port).
-    Bound(Arc<std::net::TcpListener>),
-}
-
-/// The HTTP part of the master's configuration.
-#[derive(Debug, Clone)]
-pub struct HttpConfig {
-    /// Where to listen.
-    pub listen: HttpListen,
-    /// When set, every HTTP route wants this token (see the module doc); `None` = the gRPC
-    /// API's token (`MasterConfig::token`, `serve --token`), if any.
-    pub token: Option<String>,
-}
-
-impl HttpConfig {
-    /// Listen on `addr`, no token.
-    pub fn on(addr: SocketAddr) -> Self {
-        HttpConfig {
-            listen: HttpListen::Addr(addr),
-            token: None,
-        }
-    }
-}
 
 /// State shared by the handlers.
 #[derive(Clone)]

@@ -28,8 +28,8 @@
 //! Owns: the file format, replay and deletion. Must not touch: scheduling (it hands the
 //! scheduler [`StoredJob`]s to restore) or the image encoding.
 
-use crate::farm_error::FarmError;
-use crate::farm_scheduler::{JobId, JobState, Submission, TaskPolicy};
+use crate::error::FarmError;
+use crate::job::{JobId, JobState, Submission, TaskPolicy};
 use octofarm_shared::RenderSettings;
 use std::collections::HashMap;
 use std::fs::{self, File, OpenOptions};

@@ -1,11 +1,18 @@
-//! Scheduler snapshots to wire messages (the master's half of the conversions; the
-//! settings/counters/pixels half is in `octofarm_proto::convert`).
+//! Wire <-> domain for the master (its half of the conversions; the settings/counters/pixels
+//! half is in `octofarm_proto::convert`).
 //!
-//! Owns: `JobView` -> `v1::Job`, states, assignments. Must not touch: scheduling decisions.
+//! Owns: `JobView` -> `v1::Job`, states, assignments -> `v1::Task`, and a submit request ->
+//! a checked [`Submission`] (the scene parsed, the settings and sizes within
+//! [`crate::limits`]). Must not touch: scheduling decisions.
 
-use crate::farm_scheduler::{Assignment, JobState, JobView, TaskTiming};
+use crate::error::FarmError;
+use crate::job::{JobState, JobView, Submission, TaskTiming};
+use crate::limits;
+use crate::scheduler::Assignment;
 use octofarm_proto::convert::counters_to_wire;
-use octofarm_proto::v1;
+use octofarm_proto::{scene_hash, v1};
+use octofarm_shared::{RenderSettings, nff};
+use std::sync::Arc;
 use std::time::Duration;
 
 impl From<JobState> for v1::JobState {
@@ -118,4 +125,42 @@ pub fn task_to_wire(
         x1: a.x1,
         result_encoding: results as i32,
     }
+}
+
+/// The parsed, checked form of a submit.
+pub(crate) fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Submission, FarmError> {
+    if req.scene.is_empty() {
+        return Err(FarmError::InvalidSettings("the scene is empty".into()));
+    }
+    if req.scene.len() > max {
+        return Err(FarmError::SceneTooLarge {
+            size: req.scene.len(),
+            limit: max,
+        });
+    }
+    limits::check_name("scene name", &req.scene_name)?;
+    let name = if req.scene_name.is_empty() {
+        "scene.nff".to_string()
+    } else {
+        req.scene_name
+    };
+    let scene =
+        nff::parse_bytes(&req.scene, &name).map_err(|e| FarmError::InvalidScene(e.to_string()))?;
+    let mut settings = RenderSettings::try_from(&req.settings.unwrap_or_default())?;
+    settings
+        .validate()
+        .map_err(|e| FarmError::InvalidSettings(e.to_string()))?;
+    let (width, height) = settings.output_size(scene.view.resolution);
+    limits::check_image_size(width, height)?;
+    settings.width = Some(width);
+    settings.height = Some(height);
+    Ok(Submission {
+        scene_hash: scene_hash(&req.scene),
+        scene: Arc::new(req.scene),
+        scene_name: name,
+        settings,
+        width,
+        height,
+        rows_per_task: (req.rows_per_task > 0).then_some(req.rows_per_task),
+    })
 }

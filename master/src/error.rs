@@ -1,9 +1,10 @@
-//! The master library's one error enum, and its mapping to gRPC `Status` (the only place).
+//! The master library's one error enum.
 //!
-//! Owns: every failure the scheduler, the service and the client helpers report. Must not
-//! touch: retry policy or printing — callers decide.
+//! Owns: every failure the scheduler, the store, the farm and the client helpers report.
+//! Must not touch: retry policy or printing — callers decide; the mapping to gRPC `Status`
+//! (both ways) is in `grpc`, the only place.
 
-use crate::farm_scheduler::{JobId, LeaseId, WorkerId};
+use crate::job::{JobId, LeaseId, WorkerId};
 
 /// Everything that can go wrong on the master side (and in the client helpers).
 #[derive(Debug, thiserror::Error)]
@@ -78,9 +79,14 @@ pub enum FarmError {
     /// The master is shutting down.
     #[error("the master is shutting down")]
     ShuttingDown,
-    /// A gRPC call failed (client helpers).
-    #[error("{}", .0.message())]
-    Rpc(#[from] tonic::Status),
+    /// A gRPC call failed (client helpers): the status' code and message.
+    #[error("{message}")]
+    Rpc {
+        /// The status code the peer answered.
+        code: tonic::Code,
+        /// Its message.
+        message: String,
+    },
     /// Connecting or serving failed.
     #[error("transport: {0}")]
     Transport(#[from] tonic::transport::Error),
@@ -101,34 +107,4 @@ pub enum FarmError {
     /// Anything else, with its explanation.
     #[error("{0}")]
     Other(String),
-}
-
-impl From<FarmError> for tonic::Status {
-    fn from(e: FarmError) -> Self {
-        use tonic::Status;
-        let msg = e.to_string();
-        match e {
-            FarmError::UnknownJob(_)
-            | FarmError::UnknownWorker(_)
-            | FarmError::UnknownLease(_)
-            | FarmError::UnknownScene(_) => Status::not_found(msg),
-            FarmError::NotYourLease { .. } => Status::permission_denied(msg),
-            FarmError::WrongLength { .. }
-            | FarmError::BadRun(_)
-            | FarmError::BadPixels { .. }
-            | FarmError::InvalidScene(_)
-            | FarmError::InvalidSettings(_)
-            | FarmError::Convert(_) => Status::invalid_argument(msg),
-            FarmError::SceneTooLarge { .. } => Status::resource_exhausted(msg),
-            FarmError::NotFinished { .. } | FarmError::NotFinal { .. } => {
-                Status::failed_precondition(msg)
-            }
-            FarmError::ShuttingDown => Status::unavailable(msg),
-            FarmError::Rpc(s) => s,
-            FarmError::Transport(_)
-            | FarmError::Io { .. }
-            | FarmError::Render(_)
-            | FarmError::Other(_) => Status::internal(msg),
-        }
-    }
 }

@@ -1,0 +1,97 @@
+//! How a master runs: the configuration `octofarm serve` builds from its flags and
+//! [`crate::server::run`] takes.
+//!
+//! Owns: [`MasterConfig`] and its parts (TLS identity, the dashboard's listener and token),
+//! plain data with defaults. Must not touch: what the parts do (the farm, the gRPC server,
+//! the dashboard read them).
+
+use crate::scheduler::SchedulerConfig;
+use octofarm_proto::{MAX_MESSAGE_BYTES, v1};
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+/// How the master runs.
+#[derive(Debug, Clone)]
+pub struct MasterConfig {
+    /// Where finished images are written as `job-<id>.png`; `None` = in memory only.
+    pub data_dir: Option<PathBuf>,
+    /// Scheduling policy (lease timeout, rows per task, failure limits).
+    pub scheduler: SchedulerConfig,
+    /// Largest scene accepted at submit, in bytes.
+    pub max_scene_bytes: usize,
+    /// The web dashboard and `/metrics` (`serve --http ADDR`); `None` = no HTTP server.
+    pub http: Option<HttpConfig>,
+    /// The shared token every gRPC call but health must carry as `authorization: Bearer
+    /// <token>` (`serve --token` / `OCTOFARM_TOKEN`); `None` = no authentication.
+    /// (The dashboard may reuse it.)
+    pub token: Option<String>,
+    /// Certificate and key for TLS (`serve --tls-cert/--tls-key`); `None` = plain TCP.
+    pub tls: Option<TlsIdentity>,
+    /// How workers are asked to send pixels (`serve --results`): 8-bit LZ4 by default (the
+    /// image is an 8-bit PNG either way, byte-identical).
+    pub results: v1::PixelEncoding,
+}
+
+/// The master's TLS certificate chain and private key, PEM.
+#[derive(Clone)]
+pub struct TlsIdentity {
+    /// Certificate chain, PEM.
+    pub cert_pem: Vec<u8>,
+    /// Private key, PEM.
+    pub key_pem: Vec<u8>,
+}
+
+impl std::fmt::Debug for TlsIdentity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        // The key stays out of logs.
+        write!(
+            f,
+            "TlsIdentity({} bytes of certificate)",
+            self.cert_pem.len()
+        )
+    }
+}
+
+impl Default for MasterConfig {
+    fn default() -> Self {
+        MasterConfig {
+            data_dir: Some(PathBuf::from("octofarm-data")),
+            scheduler: SchedulerConfig::default(),
+            max_scene_bytes: MAX_MESSAGE_BYTES - (1 << 20),
+            http: None,
+            token: None,
+            tls: None,
+            results: v1::PixelEncoding::Rgb8Lz4,
+        }
+    }
+}
+
+/// Where the HTTP server listens.
+#[derive(Debug, Clone)]
+pub enum HttpListen {
+    /// Bind this address when the master starts.
+    Addr(SocketAddr),
+    /// Serve on an already bound listener (tests bind 127.0.0.1:0 and read the port).
+    Bound(Arc<std::net::TcpListener>),
+}
+
+/// The HTTP part of the master's configuration.
+#[derive(Debug, Clone)]
+pub struct HttpConfig {
+    /// Where to listen.
+    pub listen: HttpListen,
+    /// When set, every HTTP route wants this token (see the `dashboard` module doc); `None` = the gRPC
+    /// API's token (`MasterConfig::token`, `serve --token`), if any.
+    pub token: Option<String>,
+}
+
+impl HttpConfig {
+    /// Listen on `addr`, no token.
+    pub fn on(addr: SocketAddr) -> Self {
+        HttpConfig {
+            listen: HttpListen::Addr(addr),
+            token: None,
+        }
+    }
+}

@@ -1,0 +1,428 @@
+//! The farm: the scheduler behind one lock, the durable store, and the change events every
+//! watcher follows. Submit, lease, complete, release, cancel, delete and assemble, each
+//! durable before it is acknowledged.
+//!
+//! Owns: the order of scheduler call, store write and event for each operation (a job is
+//! on disk before its submit is answered; accepted rows are on disk before the worker hears
+//! and before any view shows them), waiting for work (long-polled leases), writing finished
+//! images to the data dir, restoring the store at start. Must not touch: the wire (the gRPC
+//! adapters in `grpc` convert and delegate to this; the dashboard reads it), scheduling
+//! decisions (all in [`crate::scheduler`]) or rendering.
+
+use crate::config::MasterConfig;
+use crate::error::FarmError;
+use crate::job::{JobId, JobState, JobView, LeaseId, Submission, WorkerId};
+use crate::metrics::RpcLatency;
+use crate::scheduler::{Assignment, Clock, Completion, ReleaseReason, Scheduler, TaskReport};
+use crate::store::{Piece, Store};
+use octofarm_shared::Counters;
+use std::sync::{Arc, Mutex, MutexGuard};
+use std::time::Duration;
+use tokio::sync::{Notify, broadcast, watch};
+
+/// Longest a lease request is held waiting for work.
+pub const MAX_LEASE_WAIT: Duration = Duration::from_secs(5);
+
+/// Something changed in a job; watchers re-read it. `rows` = rows newly finished.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Event {
+    /// The job that changed.
+    pub(crate) job: JobId,
+    /// Rows `y0..y1` newly finished, if any.
+    pub(crate) rows: Option<(u32, u32)>,
+}
+
+/// What a lease request came to.
+#[derive(Debug)]
+pub(crate) enum Leased {
+    /// A run of tasks, in row order (at least one).
+    Run(Vec<Assignment>),
+    /// Nothing within the wait; the worker may ask again after `retry_after`.
+    NoTask {
+        /// How long the worker should wait before asking again (zero: at once).
+        retry_after: Duration,
+    },
+    /// The master is shutting down: the worker should stop.
+    Stop,
+}
+
+/// What handing in a run came to.
+#[derive(Debug, Default, PartialEq)]
+pub(crate) struct Handed {
+    /// Tasks of the run accepted into their images.
+    pub(crate) accepted: u32,
+    /// Why the first dropped task was dropped; empty if none was.
+    pub(crate) reason: String,
+}
+
+/// State shared by the gRPC adapters, the dashboard and the background tasks.
+pub(crate) struct Farm {
+    /// The scheduler; every call goes through [`Farm::sched`].
+    sched: Mutex<Scheduler>,
+    /// How this master runs.
+    pub(crate) config: MasterConfig,
+    /// Change events: every job change, for watch streams and the dashboard.
+    pub(crate) events: broadcast::Sender<Event>,
+    /// Woken when work may have appeared (submit, release, expiry, shutdown).
+    work: Notify,
+    /// True once the master is shutting down.
+    pub(crate) shutdown: watch::Receiver<bool>,
+    /// gRPC call latencies, for `/metrics`.
+    pub(crate) rpc: Arc<RpcLatency>,
+    /// The durable store of `data_dir` (`None` = memory only).
+    store: Option<Arc<Store>>,
+}
+
+impl Farm {
+    /// A farm over `clock`, with the store of `config.data_dir` restored into it; returns it
+    /// with the jobs whose image must be (re)written ([`Farm::assemble`] them).
+    pub(crate) fn open(
+        config: MasterConfig,
+        clock: Arc<dyn Clock>,
+        shutdown: watch::Receiver<bool>,
+    ) -> Result<(Arc<Farm>, Vec<JobId>), FarmError> {
+        let mut sched = Scheduler::new(config.scheduler.clone(), clock);
+        let (store, to_assemble) = match &config.data_dir {
+            Some(dir) => {
+                let (store, to_assemble) = restore(dir, &mut sched)?;
+                (Some(Arc::new(store)), to_assemble)
+            }
+            None => (None, Vec::new()),
+        };
+        let farm = Arc::new(Farm {
+            sched: Mutex::new(sched),
+            config,
+            events: broadcast::channel(1024).0,
+            work: Notify::new(),
+            shutdown,
+            rpc: Arc::default(),
+            store,
+        });
+        Ok((farm, to_assemble))
+    }
+
+    pub(crate) fn sched(&self) -> MutexGuard<'_, Scheduler> {
+        // A panic while holding the lock is a bug; the data is still consistent enough to
+        // report on, so keep serving.
+        self.sched.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    pub(crate) fn publish(&self, job: JobId, rows: Option<(u32, u32)>) {
+        let _ = self.events.send(Event { job, rows });
+    }
+
+    /// True once the master is shutting down.
+    pub(crate) fn shutting_down(&self) -> bool {
+        *self.shutdown.borrow()
+    }
+
+    /// Wake every lease request waiting for work.
+    pub(crate) fn wake_workers(&self) {
+        self.work.notify_waiters();
+    }
+
+    /// Queue a checked submission; durable before acknowledged (stored under the lock, so no
+    /// worker can lease from a job that is not on disk yet). Returns its id and view.
+    pub(crate) fn submit(&self, sub: Submission) -> Result<(JobId, JobView), FarmError> {
+        let (id, view) = {
+            let mut s = self.sched();
+            let copy = self.store.as_ref().map(|_| sub.clone());
+            let id = s.submit(sub)?;
+            let view = s.job(id)?;
+            if let (Some(store), Some(copy)) = (&self.store, copy)
+                && let Err(e) = store.create(id, &copy, view.policy)
+            {
+                let _ = s.cancel(id);
+                let _ = s.remove(id);
+                return Err(FarmError::Other(format!("storing the job failed: {e}")));
+            }
+            (id, view)
+        };
+        self.work.notify_waiters();
+        self.publish(id, None);
+        Ok((id, view))
+    }
+
+    /// Cancel a job (gRPC CancelJob and the dashboard's button): in the scheduler, then
+    /// durably in the store (a restarted master keeps it cancelled), then tell watchers.
+    pub(crate) async fn cancel(&self, id: JobId) -> Result<JobView, FarmError> {
+        let view = self.sched().cancel(id)?;
+        if let Some(store) = &self.store
+            && view.state == JobState::Cancelled
+        {
+            let store = store.clone();
+            tokio::task::spawn_blocking(move || store.append_end(id, JobState::Cancelled, None))
+                .await
+                .map_err(|e| FarmError::Other(format!("store task panicked: {e}")))??;
+        }
+        self.publish(id, None);
+        Ok(view)
+    }
+
+    /// Remove a final job, from the scheduler and then from the store.
+    pub(crate) async fn delete(&self, id: JobId) -> Result<(), FarmError> {
+        self.sched().remove(id)?;
+        if let Some(store) = &self.store {
+            let store = store.clone();
+            tokio::task::spawn_blocking(move || store.remove(id))
+                .await
+                .map_err(|e| FarmError::Other(e.to_string()))??;
+        }
+        self.publish(id, None);
+        Ok(())
+    }
+
+    /// Lease the worker a run of up to `max_rows` rows ([`Scheduler::lease_run`]), in row
+    /// order; empty = nothing now. Watchers of the run's job are told.
+    pub(crate) fn lease_run(
+        &self,
+        worker: WorkerId,
+        max_rows: u32,
+    ) -> Result<Vec<Assignment>, FarmError> {
+        let run = self.sched().lease_run(worker, max_rows)?;
+        if let Some(first) = run.first() {
+            self.publish(first.job_id, None);
+        }
+        Ok(run)
+    }
+
+    /// Lease a run, waiting up to `wait` (at most [`MAX_LEASE_WAIT`]) for work to appear.
+    pub(crate) async fn lease_wait(
+        &self,
+        worker: WorkerId,
+        max_rows: u32,
+        wait: Duration,
+    ) -> Result<Leased, FarmError> {
+        let wait = wait.min(MAX_LEASE_WAIT);
+        let deadline = tokio::time::Instant::now() + wait;
+        let mut shutdown = self.shutdown.clone();
+        loop {
+            if *shutdown.borrow() {
+                return Ok(Leased::Stop);
+            }
+            // Register interest before looking, so a submit in between wakes us.
+            let notified = self.work.notified();
+            tokio::pin!(notified);
+            notified.as_mut().enable();
+            let leased = self.lease_run(worker, max_rows)?;
+            if !leased.is_empty() {
+                return Ok(Leased::Run(leased));
+            }
+            tokio::select! {
+                _ = &mut notified => continue,
+                _ = tokio::time::sleep_until(deadline) => return Ok(Leased::NoTask {
+                    retry_after: if wait.is_zero() { Duration::from_millis(200) } else { Duration::ZERO },
+                }),
+                _ = shutdown.changed() => continue,
+            }
+        }
+    }
+
+    /// Hand in a run's pixels (the leases in row order, their pixels concatenated). Durable
+    /// before acknowledged: accepted pieces are on disk before this returns, and held out of
+    /// every job view until they are. A job whose last rows came in is assembled.
+    pub(crate) async fn complete_run(
+        self: &Arc<Self>,
+        worker: WorkerId,
+        leases: &[LeaseId],
+        pixels: Vec<[f32; 3]>,
+        counters: &Counters,
+        report: TaskReport,
+    ) -> Result<Handed, FarmError> {
+        let (completions, pieces, held) = {
+            let mut s = self.sched();
+            let pieces: Vec<_> = leases.iter().map(|&l| s.lease_piece(l)).collect();
+            let c = s.complete_run(worker, leases, &pixels, counters, report)?;
+            // Rows a durable master accepts are held out of every job view until they
+            // are on disk (a watcher must never see a row a crash could still lose).
+            let mut held: Vec<(JobId, u32)> = Vec::new();
+            if self.store.is_some() {
+                for c in &c {
+                    if let Completion::Accepted { job_id, y0, y1, .. } = *c
+                        && y1 > y0
+                    {
+                        s.hold_unstored(job_id, y1 - y0);
+                        held.push((job_id, y1 - y0));
+                    }
+                }
+            }
+            (c, pieces, held)
+        };
+        if let Some(store) = &self.store {
+            // Cut the pixels into the pieces from the back, so a lone task's pixels move
+            // into its piece without a copy.
+            let mut pixels = pixels;
+            let mut accepted = Vec::new();
+            for (c, piece) in completions.iter().zip(&pieces).rev() {
+                let Some((job, y0, y1, x0, x1)) = *piece else {
+                    continue;
+                };
+                let n = (y1 - y0) as usize * (x1 - x0) as usize;
+                let pixels = pixels.split_off(pixels.len().saturating_sub(n));
+                if matches!(c, Completion::Accepted { .. }) {
+                    accepted.push((
+                        job,
+                        Piece {
+                            y0,
+                            y1,
+                            x0,
+                            x1,
+                            pixels,
+                        },
+                    ));
+                }
+            }
+            // In row order, as the run's tasks.
+            accepted.reverse();
+            let stored = if accepted.is_empty() {
+                Ok(Ok(()))
+            } else {
+                let store = store.clone();
+                tokio::task::spawn_blocking(move || {
+                    accepted
+                        .iter()
+                        .try_for_each(|(job, piece)| store.append_piece(*job, piece))
+                })
+                .await
+            };
+            {
+                let mut s = self.sched();
+                for &(job, rows) in &held {
+                    s.release_stored(job, rows);
+                }
+            }
+            stored
+                .map_err(|e| FarmError::Other(e.to_string()))?
+                .map_err(|e| FarmError::Other(format!("storing the result failed: {e}")))?;
+        }
+        let mut handed = Handed::default();
+        for c in completions {
+            match c {
+                Completion::Accepted {
+                    job_id,
+                    y0,
+                    y1,
+                    job_complete,
+                } => {
+                    handed.accepted += 1;
+                    // A row segment that does not finish its row adds no row (y0 == y1).
+                    self.publish(job_id, (y1 > y0).then_some((y0, y1)));
+                    if job_complete {
+                        self.assemble(job_id).await;
+                    }
+                }
+                Completion::Dropped(why) => {
+                    if handed.reason.is_empty() {
+                        handed.reason = why.to_string();
+                    }
+                }
+            }
+        }
+        Ok(handed)
+    }
+
+    /// A worker gives a lease back (`message` already clipped); a job that fails by it is
+    /// stored as failed. Returns the lease's job.
+    pub(crate) async fn release(
+        &self,
+        worker: WorkerId,
+        lease: LeaseId,
+        reason: ReleaseReason,
+        message: &str,
+    ) -> Result<JobId, FarmError> {
+        let job = self.sched().release(worker, lease, reason, message)?;
+        if let Some(store) = &self.store {
+            let view = self.sched().job(job)?;
+            if view.state == JobState::Failed {
+                let store = store.clone();
+                let error = view.error.clone();
+                tokio::task::spawn_blocking(move || {
+                    store.append_end(job, JobState::Failed, error.as_deref())
+                })
+                .await
+                .map_err(|e| FarmError::Other(e.to_string()))??;
+            }
+        }
+        self.work.notify_waiters();
+        self.publish(job, None);
+        Ok(job)
+    }
+
+    /// Requeue the tasks of expired leases; wake waiting workers and tell watchers.
+    pub(crate) fn expire_due(&self) {
+        let touched = self.sched().expire_due();
+        if !touched.is_empty() {
+            self.work.notify_waiters();
+            for job in touched {
+                self.publish(job, None);
+            }
+        }
+    }
+
+    /// Write a finished job's image (PNG) and mark it Finished (or Failed).
+    pub(crate) async fn assemble(self: &Arc<Self>, job: JobId) {
+        let input = self.sched().image_input(job);
+        let farm = self.clone();
+        let result = tokio::task::spawn_blocking(move || -> Result<_, String> {
+            let (w, h, px) = input.map_err(|e| e.to_string())?;
+            let png =
+                octofarm_shared::image_out::encode_png(w, h, &px).map_err(|e| e.to_string())?;
+            let path = match &farm.config.data_dir {
+                Some(dir) => {
+                    std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+                    let path = dir.join(format!("job-{job}.png"));
+                    octofarm_shared::image_out::write_atomic(&path, &png)
+                        .map_err(|e| e.to_string())?;
+                    Some(path)
+                }
+                None => None,
+            };
+            Ok((path, Arc::new(png)))
+        })
+        .await
+        .unwrap_or_else(|e| Err(format!("image task panicked: {e}")));
+        let stored = match (&self.store, &result) {
+            (Some(store), Ok(_)) => store.append_end(job, JobState::Finished, None),
+            (Some(store), Err(e)) => store.append_end(job, JobState::Failed, Some(e)),
+            (None, _) => Ok(()),
+        };
+        if let Err(e) = stored {
+            eprintln!("octofarm master: store: {e}");
+        }
+        let _ = self.sched().image_written(job, result);
+        self.publish(job, None);
+    }
+}
+
+/// Open the store in `dir` and put every stored job back into `sched`; returns the store
+/// and the jobs whose image must be (re)written. Problems are printed, never hidden.
+fn restore(dir: &std::path::Path, sched: &mut Scheduler) -> Result<(Store, Vec<JobId>), FarmError> {
+    let store = Store::open(dir)?;
+    let (jobs, unreadable) = store.load()?;
+    for bad in unreadable {
+        eprintln!("octofarm master: store: {bad}: left on disk, not loaded");
+    }
+    let mut to_assemble = Vec::new();
+    for job in jobs {
+        let id = job.id;
+        if let Some(p) = &job.problem {
+            eprintln!("octofarm master: store: job {id}: {p}");
+        }
+        let finished = matches!(job.end, Some((JobState::Finished, _)));
+        if sched.restore(job)? {
+            let path = store.image_path(id);
+            match std::fs::read(&path) {
+                Ok(png) if finished => {
+                    sched.image_written(id, Ok((Some(path), Arc::new(png))))?;
+                }
+                _ => to_assemble.push(id),
+            }
+        }
+    }
+    // Ids from this boot never meet a lease or worker id from an earlier one.
+    let boot = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(1, |d| d.as_millis() as u64);
+    sched.start_ids_at(boot << 12);
+    Ok((store, to_assemble))
+}

@@ -1,0 +1,187 @@
+//! `WorkerService`: the worker face of the master. Converts and delegates to the farm.
+//!
+//! Owns: the WorkerService RPCs, checking what a worker sends against [`crate::limits`],
+//! decoding result pixels, wire tasks. Must not touch: the scheduler's decisions or the store
+//! except through [`Farm`].
+
+use super::convert::task_to_wire;
+use super::{BoxStream, chunked};
+use crate::error::FarmError;
+use crate::farm::{Farm, Leased};
+use crate::limits;
+use crate::scheduler::{ReleaseReason, TaskReport};
+use octofarm_proto::convert::{counters_from_wire, decode_pixels};
+use octofarm_proto::v1;
+use octofarm_proto::v1::worker_service_server::WorkerService;
+use std::sync::Arc;
+use std::time::Duration;
+use tonic::{Request, Response, Status};
+
+/// The worker face.
+pub(crate) struct Workers(pub(crate) Arc<Farm>);
+
+#[tonic::async_trait]
+impl WorkerService for Workers {
+    async fn register(
+        &self,
+        req: Request<v1::RegisterRequest>,
+    ) -> Result<Response<v1::RegisterResponse>, Status> {
+        if self.0.shutting_down() {
+            return Err(FarmError::ShuttingDown.into());
+        }
+        let req = req.into_inner();
+        if req.threads == 0 {
+            return Err(FarmError::InvalidSettings("threads must be at least 1".into()).into());
+        }
+        if req.threads > limits::MAX_WORKER_THREADS {
+            return Err(FarmError::InvalidSettings(format!(
+                "threads {} is over the limit of {}",
+                req.threads,
+                limits::MAX_WORKER_THREADS
+            ))
+            .into());
+        }
+        limits::check_name("worker name", &req.name)?;
+        let mut s = self.0.sched();
+        let worker_id = s.register(&req.name);
+        s.set_worker_threads(worker_id, req.threads);
+        let timeout = s.config().lease_timeout;
+        Ok(Response::new(v1::RegisterResponse {
+            worker_id,
+            lease_timeout_ms: timeout.as_millis() as u64,
+            heartbeat_interval_ms: (timeout / 3).as_millis().max(1) as u64,
+        }))
+    }
+
+    async fn lease_task(
+        &self,
+        req: Request<v1::LeaseTaskRequest>,
+    ) -> Result<Response<v1::LeaseTaskResponse>, Status> {
+        use v1::lease_task_response::Outcome;
+        let req = req.into_inner();
+        let wait = Duration::from_millis(u64::from(req.wait_ms));
+        let timeout = self.0.config.scheduler.lease_timeout;
+        let results = self.0.config.results;
+        let (outcome, run) = match self.0.lease_wait(req.worker_id, req.max_rows, wait).await? {
+            Leased::Run(run) => {
+                let mut run = run.iter().map(|a| task_to_wire(a, timeout, results));
+                let first = run.next().map(Outcome::Task);
+                (first, run.collect())
+            }
+            Leased::NoTask { retry_after } => (
+                Some(Outcome::NoTask(v1::NoTask {
+                    retry_after_ms: retry_after.as_millis() as u32,
+                })),
+                Vec::new(),
+            ),
+            Leased::Stop => (
+                Some(Outcome::Stop(v1::Stop {
+                    reason: "the master is shutting down".into(),
+                })),
+                Vec::new(),
+            ),
+        };
+        Ok(Response::new(v1::LeaseTaskResponse { outcome, run }))
+    }
+
+    async fn heartbeat(
+        &self,
+        req: Request<v1::HeartbeatRequest>,
+    ) -> Result<Response<v1::HeartbeatResponse>, Status> {
+        let req = req.into_inner();
+        limits::check_heartbeat(req.lease_ids.len())?;
+        let revoked = self.0.sched().heartbeat(req.worker_id, &req.lease_ids)?;
+        Ok(Response::new(v1::HeartbeatResponse { revoked }))
+    }
+
+    async fn complete_task(
+        &self,
+        req: Request<v1::CompleteTaskRequest>,
+    ) -> Result<Response<v1::CompleteTaskResponse>, Status> {
+        let req = req.into_inner();
+        limits::check_run(req.run_lease_ids.len())?;
+        // The run's leases, lease_id's first.
+        let leases: Vec<u64> = std::iter::once(req.lease_id)
+            .chain(req.run_lease_ids.iter().copied())
+            .collect();
+        // The leases' size bounds the packed decode; an unknown (or another worker's)
+        // lease decodes to nothing and `complete_run` names the real problem.
+        let expected = self.0.sched().run_pixels(req.worker_id, &leases);
+        let pixels = match expected {
+            Some(n) => decode_pixels(req.encoding, &req.pixels, &req.packed, n),
+            None => Ok(Vec::new()),
+        }
+        .map_err(FarmError::from)?;
+        let counters = counters_from_wire(&req.counters);
+        let report = TaskReport {
+            render: if req.render_us > 0 {
+                Duration::from_micros(req.render_us)
+            } else {
+                Duration::from_millis(req.render_ms)
+            },
+            worker_wait: Duration::from_micros(req.worker_wait_us),
+        };
+        let handed = self
+            .0
+            .complete_run(req.worker_id, &leases, pixels, &counters, report)
+            .await?;
+        let mut reply = v1::CompleteTaskResponse {
+            tasks_accepted: handed.accepted,
+            reason: handed.reason,
+            ..v1::CompleteTaskResponse::default()
+        };
+        reply.accepted = reply.tasks_accepted as usize == leases.len();
+        if req.lease_next && !self.0.shutting_down() {
+            let timeout = self.0.config.scheduler.lease_timeout;
+            let results = self.0.config.results;
+            let mut run = self
+                .0
+                .lease_run(req.worker_id, req.lease_max_rows)?
+                .iter()
+                .map(|a| task_to_wire(a, timeout, results))
+                .collect::<Vec<_>>();
+            if !run.is_empty() {
+                reply.next = Some(run.remove(0));
+                reply.next_run = run;
+            }
+        }
+        Ok(Response::new(reply))
+    }
+
+    async fn release_task(
+        &self,
+        req: Request<v1::ReleaseTaskRequest>,
+    ) -> Result<Response<v1::ReleaseTaskResponse>, Status> {
+        let req = req.into_inner();
+        let reason = match req.reason() {
+            v1::ReleaseReason::Returned => ReleaseReason::Returned,
+            _ => ReleaseReason::Failed,
+        };
+        self.0
+            .release(
+                req.worker_id,
+                req.lease_id,
+                reason,
+                limits::clip(&req.message),
+            )
+            .await?;
+        Ok(Response::new(v1::ReleaseTaskResponse {}))
+    }
+
+    type FetchSceneStream = BoxStream<v1::SceneChunk>;
+
+    async fn fetch_scene(
+        &self,
+        req: Request<v1::FetchSceneRequest>,
+    ) -> Result<Response<Self::FetchSceneStream>, Status> {
+        let hash = req.into_inner().scene_hash;
+        let scene = self
+            .0
+            .sched()
+            .scene(&hash)
+            .ok_or(FarmError::UnknownScene(hash))?;
+        Ok(Response::new(chunked(scene, |data, total_size| {
+            v1::SceneChunk { data, total_size }
+        })))
+    }
+}
