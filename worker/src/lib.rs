@@ -18,6 +18,7 @@
 //! Owns: that loop, the scene/renderer caches. Must not touch: scheduling (the master
 //! decides) or rendering internals.
 
+pub mod memory;
 pub mod runs;
 
 use octofarm_proto::convert::{counters_to_wire, encode_pixels};
@@ -79,6 +80,10 @@ pub struct WorkerConfig {
     /// and handed in together, see `LeaseTaskRequest.max_rows`), cut to what renders in
     /// [`runs::RUN_TARGET`]; 1 = one task at a time.
     pub run_rows: u32,
+    /// Refuse a scene whose accelerators may take more bytes than this to build
+    /// (`--max-memory`; default [`memory::default_max_memory`]): its task is released as
+    /// failed, naming both figures, and the worker takes other work.
+    pub max_memory: u64,
 }
 
 /// Default [`WorkerConfig::run_rows`]: rows rendered together share caches (balls-4, one
@@ -98,6 +103,7 @@ impl WorkerConfig {
             max_backoff: Duration::from_secs(2),
             access: octofarm_proto::auth::Access::default(),
             run_rows: DEFAULT_RUN_ROWS,
+            max_memory: memory::default_max_memory(),
         }
     }
 }
@@ -168,6 +174,7 @@ pub async fn run(
         cache: Cache::default(),
         report: Arc::default(),
         runs: Arc::new(RunSizer::new(config.run_rows)),
+        max_memory: config.max_memory,
     };
     let mut backoff = config.min_backoff;
     while !worker.stopping() {
@@ -231,6 +238,8 @@ struct Worker {
     report: Arc<Mutex<WorkerReport>>,
     /// Run lengths to ask for ([`WorkerConfig::run_rows`], cut by row time).
     runs: Arc<RunSizer>,
+    /// [`WorkerConfig::max_memory`].
+    max_memory: u64,
 }
 
 /// A rendered run waiting to be handed in.
@@ -486,6 +495,10 @@ impl Worker {
         let renderer = match self.renderer(client, &tasks[0]).await {
             Ok(r) => r,
             Err(WorkerError::Task(msg)) => {
+                eprintln!(
+                    "octofarm-worker {}: job {} ({}): task failed: {msg}",
+                    self.name, tasks[0].job_id, tasks[0].scene_name
+                );
                 for (i, t) in tasks.iter().enumerate() {
                     forget(held, t.lease_id);
                     let (reason, why) = if i == 0 {
@@ -551,11 +564,19 @@ impl Worker {
         }
         let name = task.scene_name.clone();
         let pool = self.pool.clone();
+        let max_memory = self.max_memory;
         let renderer = tokio::task::spawn_blocking(move || {
             let scene =
                 nff::parse_bytes(&bytes, &name).map_err(|e| WorkerError::Task(e.to_string()))?;
-            pool.install(|| Renderer::new(scene, &settings))
-                .map_err(|e| WorkerError::Task(e.to_string()))
+            pool.install(|| Renderer::new_within(scene, &settings, max_memory))
+                .map_err(|e| match e {
+                    octofarm_shared::Error::Memory {
+                        objects,
+                        needed,
+                        budget,
+                    } => WorkerError::Task(memory::refusal(objects, needed, budget)),
+                    e => WorkerError::Task(e.to_string()),
+                })
         })
         .await
         .map_err(|e| WorkerError::Task(format!("build panicked: {e}")))??;

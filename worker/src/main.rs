@@ -30,6 +30,11 @@ struct Args {
     /// and the master shortens runs near a job's end); 1 = one task a round trip.
     #[arg(long, env = "OCTOFARM_RUN_ROWS", value_name = "N", default_value_t = octofarm_worker::DEFAULT_RUN_ROWS, value_parser = clap::value_parser!(u32).range(1..))]
     run_rows: u32,
+    /// Refuse a scene whose accelerators may take more than this to build (e.g. 512M, 2G,
+    /// 1GiB): its task fails with both figures and the worker takes other work. Default:
+    /// half of the machine's memory, or of the cgroup's limit when one is set.
+    #[arg(long, env = "OCTOFARM_MAX_MEMORY", value_name = "BYTES", value_parser = octofarm_worker::memory::parse_bytes, default_value_t = octofarm_worker::memory::default_max_memory())]
+    max_memory: u64,
     /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
     #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]
     ca: Option<std::path::PathBuf>,
@@ -62,6 +67,7 @@ fn main() -> ExitCode {
     let mut config = octofarm_worker::WorkerConfig::new(&args.master);
     config.threads = args.threads;
     config.run_rows = args.run_rows;
+    config.max_memory = args.max_memory;
     config.access = octofarm_proto::auth::Access {
         token: args.token,
         ca: args.ca,
