@@ -24,6 +24,8 @@ pub struct LocalFarm {
     pub rows_per_task: u32,
     /// Rows each worker leases as one run ([`WorkerConfig::run_rows`]).
     pub run_rows: u32,
+    /// Each worker's memory budget ([`WorkerConfig::max_memory`]).
+    pub max_memory: u64,
 }
 
 /// Render `scene_path` on a private farm; returns the finished job and its PNG bytes.
@@ -66,6 +68,7 @@ pub async fn render(
             name: format!("local-{}", i + 1),
             threads: farm.threads_per_worker.max(1),
             run_rows: farm.run_rows,
+            max_memory: farm.max_memory,
             ..WorkerConfig::new(&url)
         };
         workers.push(tokio::spawn(octofarm_worker::run(cfg, async {

@@ -7,6 +7,7 @@ use crate::render_opts::RenderOpts;
 use crate::stats::RenderReport;
 use indicatif::{ProgressBar, ProgressStyle};
 use octofarm_shared::{Renderer, Result, image_out, nff};
+use octofarm_worker::memory::format_bytes;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -38,6 +39,12 @@ pub struct RenderArgs {
     /// a round trip, as the thesis.
     #[arg(long, value_name = "N", conflicts_with = "local", default_value_t = octofarm_worker::DEFAULT_RUN_ROWS, value_parser = clap::value_parser!(u32).range(1..))]
     pub run_rows: u32,
+    /// Refuse a scene whose accelerators may take more than this to build (e.g. 512M, 2G,
+    /// 1GiB), with both figures, instead of building it; a farm render gives its workers the
+    /// same budget. Default: half of the machine's memory, or of the cgroup's limit when one
+    /// is set.
+    #[arg(long, env = "OCTOFARM_MAX_MEMORY", value_name = "BYTES", value_parser = octofarm_worker::memory::parse_bytes, default_value_t = octofarm_worker::memory::default_max_memory())]
+    pub max_memory: u64,
     #[command(flatten)]
     pub opts: RenderOpts,
     /// Also write the linear float image as PFM.
@@ -80,14 +87,27 @@ pub fn pool(threads: Option<usize>) -> rayon::ThreadPool {
 }
 
 /// Render in-process and write the outputs.
-pub fn run(args: &RenderArgs) -> Result<()> {
+pub fn run(args: &RenderArgs) -> std::result::Result<(), CliError> {
     let started = Instant::now();
     let scene = load_scene(&args.scene)?;
     let parse = started.elapsed();
     let mut settings = args.opts.to_settings();
     settings.threads = args.threads.unwrap_or(0);
     let pool = pool(args.threads);
-    let mut renderer = pool.install(|| Renderer::new(scene, &settings))?;
+    let mut renderer = pool
+        .install(|| Renderer::new_within(scene, &settings, args.max_memory))
+        .map_err(|e| match e {
+            octofarm_shared::Error::Memory {
+                objects,
+                needed,
+                budget,
+            } => CliError::Usage(format!(
+                "the scene's accelerators ({objects} objects) need up to {}, over --max-memory {}",
+                format_bytes(needed),
+                format_bytes(budget)
+            )),
+            e => e.into(),
+        })?;
     if args.walk {
         renderer.without_items();
     }
@@ -183,6 +203,7 @@ pub fn run_on_farm(a: &RenderArgs) -> std::result::Result<(), CliError> {
         threads_per_worker: 1,
         rows_per_task: a.rows_per_task.unwrap_or(0),
         run_rows: a.run_rows,
+        max_memory: a.max_memory,
     };
     crate::commands::farm::render_on_local_farm(&a.scene, &settings, farm, &a.out, a.quiet)?;
     Ok(())
