@@ -29,7 +29,11 @@ fn a_big_scene_over_the_budget_exits_1_with_the_figures_and_writes_nothing() {
     assert!(stderr.contains("need up to"), "{stderr}");
     assert!(stderr.contains("over --max-memory 1.0 MB"), "{stderr}");
     assert!(!stderr.contains("panicked"), "{stderr}");
-    assert!(!out_png.exists(), "a refused render wrote {}", out_png.display());
+    assert!(
+        !out_png.exists(),
+        "a refused render wrote {}",
+        out_png.display()
+    );
 }
 
 #[test]

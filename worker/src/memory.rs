@@ -37,7 +37,9 @@ pub fn parse_bytes(text: &str) -> Result<u64, String> {
     }
     let bytes = bytes as u64;
     if bytes == 0 {
-        return Err(format!("{text:?}: the memory budget must be at least 1 byte"));
+        return Err(format!(
+            "{text:?}: the memory budget must be at least 1 byte"
+        ));
     }
     Ok(bytes)
 }
