@@ -5,10 +5,9 @@
 //! (the bound itself is `octofarm_shared::accel::memory`).
 
 /// Parse a byte count: a number (decimals allowed) with an optional unit,
-/// `K`/`M`/`G`/`T` (powers of 1024, with or without `iB`/`B`) or `KB`/`MB`/
-/// `GB`/`TB` with SI spelled out as `kB`... all read as powers of 1024 except
-/// a plain `B`. Case does not matter; `0` is refused (a worker with no budget
-/// can render nothing).
+/// `B`, `K`, `M`, `G` or `T`, each also spelled `KB`/`KiB` and so on; every
+/// unit is a power of 1024 and case does not matter. `0` is refused (a worker
+/// with no budget can render nothing).
 pub fn parse_bytes(text: &str) -> Result<u64, String> {
     let t = text.trim();
     let split = t
