@@ -1,6 +1,6 @@
 //! The `octofarm` command: render locally or on a farm, serve as a master,
 //! submit and watch jobs, benchmark, simulate. Thin: parses flags, calls
-//! [`octofarm_cli::run`], maps errors to exit code 1.
+//! [`octofarm_cli::run`], prints an error's causes once and exits 1.
 
 use clap::Parser;
 use octofarm_cli::Cli;
@@ -11,7 +11,7 @@ fn main() -> ExitCode {
     match octofarm_cli::run(&cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e}");
+            eprintln!("error: {}", octofarm_cli::error::chain(&e));
             ExitCode::FAILURE
         }
     }

@@ -17,11 +17,22 @@ pub struct RenderOpts {
     pub max_depth: u32,
     /// Do not cast secondary rays whose weight in the pixel is below X
     /// (the thesis' adaptive depth control; 0 = never cut).
-    #[arg(long, default_value_t = 0.0, value_name = "X")]
+    #[arg(
+        long,
+        default_value_t = 0.0,
+        value_name = "X",
+        allow_negative_numbers = true
+    )]
     pub cutoff: f64,
-    /// Ambient intensity: the ambient term is X times the surface colour
-    /// (NFF has no ambient coefficient; 0.2 matches SPD's POV-Ray export).
-    #[arg(long, default_value_t = 0.2, value_name = "X")]
+    /// Ambient intensity: the ambient term is X x Kd x the surface colour (NFF has no
+    /// ambient coefficient, so the diffuse weight Kd stands in for it). 0.2 is this
+    /// renderer's choice; SPD's POV-Ray export writes `ambient 0` for most materials.
+    #[arg(
+        long,
+        default_value_t = 0.2,
+        value_name = "X",
+        allow_negative_numbers = true
+    )]
     pub ambient: f64,
     /// Acceleration structure: auto (brute force for tiny scenes, else the
     /// threaded octree), brute (test every object), glassner (octree,
@@ -50,7 +61,7 @@ pub struct RenderOpts {
     /// Adaptive AA: split the pixel where its corner colours (clamped to
     /// 0..1) differ by more than X in some channel; a quarter where they
     /// differ by more than 4X, an eighth-side square by 16X, and so on.
-    #[arg(long, default_value_t = DEFAULT_AA_THRESHOLD, value_name = "X")]
+    #[arg(long, default_value_t = DEFAULT_AA_THRESHOLD, value_name = "X", allow_negative_numbers = true)]
     pub aa_threshold: f64,
     /// Adaptive AA: most levels of splitting (3 = down to 8 x 8 squares a pixel; at most 6).
     #[arg(long, default_value_t = DEFAULT_AA_MAX_DEPTH, value_name = "N")]

@@ -5,6 +5,8 @@
 //! `octofarm_master` library (`farm_service::run`, `farm_client`) and [`crate::local_farm`]. Must not
 //! touch: the local render path (`commands::render`) or scheduling.
 
+use crate::error::CliError;
+use crate::image_format::ImageFormat;
 use crate::local_farm::{self, LocalFarm};
 use crate::render_opts::RenderOpts;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -78,17 +80,15 @@ pub struct ServeArgs {
         value_name = "ADDR"
     )]
     pub listen: SocketAddr,
-    /// Where finished images are written, as job-<id>.png.
-    #[arg(
-        long,
-        env = "OCTOFARM_DATA_DIR",
-        default_value = "./octofarm-data",
-        value_name = "DIR"
-    )]
-    pub data_dir: PathBuf,
+    /// Where the master keeps its jobs: scenes, finished rows and images (job-<id>.png).
+    /// A master started on a directory resumes every job stored there (it says how many
+    /// at start). Default: $XDG_STATE_HOME/octofarm, else $HOME/.local/state/octofarm;
+    /// with neither set, --data-dir is required.
+    #[arg(long, env = "OCTOFARM_DATA_DIR", value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
     /// Scanlines per task, for every job that does not say (shorthand for --policy rows:N;
     /// the thesis used one).
-    #[arg(long, value_name = "N", conflicts_with = "policy", value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, env = "OCTOFARM_ROWS_PER_TASK", value_name = "N", conflicts_with = "policy", value_parser = clap::value_parser!(u32).range(1..))]
     pub rows_per_task: Option<u32>,
     /// How jobs are cut into tasks when a submit does not say: rows:N (N scanlines a task),
     /// guided:K (guided self-scheduling: remaining rows / (K x workers), shrinking to one
@@ -106,7 +106,8 @@ pub struct ServeArgs {
         long,
         env = "OCTOFARM_LEASE_TIMEOUT",
         default_value_t = 10.0,
-        value_name = "SECS"
+        value_name = "SECS",
+        allow_negative_numbers = true
     )]
     pub lease_timeout: f64,
     /// Also serve the web dashboard and Prometheus /metrics over HTTP here
@@ -124,10 +125,20 @@ pub struct ServeArgs {
     )]
     pub token: Option<String>,
     /// TLS certificate chain (PEM) to serve with; needs --tls-key.
-    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    #[arg(
+        long,
+        env = "OCTOFARM_TLS_CERT",
+        value_name = "FILE",
+        requires = "tls_key"
+    )]
     pub tls_cert: Option<PathBuf>,
     /// TLS private key (PEM) of --tls-cert.
-    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    #[arg(
+        long,
+        env = "OCTOFARM_TLS_KEY",
+        value_name = "FILE",
+        requires = "tls_cert"
+    )]
     pub tls_key: Option<PathBuf>,
 }
 
@@ -168,8 +179,8 @@ pub struct SubmitArgs {
     /// Wait for the job to end, with a progress bar.
     #[arg(long)]
     pub wait: bool,
-    /// With --wait: where to write the image.
-    #[arg(short, long, value_name = "OUT.png", requires = "wait")]
+    /// With --wait: where to write the image (PNG).
+    #[arg(short, long, value_name = "OUT.png")]
     pub out: Option<PathBuf>,
     /// No progress bar.
     #[arg(long, short)]
@@ -200,7 +211,7 @@ pub struct JobArgs {
 pub struct FetchArgs {
     /// The job id.
     pub job: u64,
-    /// Where to write the PNG.
+    /// Where to write the image (PNG).
     #[arg(short, long, value_name = "OUT.png")]
     pub out: PathBuf,
     /// Wait for the job to finish first (otherwise an unfinished job is an error).
@@ -233,10 +244,15 @@ fn block_on_with<T>(
 }
 
 /// Run one farm subcommand. Errors are for `main` to print (exit code 1).
-pub fn run(cmd: &FarmCommand) -> Result<(), FarmError> {
-    block_on(async {
+pub fn run(cmd: &FarmCommand) -> Result<(), CliError> {
+    check(cmd)?;
+    let data_dir = match cmd {
+        FarmCommand::Serve(a) => Some(data_dir(a)?),
+        _ => None,
+    };
+    Ok(block_on(async {
         match cmd {
-            FarmCommand::Serve(a) => serve(a).await,
+            FarmCommand::Serve(a) => serve(a, data_dir.unwrap_or_default()).await,
             FarmCommand::Submit(a) => submit(a).await,
             FarmCommand::Jobs(a) => jobs(a).await,
             FarmCommand::Watch(a) => watch(a).await,
@@ -244,6 +260,48 @@ pub fn run(cmd: &FarmCommand) -> Result<(), FarmError> {
             FarmCommand::Cancel(a) => cancel(a).await,
             FarmCommand::Rm(a) => rm(a).await,
         }
+    })?)
+}
+
+/// Flag combinations clap cannot check, refused before anything is read or sent.
+fn check(cmd: &FarmCommand) -> Result<(), CliError> {
+    match cmd {
+        FarmCommand::Submit(a) => match &a.out {
+            Some(out) if !a.wait => Err(CliError::Usage(format!(
+                "-o {} needs --wait: without it submit prints the job id and returns at once \
+                 (fetch the image later: octofarm fetch JOB -o {})",
+                out.display(),
+                out.display()
+            ))),
+            Some(out) => Ok(ImageFormat::require_png(out, "submit")?),
+            None => Ok(()),
+        },
+        FarmCommand::Fetch(a) => Ok(ImageFormat::require_png(&a.out, "fetch")?),
+        _ => Ok(()),
+    }
+}
+
+/// `serve`'s data directory: --data-dir / OCTOFARM_DATA_DIR, else the user's state
+/// directory (XDG base directories: $XDG_STATE_HOME, default $HOME/.local/state).
+fn data_dir(a: &ServeArgs) -> Result<PathBuf, CliError> {
+    if let Some(dir) = &a.data_dir {
+        return Ok(dir.clone());
+    }
+    let env = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    // The spec ignores a relative XDG_STATE_HOME.
+    let state = env("XDG_STATE_HOME")
+        .filter(|p| p.is_absolute())
+        .or_else(|| env("HOME").map(|h| h.join(".local/state")));
+    state.map(|s| s.join("octofarm")).ok_or_else(|| {
+        CliError::Usage(
+            "serve needs --data-dir DIR (or OCTOFARM_DATA_DIR): neither XDG_STATE_HOME nor \
+             HOME is set to put the default, $XDG_STATE_HOME/octofarm, in"
+                .into(),
+        )
     })
 }
 
@@ -280,11 +338,11 @@ pub fn render_on_local_farm(
     )?;
     bar.finish_and_clear();
     write_file(out, &png)?;
-    print!("{}", farm_client::format_summary(&job));
+    print!("{}", summary(&job, Some((out, png.len()))));
     Ok(())
 }
 
-async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
+async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
     let listener = tokio::net::TcpListener::bind(a.listen)
         .await
         .map_err(|source| FarmError::Io {
@@ -321,7 +379,7 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
     };
     let config = MasterConfig {
         http,
-        data_dir: Some(a.data_dir.clone()),
+        data_dir: Some(data_dir.clone()),
         scheduler: SchedulerConfig {
             lease_timeout: Duration::from_secs_f64(a.lease_timeout),
             rows_per_task: a.rows_per_task.unwrap_or(0),
@@ -347,7 +405,7 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
         } else {
             ", NO token: trusted networks only"
         },
-        a.data_dir.display()
+        data_dir.display()
     );
     octofarm_master::run(config, listener, signalled()).await
 }
@@ -394,11 +452,16 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
     }
     eprintln!("job {}", job.job_id);
     let job = follow(&mut client, job.job_id, a.quiet).await?;
-    if let Some(out) = &a.out {
-        let png = farm_client::fetch_image(&mut client, job.job_id).await?;
-        write_file(out, &png)?;
-    }
-    Ok(())
+    let written = match &a.out {
+        Some(out) if job.state() == v1::JobState::Finished => {
+            let png = farm_client::fetch_image(&mut client, job.job_id).await?;
+            write_file(out, &png)?;
+            Some((out.as_path(), png.len()))
+        }
+        _ => None,
+    };
+    print!("{}", summary(&job, written));
+    finished(&job)
 }
 
 async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
@@ -415,16 +478,24 @@ async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
 
 async fn watch(a: &JobArgs) -> Result<(), FarmError> {
     let mut client = a.master.connect().await?;
-    follow(&mut client, a.job, a.quiet).await.map(|_| ())
+    let job = follow(&mut client, a.job, a.quiet).await?;
+    print!("{}", summary(&job, None));
+    finished(&job)
 }
 
 async fn fetch(a: &FetchArgs) -> Result<(), FarmError> {
     let mut client = a.master.connect().await?;
     if a.wait {
-        follow(&mut client, a.job, a.quiet).await?;
+        let job = follow(&mut client, a.job, a.quiet).await?;
+        if job.state() != v1::JobState::Finished {
+            print!("{}", summary(&job, None));
+            return finished(&job);
+        }
     }
     let png = farm_client::fetch_image(&mut client, a.job).await?;
-    write_file(&a.out, &png)
+    write_file(&a.out, &png)?;
+    println!("{}", wrote_line(&a.out, png.len()));
+    Ok(())
 }
 
 async fn cancel(a: &JobArgs) -> Result<(), FarmError> {
@@ -446,7 +517,7 @@ async fn rm(a: &JobArgs) -> Result<(), FarmError> {
     Ok(())
 }
 
-/// Watch a job with a progress bar, print its summary; an unfinished end is an error.
+/// Watch a job with a progress bar until it ends (finished or not).
 async fn follow(
     client: &mut farm_client::JobClient,
     job_id: u64,
@@ -455,7 +526,37 @@ async fn follow(
     let bar = progress_bar(quiet);
     let job = farm_client::wait(client, job_id, |p| show(&bar, p)).await?;
     bar.finish_and_clear();
-    print!("{}", farm_client::format_summary(&job));
+    Ok(job)
+}
+
+/// A job's summary for this machine: the image line says where the image was written here
+/// (`written`: the file and its bytes), or where it stays on the master and how to fetch it.
+fn summary(job: &v1::Job, written: Option<(&Path, usize)>) -> String {
+    let on_master = job.image_path.clone();
+    let mut text = farm_client::format_summary(&v1::Job {
+        image_path: String::new(),
+        ..job.clone()
+    });
+    match written {
+        Some((path, bytes)) => {
+            text.push_str(&wrote_line(path, bytes));
+            text.push('\n');
+        }
+        None if !on_master.is_empty() => text.push_str(&format!(
+            "image on the master: {on_master} (download: octofarm fetch {} -o OUT.png)\n",
+            job.job_id
+        )),
+        None => {}
+    }
+    text
+}
+
+fn wrote_line(path: &Path, bytes: usize) -> String {
+    format!("wrote {} ({bytes} bytes)", path.display())
+}
+
+/// Ok if the job finished; else why not, as an error.
+fn finished(job: &v1::Job) -> Result<(), FarmError> {
     if job.state() != v1::JobState::Finished {
         return Err(FarmError::Other(format!(
             "job {} ended {}{}",
@@ -468,7 +569,7 @@ async fn follow(
             }
         )));
     }
-    Ok(job)
+    Ok(())
 }
 
 /// A bar on stderr (hidden when stderr is not a terminal, or with --quiet).

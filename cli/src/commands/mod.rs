@@ -44,11 +44,11 @@ pub enum Command {
 /// Run one parsed command line.
 pub fn run(cli: &Cli) -> Result<(), CliError> {
     match &cli.command {
-        Command::Render(a) if a.local => render::run(a).map_err(Into::into),
+        Command::Render(a) if a.local => render::run(a),
         Command::Render(a) => render::run_on_farm(a),
         Command::Bench(a) => bench::run(a).map_err(Into::into),
         Command::Report(a) => report::run(a).map_err(Into::into),
-        Command::Farm(c) => farm::run(c).map_err(Into::into),
+        Command::Farm(c) => farm::run(c),
         Command::Health(a) => health::run(a).map_err(Into::into),
         Command::Simulate(a) => simulate::run(a).map_err(Into::into),
     }

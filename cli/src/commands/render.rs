@@ -3,6 +3,7 @@
 //! must not talk to a master (see `commands::farm`).
 
 use crate::error::CliError;
+use crate::image_format::ImageFormat;
 use crate::render_opts::RenderOpts;
 use crate::stats::RenderReport;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -15,7 +16,8 @@ use std::time::Instant;
 pub struct RenderArgs {
     /// The NFF scene file to render.
     pub scene: PathBuf,
-    /// Where to write the image (PNG, 8-bit, clamped).
+    /// Where to write the image; its extension picks the format: .png (8-bit, clamped) or,
+    /// with --local, .pfm (the linear floats). Any other extension is refused.
     #[arg(short, long, value_name = "OUT.png")]
     pub out: PathBuf,
     /// Render in this process, without a master or workers (default: start a
@@ -80,7 +82,8 @@ pub fn pool(threads: Option<usize>) -> rayon::ThreadPool {
 }
 
 /// Render in-process and write the outputs.
-pub fn run(args: &RenderArgs) -> Result<()> {
+pub fn run(args: &RenderArgs) -> std::result::Result<(), CliError> {
+    let format = ImageFormat::from_path(&args.out)?;
     let started = Instant::now();
     let scene = load_scene(&args.scene)?;
     let parse = started.elapsed();
@@ -124,7 +127,10 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     let render = render_start.elapsed();
     bar.finish_and_clear();
 
-    image_out::write_png(&args.out, w, h, &pixels)?;
+    match format {
+        ImageFormat::Png => image_out::write_png(&args.out, w, h, &pixels)?,
+        ImageFormat::Pfm => image_out::write_pfm_rgb(&args.out, w, h, &pixels)?,
+    }
     if let Some(p) = &args.pfm_out {
         image_out::write_pfm_rgb(p, w, h, &pixels)?;
     }
@@ -176,6 +182,7 @@ pub fn run_on_farm(a: &RenderArgs) -> std::result::Result<(), CliError> {
             )));
         }
     }
+    ImageFormat::require_png(&a.out, "a farm render")?;
     let settings = a.opts.to_settings();
     settings.validate()?;
     let farm = crate::local_farm::LocalFarm {
