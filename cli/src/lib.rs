@@ -12,6 +12,7 @@
 //! | [`commands`] | the flag tree ([`Cli`]) and one file per command: `render`, `bench`, `report`, the farm commands (`serve`, `submit`, `jobs`, `watch`, `fetch`, `cancel`, `rm`), `simulate`, `health` |
 //! | [`render_opts`] | the render options every rendering command shares, mapped onto `RenderSettings` |
 //! | [`image_format`] | which image format an `-o FILE` names (`.png`, `.pfm`), refusing others |
+//! | [`scene_upload`] | a scene's size against the master's limit, before sending and when refused |
 //! | [`stats`] | `--stats` / `--stats-json` output of a local render |
 //! | [`local_farm`] | a private master + N in-process workers for `octofarm render --workers N` |
 //! | [`simulate`] | discrete-event simulation of the farm over the master's real scheduler |
@@ -25,6 +26,7 @@ pub mod error;
 pub mod image_format;
 pub mod local_farm;
 pub mod render_opts;
+pub mod scene_upload;
 pub mod simulate;
 pub mod stats;
 

@@ -33,10 +33,7 @@ pub async fn render(
     settings: &RenderSettings,
     on_progress: impl FnMut(&v1::JobProgress),
 ) -> Result<(v1::Job, Vec<u8>), FarmError> {
-    let scene = std::fs::read(scene_path).map_err(|source| FarmError::Io {
-        path: scene_path.to_path_buf(),
-        source,
-    })?;
+    let scene = crate::scene_upload::read(scene_path)?;
     let listener = tokio::net::TcpListener::bind("127.0.0.1:0")
         .await
         .map_err(|source| FarmError::Io {

@@ -1,7 +1,8 @@
 //! Flags the command line gets wrong get one clear line naming the cause: `submit -o`
 //! without `--wait`, negative numbers given as `--ambient -1` (they reach the settings'
 //! own check instead of clap's "unexpected argument"), `serve`'s `OCTOFARM_ROWS_PER_TASK`
-//! (read like every serve flag's variable), and `serve` with no data directory to default to.
+//! (read like every serve flag's variable), `serve` with no data directory to default to,
+//! and a scene over the master's size limit.
 
 use std::process::{Command, Output};
 
@@ -111,5 +112,32 @@ fn serve_without_a_state_directory_requires_data_dir() {
         stderr(&o).contains("serve needs --data-dir"),
         "{}",
         stderr(&o)
+    );
+}
+
+/// A scene over the master's limit (a sparse 300 MiB file) is refused before it is read or
+/// sent, naming its size and the limit.
+#[test]
+fn submit_refuses_a_scene_over_the_masters_limit() {
+    let path = std::env::temp_dir().join(format!("octofarm-big-{}.nff", std::process::id()));
+    std::fs::File::create(&path)
+        .unwrap()
+        .set_len(300 << 20)
+        .unwrap();
+    let o = octofarm(
+        &[
+            "submit",
+            "--master",
+            "http://127.0.0.1:1",
+            path.to_str().unwrap(),
+        ],
+        &[],
+    );
+    std::fs::remove_file(&path).unwrap();
+    assert_eq!(o.status.code(), Some(1));
+    let err = stderr(&o);
+    assert!(
+        err.contains("is 300 MiB, over the master's 255 MiB limit"),
+        "{err}"
     );
 }

@@ -9,6 +9,7 @@ use crate::error::CliError;
 use crate::image_format::ImageFormat;
 use crate::local_farm::{self, LocalFarm};
 use crate::render_opts::RenderOpts;
+use crate::scene_upload;
 use indicatif::{ProgressBar, ProgressStyle};
 use octofarm_master::farm_client::{self, DEFAULT_MASTER};
 use octofarm_master::farm_scheduler::{DEFAULT_POLICY, SchedulerConfig, TaskPolicy};
@@ -432,10 +433,8 @@ async fn signalled() {
 }
 
 async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
-    let scene = std::fs::read(&a.scene).map_err(|source| FarmError::Io {
-        path: a.scene.clone(),
-        source,
-    })?;
+    let scene = scene_upload::read(&a.scene)?;
+    let size = scene.len();
     let mut client = a.master.connect().await?;
     let name = a.scene.display().to_string();
     let job = farm_client::submit(
@@ -445,7 +444,8 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
         &a.opts.to_settings(),
         a.rows_per_task.unwrap_or(0),
     )
-    .await?;
+    .await
+    .map_err(|e| scene_upload::explain(e, &a.scene, size))?;
     if !a.wait {
         println!("{}", job.job_id);
         return Ok(());
