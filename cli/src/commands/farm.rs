@@ -46,7 +46,8 @@ pub struct MasterArg {
     /// The master's URL.
     #[arg(long, env = "OCTOFARM_MASTER", default_value = DEFAULT_MASTER, value_name = "URL")]
     pub master: String,
-    /// The master's shared token (sent as `authorization: Bearer` on every call).
+    /// The master's shared token (sent as `authorization: Bearer` on every call). Visible
+    /// to every user in `ps`: prefer --token-file.
     #[arg(
         long,
         env = "OCTOFARM_TOKEN",
@@ -54,6 +55,14 @@ pub struct MasterArg {
         hide_env_values = true
     )]
     pub token: Option<String>,
+    /// Read the token from this file (its first line; surrounding whitespace ignored).
+    #[arg(
+        long,
+        env = "OCTOFARM_TOKEN_FILE",
+        value_name = "FILE",
+        conflicts_with = "token"
+    )]
+    pub token_file: Option<PathBuf>,
     /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
     #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]
     pub ca: Option<PathBuf>,
@@ -63,7 +72,7 @@ impl MasterArg {
     /// Connect to the master's client face with this token and CA.
     pub async fn connect(&self) -> Result<farm_client::JobClient, FarmError> {
         let access = octofarm_proto::auth::Access {
-            token: self.token.clone().filter(|t| !t.is_empty()),
+            token: token(&self.token, &self.token_file)?,
             ca: self.ca.clone(),
         };
         farm_client::connect_with(&self.master, &access).await
@@ -118,6 +127,7 @@ pub struct ServeArgs {
     pub http: Option<SocketAddr>,
     /// Shared token every worker and client must send (`authorization: Bearer`) on every
     /// RPC but health; without it anyone who reaches --listen may submit, cancel or work.
+    /// Visible to every user in `ps`: prefer --token-file.
     #[arg(
         long,
         env = "OCTOFARM_TOKEN",
@@ -125,6 +135,14 @@ pub struct ServeArgs {
         hide_env_values = true
     )]
     pub token: Option<String>,
+    /// Read --token from this file (its first line; surrounding whitespace ignored).
+    #[arg(
+        long,
+        env = "OCTOFARM_TOKEN_FILE",
+        value_name = "FILE",
+        conflicts_with = "token"
+    )]
+    pub token_file: Option<PathBuf>,
     /// TLS certificate chain (PEM) to serve with; needs --tls-key.
     #[arg(
         long,
@@ -388,7 +406,7 @@ async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
             ..SchedulerConfig::default()
         },
         results: a.results.into(),
-        token: a.token.clone().filter(|t| !t.is_empty()),
+        token: token(&a.token, &a.token_file)?,
         tls: match (&a.tls_cert, &a.tls_key) {
             (Some(cert), Some(key)) => Some(octofarm_master::TlsIdentity {
                 cert_pem: read_file(cert)?,
@@ -409,6 +427,36 @@ async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
         data_dir.display()
     );
     octofarm_master::run(config, listener, signalled()).await
+}
+
+/// Longest token file read, in bytes (a token is a line of a few dozen characters).
+const MAX_TOKEN_FILE_BYTES: u64 = 4096;
+
+/// The token from `--token` or the first line of `--token-file` (an empty one = none given
+/// for the flag, an error for a file).
+fn token(flag: &Option<String>, file: &Option<PathBuf>) -> Result<Option<String>, FarmError> {
+    let Some(path) = file else {
+        return Ok(flag.clone().filter(|t| !t.is_empty()));
+    };
+    let io = |source| FarmError::Io {
+        path: path.clone(),
+        source,
+    };
+    let size = std::fs::metadata(path).map_err(io)?.len();
+    if size > MAX_TOKEN_FILE_BYTES {
+        return Err(FarmError::InvalidSettings(format!(
+            "--token-file {}: {size} bytes, over the {MAX_TOKEN_FILE_BYTES}-byte limit for a token",
+            path.display()
+        )));
+    }
+    let text = std::fs::read_to_string(path).map_err(io)?;
+    match text.lines().next().map(str::trim) {
+        Some(t) if !t.is_empty() => Ok(Some(t.to_string())),
+        _ => Err(FarmError::InvalidSettings(format!(
+            "--token-file {}: the first line is empty",
+            path.display()
+        ))),
+    }
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, FarmError> {
