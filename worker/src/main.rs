@@ -17,7 +17,8 @@ struct Args {
     /// Name shown in job summaries (default: the host name).
     #[arg(long, env = "OCTOFARM_NAME", value_name = "NAME")]
     name: Option<String>,
-    /// The master's shared token (sent as `authorization: Bearer` on every call).
+    /// The master's shared token (sent as `authorization: Bearer` on every call). Visible
+    /// to every user in `ps`: prefer --token-file.
     #[arg(
         long,
         env = "OCTOFARM_TOKEN",
@@ -25,6 +26,14 @@ struct Args {
         hide_env_values = true
     )]
     token: Option<String>,
+    /// Read the token from this file (its first line; surrounding whitespace ignored).
+    #[arg(
+        long,
+        env = "OCTOFARM_TOKEN_FILE",
+        value_name = "FILE",
+        conflicts_with = "token"
+    )]
+    token_file: Option<std::path::PathBuf>,
     /// Most rows to lease and render together as one run of consecutive tasks (each task
     /// keeps its own lease; fewer when rows are slow, so that a run renders in about 20 ms,
     /// and the master shortens runs near a job's end); 1 = one task a round trip.
@@ -57,15 +66,45 @@ async fn signalled() {
     let _ = ctrl_c.await;
 }
 
+/// Longest token file read, in bytes (a token is a line of a few dozen characters).
+const MAX_TOKEN_FILE_BYTES: u64 = 4096;
+
+/// The token from `--token`, or the first line of `--token-file`.
+fn token(args: &Args) -> Result<Option<String>, String> {
+    let Some(path) = &args.token_file else {
+        return Ok(args.token.clone().filter(|t| !t.is_empty()));
+    };
+    let at = |e: std::io::Error| format!("--token-file {}: {e}", path.display());
+    let size = std::fs::metadata(path).map_err(at)?.len();
+    if size > MAX_TOKEN_FILE_BYTES {
+        return Err(format!(
+            "--token-file {}: {size} bytes, over the {MAX_TOKEN_FILE_BYTES}-byte limit for a token",
+            path.display()
+        ));
+    }
+    let text = std::fs::read_to_string(path).map_err(at)?;
+    match text.lines().next().map(str::trim) {
+        Some(t) if !t.is_empty() => Ok(Some(t.to_string())),
+        _ => Err(format!(
+            "--token-file {}: the first line is empty",
+            path.display()
+        )),
+    }
+}
+
 fn main() -> ExitCode {
     let args = Args::parse();
+    let token = match token(&args) {
+        Ok(t) => t,
+        Err(e) => {
+            eprintln!("octofarm-worker: error: {e}");
+            return ExitCode::FAILURE;
+        }
+    };
     let mut config = octofarm_worker::WorkerConfig::new(&args.master);
     config.threads = args.threads;
     config.run_rows = args.run_rows;
-    config.access = octofarm_proto::auth::Access {
-        token: args.token,
-        ca: args.ca,
-    };
+    config.access = octofarm_proto::auth::Access { token, ca: args.ca };
     if let Some(name) = args.name {
         config.name = name;
     }

@@ -35,3 +35,19 @@ fn bad_thread_count_is_a_usage_error() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
 }
+
+#[test]
+fn empty_token_file_is_refused() {
+    // Proves: a --token-file whose first line is empty stops the worker with the file named.
+    let path = std::env::temp_dir().join(format!("octofarm-empty-token-{}", std::process::id()));
+    std::fs::write(&path, "\n").unwrap();
+    let out = worker()
+        .args(["--master", "http://127.0.0.1:1", "--token-file"])
+        .arg(&path)
+        .output()
+        .unwrap();
+    std::fs::remove_file(&path).unwrap();
+    assert_eq!(out.status.code(), Some(1));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("the first line is empty"), "{err}");
+}
