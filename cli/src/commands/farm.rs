@@ -499,7 +499,7 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
         return Ok(());
     }
     eprintln!("job {}", job.job_id);
-    let job = follow(&mut client, job.job_id, a.quiet).await?;
+    let job = follow(&a.master, &mut client, job.job_id, a.quiet).await?;
     let written = match &a.out {
         Some(out) if job.state() == v1::JobState::Finished => {
             let png = farm_client::fetch_image(&mut client, job.job_id).await?;
@@ -526,7 +526,7 @@ async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
 
 async fn watch(a: &JobArgs) -> Result<(), FarmError> {
     let mut client = a.master.connect().await?;
-    let job = follow(&mut client, a.job, a.quiet).await?;
+    let job = follow(&a.master, &mut client, a.job, a.quiet).await?;
     print!("{}", summary(&job, None));
     finished(&job)
 }
@@ -534,7 +534,7 @@ async fn watch(a: &JobArgs) -> Result<(), FarmError> {
 async fn fetch(a: &FetchArgs) -> Result<(), FarmError> {
     let mut client = a.master.connect().await?;
     if a.wait {
-        let job = follow(&mut client, a.job, a.quiet).await?;
+        let job = follow(&a.master, &mut client, a.job, a.quiet).await?;
         if job.state() != v1::JobState::Finished {
             print!("{}", summary(&job, None));
             return finished(&job);
@@ -565,16 +565,75 @@ async fn rm(a: &JobArgs) -> Result<(), FarmError> {
     Ok(())
 }
 
-/// Watch a job with a progress bar until it ends (finished or not).
+/// Longest a follower keeps trying to reach a master it lost before it gives up.
+const RECONNECT_FOR: Duration = Duration::from_secs(300);
+
+/// First wait between reconnection attempts; it doubles up to [`RECONNECT_MAX_WAIT`].
+const RECONNECT_FIRST_WAIT: Duration = Duration::from_millis(250);
+
+/// Longest wait between reconnection attempts.
+const RECONNECT_MAX_WAIT: Duration = Duration::from_secs(5);
+
+/// Watch a job with a progress bar until it ends (finished or not). A master that goes
+/// away meanwhile (restarted, its connection cut) is reconnected with backoff for up to
+/// [`RECONNECT_FOR`], saying so once on stderr; the watch resumes from the job's state
+/// then, and `client` is the new connection.
 async fn follow(
+    master: &MasterArg,
     client: &mut farm_client::JobClient,
     job_id: u64,
     quiet: bool,
 ) -> Result<v1::Job, FarmError> {
     let bar = progress_bar(quiet);
-    let job = farm_client::wait(client, job_id, |p| show(&bar, p)).await?;
+    let job = loop {
+        let lost = match farm_client::wait(client, job_id, |p| show(&bar, p)).await {
+            Ok(job) if job.state().is_final() => break job,
+            // The stream ended before the job did: the master is shutting down.
+            Ok(_) => "the master closed the watch".to_string(),
+            Err(FarmError::Rpc(s)) if connection_lost(&s) => s.message().to_string(),
+            Err(e) => return Err(e),
+        };
+        bar.suspend(|| {
+            eprintln!(
+                "lost the master at {} ({lost}); reconnecting to follow job {job_id}",
+                master.master
+            )
+        });
+        *client = reconnect(master).await?;
+    };
     bar.finish_and_clear();
     Ok(job)
+}
+
+/// A status the transport made because the connection failed (not one the master sent).
+fn connection_lost(s: &tonic::Status) -> bool {
+    use tonic::Code;
+    match s.code() {
+        Code::Unavailable | Code::Cancelled => true,
+        // h2 and hyper failures arrive as UNKNOWN / INTERNAL with the transport's error as
+        // their source; a master's own INTERNAL comes over the wire without one.
+        Code::Unknown | Code::Internal => std::error::Error::source(s).is_some(),
+        _ => false,
+    }
+}
+
+/// Connect again, waiting longer after each failure, for up to [`RECONNECT_FOR`].
+async fn reconnect(master: &MasterArg) -> Result<farm_client::JobClient, FarmError> {
+    let give_up = tokio::time::Instant::now() + RECONNECT_FOR;
+    let mut wait = RECONNECT_FIRST_WAIT;
+    loop {
+        tokio::time::sleep(wait).await;
+        match master.connect().await {
+            Ok(c) => return Ok(c),
+            Err(e) if tokio::time::Instant::now() >= give_up => {
+                return Err(FarmError::Other(format!(
+                    "gave up after {} s without the master: {e}",
+                    RECONNECT_FOR.as_secs()
+                )));
+            }
+            Err(_) => wait = (wait * 2).min(RECONNECT_MAX_WAIT),
+        }
+    }
 }
 
 /// A job's summary for this machine: the image line says where the image was written here
