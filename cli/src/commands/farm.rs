@@ -91,9 +91,9 @@ pub struct ServeArgs {
     )]
     pub listen: SocketAddr,
     /// Where the master keeps its jobs: scenes, finished rows and images (job-<id>.png).
-    /// A master started on a directory resumes every job stored there (it says how many
-    /// at start). Default: $XDG_STATE_HOME/octofarm, else $HOME/.local/state/octofarm;
-    /// with neither set, --data-dir is required.
+    /// A master started on a directory resumes every job stored there. Default:
+    /// $XDG_STATE_HOME/octofarm, else $HOME/.local/state/octofarm; with neither set,
+    /// --data-dir is required.
     #[arg(long, env = "OCTOFARM_DATA_DIR", value_name = "DIR")]
     pub data_dir: Option<PathBuf>,
     /// Scanlines per task, for every job that does not say (shorthand for --policy rows:N;
