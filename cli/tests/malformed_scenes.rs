@@ -187,7 +187,8 @@ fn invalid_utf8_and_missing_files_are_errors_not_panics() {
         (dir.join("absent.nff"), "No such file"),
     ] {
         let out = Command::new(octofarm())
-            .args(["render", "--local", "-q", "-o", "/dev/null"])
+            .args(["render", "--local", "-q", "-o"])
+            .arg(dir.join("never-written.png"))
             .arg(&path)
             .output()
             .unwrap();
