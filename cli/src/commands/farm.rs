@@ -668,7 +668,7 @@ fn finished(job: &v1::Job) -> Result<(), FarmError> {
         return Err(FarmError::Other(format!(
             "job {} ended {}{}",
             job.job_id,
-            farm_client::state_name(&job),
+            farm_client::state_name(job),
             if job.error.is_empty() {
                 String::new()
             } else {
