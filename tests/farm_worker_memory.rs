@@ -4,7 +4,7 @@
 
 mod common;
 use common::*;
-use octofarm_master::farm_scheduler::SchedulerConfig;
+use octofarm_master::scheduler::SchedulerConfig;
 use octofarm_proto::v1;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};

@@ -5,8 +5,11 @@
 //! `octofarm_master` library (`run`, `client`) and [`crate::local_farm`]. Must not
 //! touch: the local render path (`commands::render`) or scheduling.
 
+use crate::error::CliError;
+use crate::image_format::ImageFormat;
 use crate::local_farm::{self, LocalFarm};
 use crate::render_opts::RenderOpts;
+use crate::scene_upload;
 use indicatif::{ProgressBar, ProgressStyle};
 use octofarm_master::client::{self, DEFAULT_MASTER};
 use octofarm_master::job::{DEFAULT_POLICY, TaskPolicy};
@@ -44,7 +47,8 @@ pub struct MasterArg {
     /// The master's URL.
     #[arg(long, env = "OCTOFARM_MASTER", default_value = DEFAULT_MASTER, value_name = "URL")]
     pub master: String,
-    /// The master's shared token (sent as `authorization: Bearer` on every call).
+    /// The master's shared token (sent as `authorization: Bearer` on every call). Visible
+    /// to every user in `ps`: prefer --token-file.
     #[arg(
         long,
         env = "OCTOFARM_TOKEN",
@@ -52,6 +56,14 @@ pub struct MasterArg {
         hide_env_values = true
     )]
     pub token: Option<String>,
+    /// Read the token from this file (its first line; surrounding whitespace ignored).
+    #[arg(
+        long,
+        env = "OCTOFARM_TOKEN_FILE",
+        value_name = "FILE",
+        conflicts_with = "token"
+    )]
+    pub token_file: Option<PathBuf>,
     /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
     #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]
     pub ca: Option<PathBuf>,
@@ -61,7 +73,7 @@ impl MasterArg {
     /// Connect to the master's client face with this token and CA.
     pub async fn connect(&self) -> Result<client::JobClient, FarmError> {
         let access = octofarm_proto::auth::Access {
-            token: self.token.clone().filter(|t| !t.is_empty()),
+            token: token(&self.token, &self.token_file)?,
             ca: self.ca.clone(),
         };
         client::connect_with(&self.master, &access).await
@@ -79,17 +91,15 @@ pub struct ServeArgs {
         value_name = "ADDR"
     )]
     pub listen: SocketAddr,
-    /// Where finished images are written, as job-<id>.png.
-    #[arg(
-        long,
-        env = "OCTOFARM_DATA_DIR",
-        default_value = "./octofarm-data",
-        value_name = "DIR"
-    )]
-    pub data_dir: PathBuf,
+    /// Where the master keeps its jobs: scenes, finished rows and images (job-<id>.png).
+    /// A master started on a directory resumes every job stored there. Default:
+    /// $XDG_STATE_HOME/octofarm, else $HOME/.local/state/octofarm; with neither set,
+    /// --data-dir is required.
+    #[arg(long, env = "OCTOFARM_DATA_DIR", value_name = "DIR")]
+    pub data_dir: Option<PathBuf>,
     /// Scanlines per task, for every job that does not say (shorthand for --policy rows:N;
     /// the thesis used one).
-    #[arg(long, value_name = "N", conflicts_with = "policy", value_parser = clap::value_parser!(u32).range(1..))]
+    #[arg(long, env = "OCTOFARM_ROWS_PER_TASK", value_name = "N", conflicts_with = "policy", value_parser = clap::value_parser!(u32).range(1..))]
     pub rows_per_task: Option<u32>,
     /// How jobs are cut into tasks when a submit does not say: rows:N (N scanlines a task),
     /// guided:K (guided self-scheduling: remaining rows / (K x workers), shrinking to one
@@ -107,7 +117,8 @@ pub struct ServeArgs {
         long,
         env = "OCTOFARM_LEASE_TIMEOUT",
         default_value_t = 10.0,
-        value_name = "SECS"
+        value_name = "SECS",
+        allow_negative_numbers = true
     )]
     pub lease_timeout: f64,
     /// Also serve the web dashboard and Prometheus /metrics over HTTP here
@@ -117,6 +128,7 @@ pub struct ServeArgs {
     pub http: Option<SocketAddr>,
     /// Shared token every worker and client must send (`authorization: Bearer`) on every
     /// RPC but health; without it anyone who reaches --listen may submit, cancel or work.
+    /// Visible to every user in `ps`: prefer --token-file.
     #[arg(
         long,
         env = "OCTOFARM_TOKEN",
@@ -124,11 +136,29 @@ pub struct ServeArgs {
         hide_env_values = true
     )]
     pub token: Option<String>,
+    /// Read --token from this file (its first line; surrounding whitespace ignored).
+    #[arg(
+        long,
+        env = "OCTOFARM_TOKEN_FILE",
+        value_name = "FILE",
+        conflicts_with = "token"
+    )]
+    pub token_file: Option<PathBuf>,
     /// TLS certificate chain (PEM) to serve with; needs --tls-key.
-    #[arg(long, value_name = "FILE", requires = "tls_key")]
+    #[arg(
+        long,
+        env = "OCTOFARM_TLS_CERT",
+        value_name = "FILE",
+        requires = "tls_key"
+    )]
     pub tls_cert: Option<PathBuf>,
     /// TLS private key (PEM) of --tls-cert.
-    #[arg(long, value_name = "FILE", requires = "tls_cert")]
+    #[arg(
+        long,
+        env = "OCTOFARM_TLS_KEY",
+        value_name = "FILE",
+        requires = "tls_cert"
+    )]
     pub tls_key: Option<PathBuf>,
 }
 
@@ -169,8 +199,8 @@ pub struct SubmitArgs {
     /// Wait for the job to end, with a progress bar.
     #[arg(long)]
     pub wait: bool,
-    /// With --wait: where to write the image.
-    #[arg(short, long, value_name = "OUT.png", requires = "wait")]
+    /// With --wait: where to write the image (PNG).
+    #[arg(short, long, value_name = "OUT.png")]
     pub out: Option<PathBuf>,
     /// No progress bar.
     #[arg(long, short)]
@@ -201,7 +231,7 @@ pub struct JobArgs {
 pub struct FetchArgs {
     /// The job id.
     pub job: u64,
-    /// Where to write the PNG.
+    /// Where to write the image (PNG).
     #[arg(short, long, value_name = "OUT.png")]
     pub out: PathBuf,
     /// Wait for the job to finish first (otherwise an unfinished job is an error).
@@ -234,10 +264,15 @@ fn block_on_with<T>(
 }
 
 /// Run one farm subcommand. Errors are for `main` to print (exit code 1).
-pub fn run(cmd: &FarmCommand) -> Result<(), FarmError> {
-    block_on(async {
+pub fn run(cmd: &FarmCommand) -> Result<(), CliError> {
+    check(cmd)?;
+    let data_dir = match cmd {
+        FarmCommand::Serve(a) => Some(data_dir(a)?),
+        _ => None,
+    };
+    Ok(block_on(async {
         match cmd {
-            FarmCommand::Serve(a) => serve(a).await,
+            FarmCommand::Serve(a) => serve(a, data_dir.unwrap_or_default()).await,
             FarmCommand::Submit(a) => submit(a).await,
             FarmCommand::Jobs(a) => jobs(a).await,
             FarmCommand::Watch(a) => watch(a).await,
@@ -245,6 +280,48 @@ pub fn run(cmd: &FarmCommand) -> Result<(), FarmError> {
             FarmCommand::Cancel(a) => cancel(a).await,
             FarmCommand::Rm(a) => rm(a).await,
         }
+    })?)
+}
+
+/// Flag combinations clap cannot check, refused before anything is read or sent.
+fn check(cmd: &FarmCommand) -> Result<(), CliError> {
+    match cmd {
+        FarmCommand::Submit(a) => match &a.out {
+            Some(out) if !a.wait => Err(CliError::Usage(format!(
+                "-o {} needs --wait: without it submit prints the job id and returns at once \
+                 (fetch the image later: octofarm fetch JOB -o {})",
+                out.display(),
+                out.display()
+            ))),
+            Some(out) => Ok(ImageFormat::require_png(out, "submit")?),
+            None => Ok(()),
+        },
+        FarmCommand::Fetch(a) => Ok(ImageFormat::require_png(&a.out, "fetch")?),
+        _ => Ok(()),
+    }
+}
+
+/// `serve`'s data directory: --data-dir / OCTOFARM_DATA_DIR, else the user's state
+/// directory (XDG base directories: $XDG_STATE_HOME, default $HOME/.local/state).
+fn data_dir(a: &ServeArgs) -> Result<PathBuf, CliError> {
+    if let Some(dir) = &a.data_dir {
+        return Ok(dir.clone());
+    }
+    let env = |k: &str| {
+        std::env::var_os(k)
+            .filter(|v| !v.is_empty())
+            .map(PathBuf::from)
+    };
+    // The spec ignores a relative XDG_STATE_HOME.
+    let state = env("XDG_STATE_HOME")
+        .filter(|p| p.is_absolute())
+        .or_else(|| env("HOME").map(|h| h.join(".local/state")));
+    state.map(|s| s.join("octofarm")).ok_or_else(|| {
+        CliError::Usage(
+            "serve needs --data-dir DIR (or OCTOFARM_DATA_DIR): neither XDG_STATE_HOME nor \
+             HOME is set to put the default, $XDG_STATE_HOME/octofarm, in"
+                .into(),
+        )
     })
 }
 
@@ -281,11 +358,11 @@ pub fn render_on_local_farm(
     )?;
     bar.finish_and_clear();
     write_file(out, &png)?;
-    print!("{}", client::format_summary(&job));
+    print!("{}", summary(&job, Some((out, png.len()))));
     Ok(())
 }
 
-async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
+async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
     let listener = tokio::net::TcpListener::bind(a.listen)
         .await
         .map_err(|source| FarmError::Io {
@@ -322,7 +399,7 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
     };
     let config = MasterConfig {
         http,
-        data_dir: Some(a.data_dir.clone()),
+        data_dir: Some(data_dir.clone()),
         scheduler: SchedulerConfig {
             lease_timeout: Duration::from_secs_f64(a.lease_timeout),
             rows_per_task: a.rows_per_task.unwrap_or(0),
@@ -330,7 +407,7 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
             ..SchedulerConfig::default()
         },
         results: a.results.into(),
-        token: a.token.clone().filter(|t| !t.is_empty()),
+        token: token(&a.token, &a.token_file)?,
         tls: match (&a.tls_cert, &a.tls_key) {
             (Some(cert), Some(key)) => Some(octofarm_master::TlsIdentity {
                 cert_pem: read_file(cert)?,
@@ -348,9 +425,39 @@ async fn serve(a: &ServeArgs) -> Result<(), FarmError> {
         } else {
             ", NO token: trusted networks only"
         },
-        a.data_dir.display()
+        data_dir.display()
     );
     octofarm_master::run(config, listener, signalled()).await
+}
+
+/// Longest token file read, in bytes (a token is a line of a few dozen characters).
+const MAX_TOKEN_FILE_BYTES: u64 = 4096;
+
+/// The token from `--token` or the first line of `--token-file` (an empty one = none given
+/// for the flag, an error for a file).
+fn token(flag: &Option<String>, file: &Option<PathBuf>) -> Result<Option<String>, FarmError> {
+    let Some(path) = file else {
+        return Ok(flag.clone().filter(|t| !t.is_empty()));
+    };
+    let io = |source| FarmError::Io {
+        path: path.clone(),
+        source,
+    };
+    let size = std::fs::metadata(path).map_err(io)?.len();
+    if size > MAX_TOKEN_FILE_BYTES {
+        return Err(FarmError::InvalidSettings(format!(
+            "--token-file {}: {size} bytes, over the {MAX_TOKEN_FILE_BYTES}-byte limit for a token",
+            path.display()
+        )));
+    }
+    let text = std::fs::read_to_string(path).map_err(io)?;
+    match text.lines().next().map(str::trim) {
+        Some(t) if !t.is_empty() => Ok(Some(t.to_string())),
+        _ => Err(FarmError::InvalidSettings(format!(
+            "--token-file {}: the first line is empty",
+            path.display()
+        ))),
+    }
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, FarmError> {
@@ -375,10 +482,8 @@ async fn signalled() {
 }
 
 async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
-    let scene = std::fs::read(&a.scene).map_err(|source| FarmError::Io {
-        path: a.scene.clone(),
-        source,
-    })?;
+    let scene = scene_upload::read(&a.scene)?;
+    let size = scene.len();
     let mut client = a.master.connect().await?;
     let name = a.scene.display().to_string();
     let job = client::submit(
@@ -388,18 +493,24 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
         &a.opts.to_settings(),
         a.rows_per_task.unwrap_or(0),
     )
-    .await?;
+    .await
+    .map_err(|e| scene_upload::explain(e, &a.scene, size))?;
     if !a.wait {
         println!("{}", job.job_id);
         return Ok(());
     }
     eprintln!("job {}", job.job_id);
-    let job = follow(&mut client, job.job_id, a.quiet).await?;
-    if let Some(out) = &a.out {
-        let png = client::fetch_image(&mut client, job.job_id).await?;
-        write_file(out, &png)?;
-    }
-    Ok(())
+    let job = follow(&a.master, &mut client, job.job_id, a.quiet).await?;
+    let written = match &a.out {
+        Some(out) if job.state() == v1::JobState::Finished => {
+            let png = client::fetch_image(&mut client, job.job_id).await?;
+            write_file(out, &png)?;
+            Some((out.as_path(), png.len()))
+        }
+        _ => None,
+    };
+    print!("{}", summary(&job, written));
+    finished(&job)
 }
 
 async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
@@ -416,16 +527,24 @@ async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
 
 async fn watch(a: &JobArgs) -> Result<(), FarmError> {
     let mut client = a.master.connect().await?;
-    follow(&mut client, a.job, a.quiet).await.map(|_| ())
+    let job = follow(&a.master, &mut client, a.job, a.quiet).await?;
+    print!("{}", summary(&job, None));
+    finished(&job)
 }
 
 async fn fetch(a: &FetchArgs) -> Result<(), FarmError> {
     let mut client = a.master.connect().await?;
     if a.wait {
-        follow(&mut client, a.job, a.quiet).await?;
+        let job = follow(&a.master, &mut client, a.job, a.quiet).await?;
+        if job.state() != v1::JobState::Finished {
+            print!("{}", summary(&job, None));
+            return finished(&job);
+        }
     }
     let png = client::fetch_image(&mut client, a.job).await?;
-    write_file(&a.out, &png)
+    write_file(&a.out, &png)?;
+    println!("{}", wrote_line(&a.out, png.len()));
+    Ok(())
 }
 
 async fn cancel(a: &JobArgs) -> Result<(), FarmError> {
@@ -447,21 +566,110 @@ async fn rm(a: &JobArgs) -> Result<(), FarmError> {
     Ok(())
 }
 
-/// Watch a job with a progress bar, print its summary; an unfinished end is an error.
+/// Longest a follower keeps trying to reach a master it lost before it gives up.
+const RECONNECT_FOR: Duration = Duration::from_secs(300);
+
+/// First wait between reconnection attempts; it doubles up to [`RECONNECT_MAX_WAIT`].
+const RECONNECT_FIRST_WAIT: Duration = Duration::from_millis(250);
+
+/// Longest wait between reconnection attempts.
+const RECONNECT_MAX_WAIT: Duration = Duration::from_secs(5);
+
+/// Watch a job with a progress bar until it ends (finished or not). A master that goes
+/// away meanwhile (restarted, its connection cut) is reconnected with backoff for up to
+/// [`RECONNECT_FOR`], saying so once on stderr; the watch resumes from the job's state
+/// then, and `client` is the new connection.
 async fn follow(
+    master: &MasterArg,
     client: &mut client::JobClient,
     job_id: u64,
     quiet: bool,
 ) -> Result<v1::Job, FarmError> {
     let bar = progress_bar(quiet);
-    let job = client::wait(client, job_id, |p| show(&bar, p)).await?;
+    let job = loop {
+        let lost = match client::wait(client, job_id, |p| show(&bar, p)).await {
+            Ok(job) if job.state().is_final() => break job,
+            // The stream ended before the job did: the master is shutting down.
+            Ok(_) => "the master closed the watch".to_string(),
+            Err(FarmError::Rpc(s)) if connection_lost(&s) => s.message().to_string(),
+            Err(e) => return Err(e),
+        };
+        bar.suspend(|| {
+            eprintln!(
+                "lost the master at {} ({lost}); reconnecting to follow job {job_id}",
+                master.master
+            )
+        });
+        *client = reconnect(master).await?;
+    };
     bar.finish_and_clear();
-    print!("{}", client::format_summary(&job));
+    Ok(job)
+}
+
+/// A status the transport made because the connection failed (not one the master sent).
+fn connection_lost(s: &tonic::Status) -> bool {
+    use tonic::Code;
+    match s.code() {
+        Code::Unavailable | Code::Cancelled => true,
+        // h2 and hyper failures arrive as UNKNOWN / INTERNAL with the transport's error as
+        // their source; a master's own INTERNAL comes over the wire without one.
+        Code::Unknown | Code::Internal => std::error::Error::source(s).is_some(),
+        _ => false,
+    }
+}
+
+/// Connect again, waiting longer after each failure, for up to [`RECONNECT_FOR`].
+async fn reconnect(master: &MasterArg) -> Result<client::JobClient, FarmError> {
+    let give_up = tokio::time::Instant::now() + RECONNECT_FOR;
+    let mut wait = RECONNECT_FIRST_WAIT;
+    loop {
+        tokio::time::sleep(wait).await;
+        match master.connect().await {
+            Ok(c) => return Ok(c),
+            Err(e) if tokio::time::Instant::now() >= give_up => {
+                return Err(FarmError::Other(format!(
+                    "gave up after {} s without the master: {e}",
+                    RECONNECT_FOR.as_secs()
+                )));
+            }
+            Err(_) => wait = (wait * 2).min(RECONNECT_MAX_WAIT),
+        }
+    }
+}
+
+/// A job's summary for this machine: the image line says where the image was written here
+/// (`written`: the file and its bytes), or where it stays on the master and how to fetch it.
+fn summary(job: &v1::Job, written: Option<(&Path, usize)>) -> String {
+    let on_master = job.image_path.clone();
+    let mut text = client::format_summary(&v1::Job {
+        image_path: String::new(),
+        ..job.clone()
+    });
+    match written {
+        Some((path, bytes)) => {
+            text.push_str(&wrote_line(path, bytes));
+            text.push('\n');
+        }
+        None if !on_master.is_empty() => text.push_str(&format!(
+            "image on the master: {on_master} (download: octofarm fetch {} -o OUT.png)\n",
+            job.job_id
+        )),
+        None => {}
+    }
+    text
+}
+
+fn wrote_line(path: &Path, bytes: usize) -> String {
+    format!("wrote {} ({bytes} bytes)", path.display())
+}
+
+/// Ok if the job finished; else why not, as an error.
+fn finished(job: &v1::Job) -> Result<(), FarmError> {
     if job.state() != v1::JobState::Finished {
         return Err(FarmError::Other(format!(
             "job {} ended {}{}",
             job.job_id,
-            client::state_name(&job),
+            client::state_name(job),
             if job.error.is_empty() {
                 String::new()
             } else {
@@ -469,7 +677,7 @@ async fn follow(
             }
         )));
     }
-    Ok(job)
+    Ok(())
 }
 
 /// A bar on stderr (hidden when stderr is not a terminal, or with --quiet).

@@ -48,7 +48,7 @@ pub fn run(cli: &Cli) -> Result<(), CliError> {
         Command::Render(a) => render::run_on_farm(a),
         Command::Bench(a) => bench::run(a).map_err(Into::into),
         Command::Report(a) => report::run(a).map_err(Into::into),
-        Command::Farm(c) => farm::run(c).map_err(Into::into),
+        Command::Farm(c) => farm::run(c),
         Command::Health(a) => health::run(a).map_err(Into::into),
         Command::Simulate(a) => simulate::run(a).map_err(Into::into),
     }
