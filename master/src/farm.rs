@@ -426,3 +426,170 @@ fn restore(dir: &std::path::Path, sched: &mut Scheduler) -> Result<(Store, Vec<J
     sched.start_ids_at(boot << 12);
     Ok((store, to_assemble))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scheduler::ManualClock;
+    use octofarm_shared::RenderSettings;
+    use std::path::PathBuf;
+
+    const W: u32 = 4;
+    const H: u32 = 3;
+
+    fn submission() -> Submission {
+        let scene =
+            format!("v\nfrom 0 0 1\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution {W} {H}\n")
+                .into_bytes();
+        Submission {
+            scene_name: "t.nff".into(),
+            scene_hash: octofarm_proto::scene_hash(&scene),
+            scene: Arc::new(scene),
+            settings: RenderSettings::default(),
+            width: W,
+            height: H,
+            rows_per_task: None,
+        }
+    }
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("octofarm-farm-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        d
+    }
+
+    /// A farm on `data_dir` (`None` = memory only) and the sender that shuts it down.
+    fn open(data_dir: Option<PathBuf>) -> (Arc<Farm>, Vec<JobId>, watch::Sender<bool>) {
+        let config = MasterConfig {
+            data_dir,
+            ..MasterConfig::default()
+        };
+        let (stop, stopped) = watch::channel(false);
+        let (farm, to_assemble) =
+            Farm::open(config, Arc::new(ManualClock::default()), stopped).unwrap();
+        (farm, to_assemble, stop)
+    }
+
+    /// Lease and hand in runs until nothing is left; every pixel of row `y` is `[y / H; 3]`.
+    async fn render_all(farm: &Arc<Farm>, worker: WorkerId) -> u32 {
+        let mut accepted = 0;
+        loop {
+            let run = match farm.lease_wait(worker, 2, Duration::ZERO).await.unwrap() {
+                Leased::Run(run) => run,
+                Leased::NoTask { .. } => return accepted,
+                Leased::Stop => panic!("the farm is not shutting down"),
+            };
+            let leases: Vec<LeaseId> = run.iter().map(|a| a.lease_id).collect();
+            let pixels: Vec<[f32; 3]> = run
+                .iter()
+                .flat_map(|a| (a.y0..a.y1).flat_map(|y| vec![[y as f32 / H as f32; 3]; W as usize]))
+                .collect();
+            let handed = farm
+                .complete_run(
+                    worker,
+                    &leases,
+                    pixels,
+                    &Counters::default(),
+                    TaskReport::default(),
+                )
+                .await
+                .unwrap();
+            assert_eq!(handed.accepted as usize, run.len(), "{}", handed.reason);
+            accepted += handed.accepted;
+        }
+    }
+
+    fn expected_png() -> Vec<u8> {
+        let px: Vec<[f32; 3]> = (0..H)
+            .flat_map(|y| vec![[y as f32 / H as f32; 3]; W as usize])
+            .collect();
+        octofarm_shared::image_out::encode_png(W, H, &px).unwrap()
+    }
+
+    #[tokio::test]
+    async fn submit_lease_complete_assembles_the_image_of_the_rows_handed_in() {
+        // Proves: a job submitted to the farm is leased row by row, every run handed in is
+        // accepted, and the last one assembles a PNG of exactly the pixels handed in.
+        let (farm, to_assemble, _stop) = open(None);
+        assert!(to_assemble.is_empty());
+        let (id, view) = farm.submit(submission()).unwrap();
+        assert_eq!(view.state, JobState::Queued);
+        let worker = farm.sched().register("w");
+        assert_eq!(render_all(&farm, worker).await, H);
+        let view = farm.sched().job(id).unwrap();
+        assert_eq!(view.state, JobState::Finished);
+        assert_eq!(view.rows_done, H);
+        assert_eq!(*farm.sched().image(id).unwrap(), expected_png());
+    }
+
+    #[tokio::test]
+    async fn a_stored_job_is_on_disk_when_submit_returns_and_its_image_when_complete_returns() {
+        // Proves: durable before acknowledged — a farm reopened on the data dir right after
+        // submit has the job; reopened after the last result, it has the finished image.
+        let dir = tmp("durable");
+        let (farm, _, _stop) = open(Some(dir.clone()));
+        let (id, _) = farm.submit(submission()).unwrap();
+        {
+            let (again, _, _stop) = open(Some(dir.clone()));
+            let view = again.sched().job(id).unwrap();
+            assert_eq!((view.state, view.rows_done), (JobState::Queued, 0));
+        }
+        let worker = farm.sched().register("w");
+        render_all(&farm, worker).await;
+        drop(farm);
+        let (again, to_assemble, _stop) = open(Some(dir.clone()));
+        assert!(to_assemble.is_empty());
+        assert_eq!(again.sched().job(id).unwrap().state, JobState::Finished);
+        assert_eq!(*again.sched().image(id).unwrap(), expected_png());
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[tokio::test]
+    async fn cancel_stops_leasing_and_stays_cancelled_after_a_restart() {
+        // Proves: a cancelled job hands out no more tasks, its leased rows are refused, and
+        // the cancel is stored (a farm reopened on the data dir keeps it cancelled).
+        let dir = tmp("cancel");
+        let (farm, _, _stop) = open(Some(dir.clone()));
+        let (id, _) = farm.submit(submission()).unwrap();
+        let worker = farm.sched().register("w");
+        let Leased::Run(run) = farm.lease_wait(worker, 1, Duration::ZERO).await.unwrap() else {
+            panic!("a queued job has a task");
+        };
+        assert_eq!(farm.cancel(id).await.unwrap().state, JobState::Cancelled);
+        assert!(matches!(
+            farm.lease_wait(worker, 1, Duration::ZERO).await.unwrap(),
+            Leased::NoTask { .. }
+        ));
+        let handed = farm
+            .complete_run(
+                worker,
+                &[run[0].lease_id],
+                vec![[0.5; 3]; run[0].pixels()],
+                &Counters::default(),
+                TaskReport::default(),
+            )
+            .await
+            .unwrap();
+        assert_eq!(handed.accepted, 0);
+        assert!(!handed.reason.is_empty());
+        drop(farm);
+        let (again, _, _stop) = open(Some(dir.clone()));
+        assert_eq!(again.sched().job(id).unwrap().state, JobState::Cancelled);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[tokio::test]
+    async fn a_lease_request_answers_stop_once_the_farm_shuts_down() {
+        // Proves: a worker waiting for work hears Stop when the master shuts down, not
+        // NoTask, and before its wait is up.
+        let (farm, _, stop) = open(None);
+        let worker = farm.sched().register("w");
+        let waiting = {
+            let farm = farm.clone();
+            tokio::spawn(async move { farm.lease_wait(worker, 1, MAX_LEASE_WAIT).await })
+        };
+        stop.send(true).unwrap();
+        farm.wake_workers();
+        assert!(matches!(waiting.await.unwrap().unwrap(), Leased::Stop));
+    }
+}

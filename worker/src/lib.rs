@@ -863,3 +863,86 @@ impl Drop for AbortOnDrop {
         self.0.abort();
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use octofarm_master::{MasterConfig, client};
+    use tokio::sync::oneshot;
+
+    /// A 6 x 5 scene with nothing in it: every pixel is the background.
+    const SCENE: &[u8] =
+        b"v\nfrom 0 0 1\nat 0 0 0\nup 0 1 0\nangle 45\nhither 1\nresolution 6 5\nb 0.2 0.3 0.4\n";
+
+    #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+    async fn a_worker_renders_every_row_of_a_job_in_one_session() {
+        // Proves: `run` registers once, leases and hands in every row of a job submitted to
+        // an in-process master, and on shutdown reports exactly those rows and tasks.
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let url = format!("http://{}", listener.local_addr().unwrap());
+        let (stop_master, master_stopped) = oneshot::channel::<()>();
+        let config = MasterConfig {
+            data_dir: None,
+            ..MasterConfig::default()
+        };
+        let master = tokio::spawn(octofarm_master::run(config, listener, async {
+            let _ = master_stopped.await;
+        }));
+        let (stop, stopped) = oneshot::channel::<()>();
+        let cfg = WorkerConfig {
+            name: "unit".into(),
+            threads: 1,
+            run_rows: 1,
+            ..WorkerConfig::new(&url)
+        };
+        let worker = tokio::spawn(run(cfg, async {
+            let _ = stopped.await;
+        }));
+
+        let mut jobs = client::connect(&url).await.unwrap();
+        let job = client::submit(
+            &mut jobs,
+            SCENE.to_vec(),
+            "t.nff",
+            &RenderSettings::default(),
+            1,
+        )
+        .await
+        .unwrap();
+        let job = client::wait(&mut jobs, job.job_id, |_| {}).await.unwrap();
+        assert_eq!(job.state(), v1::JobState::Finished, "{}", job.error);
+
+        stop.send(()).unwrap();
+        let report = worker.await.unwrap().unwrap();
+        assert_eq!(
+            report,
+            WorkerReport {
+                tasks_accepted: 5,
+                rows: 5,
+                sessions: 1,
+            }
+        );
+        stop_master.send(()).unwrap();
+        master.await.unwrap().unwrap();
+    }
+
+    #[tokio::test]
+    async fn a_worker_without_a_master_stops_on_shutdown_having_done_nothing() {
+        // Proves: while no master answers, the reconnect loop still honours shutdown: `run`
+        // returns with no session and no task.
+        let gone = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        let url = format!("http://{}", gone.local_addr().unwrap());
+        drop(gone);
+        let (stop, stopped) = oneshot::channel::<()>();
+        let worker = tokio::spawn(run(WorkerConfig::new(&url), async {
+            let _ = stopped.await;
+        }));
+        stop.send(()).unwrap();
+        let report = tokio::time::timeout(Duration::from_secs(60), worker)
+            .await
+            .expect("run returns once shut down")
+            .unwrap()
+            .unwrap();
+        assert_eq!(report, WorkerReport::default());
+    }
+}

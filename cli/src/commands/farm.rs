@@ -189,8 +189,10 @@ impl From<Results> for v1::PixelEncoding {
 pub struct SubmitArgs {
     /// The NFF scene file.
     pub scene: PathBuf,
+    /// The master to talk to.
     #[command(flatten)]
     pub master: MasterArg,
+    /// The render settings of the job.
     #[command(flatten)]
     pub opts: RenderOpts,
     /// Scanlines per task (default: the master's).
@@ -210,6 +212,7 @@ pub struct SubmitArgs {
 /// Arguments of `octofarm jobs`.
 #[derive(clap::Args, Debug)]
 pub struct JobsArgs {
+    /// The master to talk to.
     #[command(flatten)]
     pub master: MasterArg,
 }
@@ -219,6 +222,7 @@ pub struct JobsArgs {
 pub struct JobArgs {
     /// The job id (as `submit` printed it).
     pub job: u64,
+    /// The master to talk to.
     #[command(flatten)]
     pub master: MasterArg,
     /// No progress bar.
@@ -237,6 +241,7 @@ pub struct FetchArgs {
     /// Wait for the job to finish first (otherwise an unfinished job is an error).
     #[arg(long)]
     pub wait: bool,
+    /// The master to talk to.
     #[command(flatten)]
     pub master: MasterArg,
     /// No progress bar.

@@ -33,6 +33,7 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Error against run time: a reference, a sweep of AA and ray-tree settings, CSV / Markdown / plot.
     Report(report::ReportArgs),
+    /// The farm commands: serve, submit, jobs, watch, fetch, cancel, rm.
     #[command(flatten)]
     Farm(farm::FarmCommand),
     /// Simulate the farm over the master's own scheduler: costs, run, sweep, validate.

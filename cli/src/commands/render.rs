@@ -47,6 +47,7 @@ pub struct RenderArgs {
     /// is set.
     #[arg(long, env = "OCTOFARM_MAX_MEMORY", value_name = "BYTES", value_parser = octofarm_worker::memory::parse_bytes, default_value_t = octofarm_worker::memory::default_max_memory())]
     pub max_memory: u64,
+    /// The render settings.
     #[command(flatten)]
     pub opts: RenderOpts,
     /// Also write the linear float image as PFM.

@@ -16,6 +16,7 @@ use std::time::Duration;
 /// Arguments of `octofarm simulate`.
 #[derive(clap::Args, Debug)]
 pub struct SimulateArgs {
+    /// The simulate subcommand to run.
     #[command(subcommand)]
     pub command: SimCommand,
 }
@@ -123,6 +124,7 @@ pub struct RunArgs {
     /// Tasks each worker keeps queued ahead (the real worker: 1).
     #[arg(long, default_value_t = 1)]
     pub prefetch: usize,
+    /// The master's side of the model: result encoding, CPU per message, cores, run length.
     #[command(flatten)]
     pub model: MasterModel,
 }
@@ -148,6 +150,7 @@ pub struct SweepArgs {
     /// Worker speed spread.
     #[arg(long, default_value_t = 0.0)]
     pub speed_spread: f64,
+    /// The master's side of the model: result encoding, CPU per message, cores, run length.
     #[command(flatten)]
     pub model: MasterModel,
     /// Where the Markdown tables (`sweep.md`) and plots (`<scene>-<size>.png`) go.
