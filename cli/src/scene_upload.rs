@@ -45,19 +45,16 @@ pub fn read(path: &Path) -> Result<Vec<u8>, FarmError> {
 /// (RESOURCE_EXHAUSTED, or OUT_OF_RANGE from a transport's decode limit).
 pub fn explain(e: FarmError, path: &Path, size: usize) -> FarmError {
     match e {
-        FarmError::Rpc(s)
-            if matches!(
-                s.code(),
-                tonic::Code::ResourceExhausted | tonic::Code::OutOfRange
-            ) =>
-        {
-            FarmError::Other(format!(
-                "the master refused the scene {} ({}) as too large: {}",
-                path.display(),
-                mib(size as u64),
-                s.message()
-            ))
-        }
+        FarmError::Rpc {
+            code: tonic::Code::ResourceExhausted | tonic::Code::OutOfRange,
+            message,
+            ..
+        } => FarmError::Other(format!(
+            "the master refused the scene {} ({}) as too large: {}",
+            path.display(),
+            mib(size as u64),
+            message
+        )),
         other => other,
     }
 }
@@ -75,7 +72,7 @@ mod tests {
     #[test]
     fn a_too_large_refusal_names_the_scene_and_its_size() {
         let e = explain(
-            FarmError::Rpc(tonic::Status::out_of_range(
+            FarmError::from(tonic::Status::out_of_range(
                 "decoded message length too large",
             )),
             Path::new("big.nff"),
@@ -84,10 +81,10 @@ mod tests {
         let text = e.to_string();
         assert!(text.contains("big.nff (300 MiB) as too large"), "{text}");
         let other = explain(
-            FarmError::Rpc(tonic::Status::not_found("x")),
+            FarmError::from(tonic::Status::not_found("x")),
             Path::new("a"),
             1,
         );
-        assert!(matches!(other, FarmError::Rpc(_)));
+        assert!(matches!(other, FarmError::Rpc { .. }));
     }
 }

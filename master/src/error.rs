@@ -86,6 +86,9 @@ pub enum FarmError {
         code: tonic::Code,
         /// Its message.
         message: String,
+        /// The call failed in this side's transport (the status carried the h2, hyper or
+        /// connect error as its source), not in an answer from the peer.
+        transport: bool,
     },
     /// Connecting or serving failed.
     #[error("transport: {0}")]

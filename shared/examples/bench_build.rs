@@ -34,6 +34,8 @@ fn add(bytes: usize) {
 
 // SAFETY: every call is passed unchanged to `System`, which upholds the
 // `GlobalAlloc` contract; the counters only add and subtract sizes.
+// The workspace denies `unsafe_code`; counting heap bytes needs a `GlobalAlloc`, an unsafe trait.
+#[allow(unsafe_code)]
 unsafe impl GlobalAlloc for Counting {
     unsafe fn alloc(&self, layout: Layout) -> *mut u8 {
         // SAFETY: as above, the caller's layout goes to `System` as given.

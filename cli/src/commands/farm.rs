@@ -596,7 +596,11 @@ async fn follow(
             Ok(job) if job.state().is_final() => break job,
             // The stream ended before the job did: the master is shutting down.
             Ok(_) => "the master closed the watch".to_string(),
-            Err(FarmError::Rpc(s)) if connection_lost(&s) => s.message().to_string(),
+            Err(FarmError::Rpc {
+                code,
+                message,
+                transport,
+            }) if connection_lost(code, transport) => message,
             Err(e) => return Err(e),
         };
         bar.suspend(|| {
@@ -612,13 +616,13 @@ async fn follow(
 }
 
 /// A status the transport made because the connection failed (not one the master sent).
-fn connection_lost(s: &tonic::Status) -> bool {
+fn connection_lost(code: tonic::Code, transport: bool) -> bool {
     use tonic::Code;
-    match s.code() {
+    match code {
         Code::Unavailable | Code::Cancelled => true,
         // h2 and hyper failures arrive as UNKNOWN / INTERNAL with the transport's error as
         // their source; a master's own INTERNAL comes over the wire without one.
-        Code::Unknown | Code::Internal => std::error::Error::source(s).is_some(),
+        Code::Unknown | Code::Internal => transport,
         _ => false,
     }
 }

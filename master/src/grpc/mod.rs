@@ -36,7 +36,7 @@ impl From<FarmError> for tonic::Status {
                 Status::failed_precondition(msg)
             }
             FarmError::ShuttingDown => Status::unavailable(msg),
-            FarmError::Rpc { code, message } => Status::new(code, message),
+            FarmError::Rpc { code, message, .. } => Status::new(code, message),
             FarmError::Transport(_)
             | FarmError::Io { .. }
             | FarmError::Render(_)
@@ -51,6 +51,7 @@ impl From<Status> for FarmError {
         FarmError::Rpc {
             code: s.code(),
             message: s.message().to_string(),
+            transport: std::error::Error::source(&s).is_some(),
         }
     }
 }
