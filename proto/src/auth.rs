@@ -3,7 +3,7 @@
 //! Owns: [`Access`] (token + CA, from `--token`/`OCTOFARM_TOKEN` and `--ca`), the
 //! [`Bearer`] interceptor that puts `authorization: Bearer <token>` on every call, and
 //! [`Access::endpoint`] (a tonic endpoint with TLS when the URL is `https://` or a CA is
-//! given). Must not touch: the master's check of the token (`octofarm-master`'s `auth`
+//! given), and [`token_from`] (`--token` or the first line of `--token-file`). Must not touch: the master's check of the token (`octofarm-master`'s `auth`
 //! module) or any retry policy.
 
 use std::path::PathBuf;
@@ -16,6 +16,36 @@ pub const AUTHORIZATION: &str = "authorization";
 
 /// The scheme before the token in [`AUTHORIZATION`].
 pub const BEARER_PREFIX: &str = "Bearer ";
+
+/// Longest token file read, in bytes (a token is a line of a few dozen characters).
+pub const MAX_TOKEN_FILE_BYTES: u64 = 4096;
+
+/// The token from `--token`, or the first line of `--token-file` (an empty flag = none
+/// given; an empty first line, an unreadable or oversized file = an error naming it).
+pub fn token_from(
+    flag: Option<&str>,
+    file: Option<&std::path::Path>,
+) -> Result<Option<String>, String> {
+    let Some(path) = file else {
+        return Ok(flag.filter(|t| !t.is_empty()).map(str::to_string));
+    };
+    let at = |e: std::io::Error| format!("--token-file {}: {e}", path.display());
+    let size = std::fs::metadata(path).map_err(at)?.len();
+    if size > MAX_TOKEN_FILE_BYTES {
+        return Err(format!(
+            "--token-file {}: {size} bytes, over the {MAX_TOKEN_FILE_BYTES}-byte limit for a token",
+            path.display()
+        ));
+    }
+    let text = std::fs::read_to_string(path).map_err(at)?;
+    match text.lines().next().map(str::trim) {
+        Some(t) if !t.is_empty() => Ok(Some(t.to_string())),
+        _ => Err(format!(
+            "--token-file {}: the first line is empty",
+            path.display()
+        )),
+    }
+}
 
 /// What a client or worker needs to be let in: the token and the CA to trust.
 #[derive(Debug, Clone, Default)]

@@ -71,30 +71,9 @@ async fn signalled() {
     let _ = ctrl_c.await;
 }
 
-/// Longest token file read, in bytes (a token is a line of a few dozen characters).
-const MAX_TOKEN_FILE_BYTES: u64 = 4096;
-
 /// The token from `--token`, or the first line of `--token-file`.
 fn token(args: &Args) -> Result<Option<String>, String> {
-    let Some(path) = &args.token_file else {
-        return Ok(args.token.clone().filter(|t| !t.is_empty()));
-    };
-    let at = |e: std::io::Error| format!("--token-file {}: {e}", path.display());
-    let size = std::fs::metadata(path).map_err(at)?.len();
-    if size > MAX_TOKEN_FILE_BYTES {
-        return Err(format!(
-            "--token-file {}: {size} bytes, over the {MAX_TOKEN_FILE_BYTES}-byte limit for a token",
-            path.display()
-        ));
-    }
-    let text = std::fs::read_to_string(path).map_err(at)?;
-    match text.lines().next().map(str::trim) {
-        Some(t) if !t.is_empty() => Ok(Some(t.to_string())),
-        _ => Err(format!(
-            "--token-file {}: the first line is empty",
-            path.display()
-        )),
-    }
+    octofarm_proto::auth::token_from(args.token.as_deref(), args.token_file.as_deref())
 }
 
 fn main() -> ExitCode {

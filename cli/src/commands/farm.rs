@@ -435,34 +435,10 @@ async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
     octofarm_master::run(config, listener, signalled()).await
 }
 
-/// Longest token file read, in bytes (a token is a line of a few dozen characters).
-const MAX_TOKEN_FILE_BYTES: u64 = 4096;
-
-/// The token from `--token` or the first line of `--token-file` (an empty one = none given
-/// for the flag, an error for a file).
+/// The token from `--token` or the first line of `--token-file`.
 fn token(flag: &Option<String>, file: &Option<PathBuf>) -> Result<Option<String>, FarmError> {
-    let Some(path) = file else {
-        return Ok(flag.clone().filter(|t| !t.is_empty()));
-    };
-    let io = |source| FarmError::Io {
-        path: path.clone(),
-        source,
-    };
-    let size = std::fs::metadata(path).map_err(io)?.len();
-    if size > MAX_TOKEN_FILE_BYTES {
-        return Err(FarmError::InvalidSettings(format!(
-            "--token-file {}: {size} bytes, over the {MAX_TOKEN_FILE_BYTES}-byte limit for a token",
-            path.display()
-        )));
-    }
-    let text = std::fs::read_to_string(path).map_err(io)?;
-    match text.lines().next().map(str::trim) {
-        Some(t) if !t.is_empty() => Ok(Some(t.to_string())),
-        _ => Err(FarmError::InvalidSettings(format!(
-            "--token-file {}: the first line is empty",
-            path.display()
-        ))),
-    }
+    octofarm_proto::auth::token_from(flag.as_deref(), file.as_deref())
+        .map_err(FarmError::InvalidSettings)
 }
 
 fn read_file(path: &Path) -> Result<Vec<u8>, FarmError> {
