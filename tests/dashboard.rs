@@ -23,15 +23,15 @@ async fn lease_one(w: &mut WorkerClient, id: u64) -> v1::Task {
     let lease = w
         .lease_task(v1::LeaseTaskRequest {
             worker_id: id,
-            wait_ms: 5000,
+            wait_us: 5_000_000,
             max_rows: 0,
         })
         .await
         .unwrap()
         .into_inner();
-    match lease.outcome {
-        Some(v1::lease_task_response::Outcome::Task(t)) => t,
-        other => panic!("no task to hold: {other:?}"),
+    match leased(lease).into_iter().next() {
+        Some(t) => t,
+        None => panic!("no task to hold"),
     }
 }
 

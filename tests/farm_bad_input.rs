@@ -5,7 +5,6 @@ mod common;
 use common::*;
 use octofarm_proto::convert::{counters_to_wire, pixels_to_wire};
 use octofarm_proto::v1;
-use octofarm_proto::v1::lease_task_response::Outcome;
 use octofarm_shared::{Renderer, nff};
 use std::time::Duration;
 use tonic::Code;
@@ -67,13 +66,13 @@ async fn bad_results_are_refused_and_the_image_is_unaffected() {
         let resp = w
             .lease_task(v1::LeaseTaskRequest {
                 worker_id: a,
-                wait_ms: 0,
+                wait_us: 0,
                 max_rows: 0,
             })
             .await
             .unwrap()
             .into_inner();
-        let Some(Outcome::Task(task)) = resp.outcome else {
+        let Some(task) = leased(resp).into_iter().next() else {
             break;
         };
         let block = renderer.render_rows(task.y0..task.y1);

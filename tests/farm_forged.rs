@@ -6,7 +6,6 @@ mod common;
 use common::*;
 use octofarm_proto::convert::{encode_pixels, pixels_to_wire};
 use octofarm_proto::v1;
-use octofarm_proto::v1::lease_task_response::Outcome;
 use octofarm_shared::{Renderer, nff};
 use std::time::Duration;
 use tokio_stream::StreamExt;
@@ -69,13 +68,13 @@ async fn forged_results_are_refused_and_the_image_is_unaffected() {
         let resp = w
             .lease_task(v1::LeaseTaskRequest {
                 worker_id: a,
-                wait_ms: 0,
+                wait_us: 0,
                 max_rows: 0,
             })
             .await
             .unwrap()
             .into_inner();
-        let Some(Outcome::Task(task)) = resp.outcome else {
+        let Some(task) = leased(resp).into_iter().next() else {
             break;
         };
         let good = pixels_to_wire(&renderer.render_rows(task.y0..task.y1).pixels);
@@ -209,7 +208,7 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
         .map(|_| ()),
         w.lease_task(v1::LeaseTaskRequest {
             worker_id: nope,
-            wait_ms: 0,
+            wait_us: 0,
             max_rows: 0,
         })
         .await
@@ -325,25 +324,22 @@ async fn forged_runs_are_refused_whole_and_honest_runs_go_in() {
     } = Forger::start(&path, &settings).await;
     let lease = |worker: u64, max_rows: u32| v1::LeaseTaskRequest {
         worker_id: worker,
-        wait_ms: 0,
+        wait_us: 0,
         max_rows,
     };
     let resp = w.lease_task(lease(a, 4)).await.unwrap().into_inner();
-    let Some(Outcome::Task(first)) = resp.outcome else {
-        panic!("a task")
-    };
-    let run: Vec<v1::Task> = std::iter::once(first).chain(resp.run).collect();
+    let run = leased(resp);
+    assert!(!run.is_empty(), "a task");
     let rows: Vec<(u32, u32)> = run.iter().map(|t| (t.y0, t.y1)).collect();
     assert_eq!(rows, vec![(0, 1), (1, 2), (2, 3), (3, 4)]);
     let ids: Vec<u64> = run.iter().map(|t| t.lease_id).collect();
     let resp = w.lease_task(lease(b, 1)).await.unwrap().into_inner();
-    assert!(resp.run.is_empty(), "max_rows 1: no run");
-    let Some(Outcome::Task(theirs)) = resp.outcome else {
-        panic!("a task for b")
-    };
+    let mut theirs = leased(resp);
+    assert_eq!(theirs.len(), 1, "max_rows 1: a task for b, no run");
+    let theirs = theirs.remove(0);
     let band = |y0: u32, y1: u32| pixels_to_wire(&renderer.render_rows(y0..y1).pixels);
     let forged_run = |leases: &[u64], pixels: Vec<f32>| v1::CompleteTaskRequest {
-        run_lease_ids: leases[1..].to_vec(),
+        lease_ids: leases.to_vec(),
         ..complete(a, leases[0], pixels)
     };
     for (leases, pixels, code) in [
@@ -391,7 +387,7 @@ async fn forged_runs_are_refused_whole_and_honest_runs_go_in() {
         .into_inner();
     assert!(r.accepted, "{r:?}");
     assert_eq!(r.tasks_accepted, 4);
-    let next: Vec<v1::Task> = r.next.into_iter().chain(r.next_run).collect();
+    let next: Vec<v1::Task> = r.next;
     assert!(!next.is_empty());
     for pair in next.windows(2) {
         assert_eq!(pair[0].y1, pair[1].y0, "the next run is consecutive");
@@ -408,9 +404,7 @@ async fn forged_runs_are_refused_whole_and_honest_runs_go_in() {
         assert!(r.accepted, "{r:?}");
         if pending.is_empty() {
             let resp = w.lease_task(lease(a, 1)).await.unwrap().into_inner();
-            if let Some(Outcome::Task(t)) = resp.outcome {
-                pending.push((a, t));
-            }
+            pending.extend(leased(resp).into_iter().map(|t| (a, t)));
         }
     }
     let done = wait_final(&mut client, job).await;

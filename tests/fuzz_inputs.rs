@@ -195,13 +195,13 @@ fn request_decoding_never_panics_on_random_or_mutated_messages() {
         .encode_to_vec(),
         v1::CompleteTaskRequest {
             worker_id: 3,
-            lease_id: 9,
+            lease_ids: vec![9],
             pixels: vec![0.5; 48],
             counters: vec![v1::Counter {
                 name: "rays".into(),
                 value: 7,
             }],
-            render_ms: 4,
+            render_us: 4000,
             lease_next: true,
             ..Default::default()
         }

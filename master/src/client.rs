@@ -211,12 +211,12 @@ pub fn format_summary(job: &v1::Job) -> String {
     let _ = writeln!(
         out,
         "wall time T(N): {:.3} s, {:.1} rows/s",
-        s.wall_ms as f64 / 1000.0,
+        s.wall_us as f64 / 1e6,
         s.rows_per_second
     );
     for w in &s.workers {
-        let busy_share = if s.wall_ms > 0 {
-            w.busy_ms as f64 / s.wall_ms as f64 * 100.0
+        let busy_share = if s.wall_us > 0 {
+            w.busy_us as f64 / s.wall_us as f64 * 100.0
         } else {
             0.0
         };
@@ -227,7 +227,7 @@ pub fn format_summary(job: &v1::Job) -> String {
             w.name,
             w.rows,
             w.share * 100.0,
-            w.busy_ms as f64 / 1000.0,
+            w.busy_us as f64 / 1e6,
             busy_share
         );
     }
@@ -238,7 +238,7 @@ pub fn format_summary(job: &v1::Job) -> String {
             "effective utilisation EU = T(1)/(T(N)*N) = {:.1} % (N = {}, T(1) estimated as the sum of busy times = {:.3} s)",
             s.effective_utilisation * 100.0,
             s.workers.len(),
-            s.t1_estimate_ms as f64 / 1000.0
+            s.t1_estimate_us as f64 / 1e6
         );
     }
     if s.expired_leases + s.late_results + s.failed_tasks > 0 {

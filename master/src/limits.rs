@@ -28,8 +28,11 @@ pub const MAX_HEARTBEAT_LEASES: usize = 4096;
 /// Most leases handed in as one run (a worker asks for a few rows at a time).
 pub const MAX_RUN_LEASES: usize = 4096;
 
-/// Refuse a run of more than [`MAX_RUN_LEASES`] leases.
+/// Refuse a hand-in of no lease or of more than [`MAX_RUN_LEASES`] leases.
 pub fn check_run(leases: usize) -> Result<(), FarmError> {
+    if leases == 0 {
+        return Err(FarmError::BadRun("no lease handed in".into()));
+    }
     if leases > MAX_RUN_LEASES {
         return Err(FarmError::BadRun(format!(
             "{leases} leases, over the {MAX_RUN_LEASES} limit"

@@ -168,12 +168,12 @@ pub fn pixels_from_wire(flat: &[f32]) -> Result<Vec<[f32; 3]>, ConvertError> {
 }
 
 /// A result's pixels in `enc`, as the `(pixels, packed)` fields of a
-/// `CompleteTaskRequest`: floats for UNSPECIFIED, else 8-bit bytes quantised as the PNG
+/// `CompleteTaskRequest`: floats for F32, else 8-bit bytes quantised as the PNG
 /// writer quantises ([`octofarm_shared::image_out::to_u8`]), LZ4-compressed for RGB8_LZ4.
 pub fn encode_pixels(px: &[[f32; 3]], enc: v1::PixelEncoding) -> (Vec<f32>, Vec<u8>) {
     use octofarm_shared::image_out::to_rgb8;
     match enc {
-        v1::PixelEncoding::Unspecified => (pixels_to_wire(px), Vec::new()),
+        v1::PixelEncoding::F32 => (pixels_to_wire(px), Vec::new()),
         v1::PixelEncoding::Rgb8 => (Vec::new(), to_rgb8(px)),
         v1::PixelEncoding::Rgb8Lz4 => (Vec::new(), lz4_flex::block::compress(&to_rgb8(px))),
     }
@@ -191,7 +191,7 @@ pub fn decode_pixels(
 ) -> Result<Vec<[f32; 3]>, ConvertError> {
     let enc = v1::PixelEncoding::try_from(encoding)
         .map_err(|_| ConvertError::UnknownEncoding(encoding))?;
-    if enc == v1::PixelEncoding::Unspecified {
+    if enc == v1::PixelEncoding::F32 {
         return pixels_from_wire(floats);
     }
     if !floats.is_empty() {
@@ -276,7 +276,7 @@ mod tests {
             .collect();
         let want: Vec<[u8; 3]> = px.iter().map(|p| p.map(to_u8)).collect();
         for enc in [
-            v1::PixelEncoding::Unspecified,
+            v1::PixelEncoding::F32,
             v1::PixelEncoding::Rgb8,
             v1::PixelEncoding::Rgb8Lz4,
         ] {

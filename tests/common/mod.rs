@@ -36,10 +36,18 @@ pub async fn register(w: &mut WorkerClient, name: &str) -> u64 {
 pub fn complete_request(worker: u64, lease_id: u64, pixels: Vec<f32>) -> v1::CompleteTaskRequest {
     v1::CompleteTaskRequest {
         worker_id: worker,
-        lease_id,
+        lease_ids: vec![lease_id],
         pixels,
-        render_ms: 1,
+        render_us: 1000,
         ..Default::default()
+    }
+}
+
+/// The tasks a LeaseTask answer leased, in row order (empty for NoTask and Stop).
+pub fn leased(resp: v1::LeaseTaskResponse) -> Vec<v1::Task> {
+    match resp.outcome {
+        Some(v1::lease_task_response::Outcome::Run(run)) => run.tasks,
+        _ => Vec::new(),
     }
 }
 

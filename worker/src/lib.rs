@@ -302,7 +302,7 @@ impl Worker {
         let _beat = AbortOnDrop(tokio::spawn(heartbeats(
             client.clone(),
             id,
-            Duration::from_millis(reg.heartbeat_interval_ms.max(10)),
+            Duration::from_micros(reg.heartbeat_interval_us.max(10_000)),
             held.clone(),
             revoked.clone(),
         )));
@@ -352,13 +352,6 @@ impl Worker {
         done: mpsc::UnboundedSender<Done>,
         links: Links,
     ) -> Result<(), WorkerError> {
-        use tokio::sync::mpsc::error::TryRecvError;
-        let Links {
-            held,
-            revoked,
-            starving,
-            ..
-        } = links;
         let mut in_flight: VecDeque<InFlight> = VecDeque::new();
         // The queue was closed (the leaser ended): nothing more will come.
         let mut closed = false;
@@ -367,101 +360,89 @@ impl Worker {
                 if closed {
                     break;
                 }
-                let next = match tasks.try_recv() {
-                    Ok(t) => Some(t),
-                    Err(TryRecvError::Disconnected) => None,
-                    Err(TryRecvError::Empty) => {
-                        // Nothing queued, nothing rendering: ask the leaser to long-poll.
-                        starving.notify_one();
-                        let mut stop = self.stop.clone();
-                        tokio::select! {
-                            t = tasks.recv() => t,
-                            _ = stop.wait_for(|s| *s) => None,
-                        }
-                    }
-                };
-                match next {
+                match self.next_task(&mut tasks, &links.starving).await {
                     Some(t) => Ready::Task(t),
                     None => break,
                 }
             } else {
-                // Wait for the oldest render, or, with room on the pool, for a task to
-                // queue behind it.
-                let room = in_flight.len() < IN_FLIGHT && !closed;
-                let front = in_flight.front_mut().expect("a render in flight");
-                tokio::select! {
-                    biased;
-                    r = &mut front.rx => Ready::Rendered(Box::new(r)),
-                    t = tasks.recv(), if room => match t {
-                        Some(t) => Ready::Task(t),
-                        None => {
-                            closed = true;
-                            continue;
-                        }
-                    },
-                }
-            };
-            let r = match ready {
-                Ready::Task((task, queued_at)) => {
-                    if let Some(f) = self
-                        .start_render(&mut client, id, task, queued_at, &held, &revoked)
-                        .await?
-                    {
-                        in_flight.push_back(f);
+                match next_event(&mut tasks, &mut in_flight, closed).await {
+                    Some(r) => r,
+                    None => {
+                        closed = true;
+                        continue;
                     }
-                    continue;
                 }
-                Ready::Rendered(r) => *r,
             };
-            let f = in_flight.pop_front().expect("the render that ended");
-            let (block, took, waited) =
-                r.map_err(|_| WorkerError::Task("render panicked".into()))?;
-            let tasks = f.tasks;
-            let leases: Vec<u64> = tasks.iter().map(|t| t.lease_id).collect();
-            // Revoked leases: a run whose every lease is revoked is dropped; otherwise the
-            // whole run goes in and the master takes what is still wanted.
-            let revoked_now = {
-                let mut r = lock(&revoked);
-                leases.iter().filter(|l| r.remove(l)).count()
-            };
-            if revoked_now == leases.len() {
-                leases.iter().for_each(|&l| forget(&held, l));
-                continue;
+            match ready {
+                Ready::Task((run, queued_at)) => {
+                    let started = self
+                        .start_render(&mut client, id, run, queued_at, &links.held, &links.revoked)
+                        .await?;
+                    in_flight.extend(started);
+                }
+                Ready::Rendered(r) => {
+                    let f = in_flight.pop_front().expect("the render that ended");
+                    let rendered = r.map_err(|_| WorkerError::Task("render panicked".into()))?;
+                    if let Some(d) = self.finish_render(id, f.tasks, rendered, &links) {
+                        let _ = done.send(d);
+                    }
+                }
             }
-            // The encoding the master asked for (an unknown one: floats, which every
-            // master takes).
-            let encoding = v1::PixelEncoding::try_from(tasks[0].result_encoding)
-                .unwrap_or(v1::PixelEncoding::Unspecified);
-            let (pixels, packed) = encode_pixels(&block.pixels, encoding);
-            let rows = tasks
-                .iter()
-                .map(|t| u64::from(t.y1.saturating_sub(t.y0)))
-                .sum();
-            self.runs.record(took, rows);
-            let _ = done.send(Done {
-                request: v1::CompleteTaskRequest {
-                    worker_id: id,
-                    lease_id: leases[0],
-                    run_lease_ids: leases[1..].to_vec(),
-                    lease_max_rows: 0,
-                    pixels,
-                    encoding: encoding as i32,
-                    packed,
-                    counters: counters_to_wire(&block.counters),
-                    render_ms: took.as_millis() as u64,
-                    render_us: took.as_micros() as u64,
-                    worker_wait_us: waited.as_micros() as u64,
-                    lease_next: false,
-                },
-                leases,
-                rows,
-            });
         }
         // Stopping: give back whatever is still queued.
         while let Ok((run, _)) = tasks.try_recv() {
-            return_run(&mut client, id, &run, &held).await?;
+            return_run(&mut client, id, &run, &links.held).await?;
         }
         Ok(())
+    }
+
+    /// With nothing rendering: the next queued run, waiting for one (and asking the leaser
+    /// to long-poll) when none is queued; `None` once the queue is closed or on shutdown.
+    async fn next_task(
+        &self,
+        tasks: &mut mpsc::Receiver<Queued>,
+        starving: &Notify,
+    ) -> Option<Queued> {
+        use tokio::sync::mpsc::error::TryRecvError;
+        match tasks.try_recv() {
+            Ok(t) => Some(t),
+            Err(TryRecvError::Disconnected) => None,
+            Err(TryRecvError::Empty) => {
+                // Nothing queued, nothing rendering: ask the leaser to long-poll.
+                starving.notify_one();
+                let mut stop = self.stop.clone();
+                tokio::select! {
+                    t = tasks.recv() => t,
+                    _ = stop.wait_for(|s| *s) => None,
+                }
+            }
+        }
+    }
+
+    /// A render ended: `None` when every lease of its run was revoked meanwhile (dropped),
+    /// else the run's hand-in. The row time feeds the run sizer.
+    fn finish_render(
+        &self,
+        id: u64,
+        tasks: Vec<v1::Task>,
+        (block, took, waited): Rendered,
+        links: &Links,
+    ) -> Option<Done> {
+        let leases: Vec<u64> = tasks.iter().map(|t| t.lease_id).collect();
+        if drop_if_revoked(&leases, links) {
+            return None;
+        }
+        let rows = tasks
+            .iter()
+            .map(|t| u64::from(t.y1.saturating_sub(t.y0)))
+            .sum();
+        self.runs.record(took, rows);
+        let request = completion_request(id, &tasks, &block, took, waited);
+        Some(Done {
+            request,
+            leases,
+            rows,
+        })
     }
 
     /// Check a dequeued run and put its render on the pool (one band of its rows); `None`
@@ -624,6 +605,64 @@ fn forget(held: &Held, lease_id: u64) {
     lock(held).remove(&lease_id);
 }
 
+/// With renders in flight: the oldest render's end or, with room on the pool, a run to
+/// queue behind it; `None` when the queue turned out closed.
+async fn next_event(
+    tasks: &mut mpsc::Receiver<Queued>,
+    in_flight: &mut VecDeque<InFlight>,
+    closed: bool,
+) -> Option<Ready> {
+    let room = in_flight.len() < IN_FLIGHT && !closed;
+    let front = in_flight.front_mut().expect("a render in flight");
+    tokio::select! {
+        biased;
+        r = &mut front.rx => Some(Ready::Rendered(Box::new(r))),
+        t = tasks.recv(), if room => t.map(Ready::Task),
+    }
+}
+
+/// Revoked leases of a rendered run are forgotten; a run whose every lease was revoked is
+/// dropped (true), otherwise the whole run goes in and the master takes what is still
+/// wanted (false).
+fn drop_if_revoked(leases: &[u64], links: &Links) -> bool {
+    let revoked_now = {
+        let mut r = lock(&links.revoked);
+        leases.iter().filter(|l| r.remove(l)).count()
+    };
+    if revoked_now < leases.len() {
+        return false;
+    }
+    leases.iter().for_each(|&l| forget(&links.held, l));
+    true
+}
+
+/// The CompleteTask request of a rendered run (leasing the next is the completer's call):
+/// its leases in row order, its pixels in the encoding the master asked for (an unknown
+/// one: floats, which every master takes), counters and timings.
+fn completion_request(
+    id: u64,
+    tasks: &[v1::Task],
+    block: &octofarm_shared::RowBlock,
+    took: Duration,
+    waited: Duration,
+) -> v1::CompleteTaskRequest {
+    let encoding =
+        v1::PixelEncoding::try_from(tasks[0].result_encoding).unwrap_or(v1::PixelEncoding::F32);
+    let (pixels, packed) = encode_pixels(&block.pixels, encoding);
+    v1::CompleteTaskRequest {
+        worker_id: id,
+        lease_ids: tasks.iter().map(|t| t.lease_id).collect(),
+        pixels,
+        counters: counters_to_wire(&block.counters),
+        render_us: took.as_micros() as u64,
+        worker_wait_us: waited.as_micros() as u64,
+        lease_next: false,
+        lease_max_rows: 0,
+        encoding: encoding as i32,
+        packed,
+    }
+}
+
 /// Lease when the renderer would otherwise starve (nothing queued, nothing coming with a
 /// hand-in): long-poll the master. Ends (closing its side of the queue) on shutdown; fails
 /// when the master is lost or stops.
@@ -654,20 +693,22 @@ async fn leaser(
             _ = stop.wait_for(|s| *s) => return Ok(()),
         };
         match outcome {
-            Some((Outcome::Task(t), rest)) => {
-                let run: Vec<v1::Task> = std::iter::once(t).chain(rest).collect();
-                lock(&held).extend(run.iter().map(|t| t.lease_id));
-                room.send((run, Instant::now()));
+            Some(Outcome::Run(run)) if !run.tasks.is_empty() => {
+                lock(&held).extend(run.tasks.iter().map(|t| t.lease_id));
+                room.send((run.tasks, Instant::now()));
             }
-            Some((Outcome::NoTask(n), _)) => {
+            Some(Outcome::Run(_)) => {
+                return Err(WorkerError::Task("the master leased an empty run".into()));
+            }
+            Some(Outcome::NoTask(n)) => {
                 drop(room);
-                let wait = Duration::from_millis(u64::from(n.retry_after_ms));
+                let wait = Duration::from_micros(n.retry_after_us);
                 tokio::select! {
                     _ = tokio::time::sleep(wait) => {}
                     _ = stop.wait_for(|s| *s) => return Ok(()),
                 }
             }
-            Some((Outcome::Stop(_), _)) | None => {
+            Some(Outcome::Stop(_)) | None => {
                 return Err(WorkerError::Task("the master is stopping".into()));
             }
         }
@@ -704,7 +745,7 @@ async fn completer(
         d.request.lease_max_rows = runs.rows();
         let result = client.complete_task(d.request).await;
         d.leases.iter().for_each(|&l| forget(&held, l));
-        let got = matches!(&result, Ok(r) if r.get_ref().next.is_some());
+        let got = matches!(&result, Ok(r) if !r.get_ref().next.is_empty());
         if asked && !got {
             // The slot kept for the next task is free again: the renderer may starve.
             starving.notify_one();
@@ -719,8 +760,8 @@ async fn completer(
                         rep.rows += d.rows;
                     }
                 }
-                if let Some(next) = r.next {
-                    let run: Vec<v1::Task> = std::iter::once(next).chain(r.next_run).collect();
+                if !r.next.is_empty() {
+                    let run = r.next;
                     match room {
                         Some(room) if !*stop.borrow() => {
                             lock(&held).extend(run.iter().map(|t| t.lease_id));
@@ -766,22 +807,22 @@ async fn return_run(
     Ok(())
 }
 
-/// One LeaseTask call: its outcome and, with a task, the rest of its run.
+/// One LeaseTask call: its outcome (a run, nothing now, or stop).
 async fn lease(
     client: &mut Client,
     id: u64,
     wait: Duration,
     max_rows: u32,
-) -> Result<Option<(Outcome, Vec<v1::Task>)>, WorkerError> {
+) -> Result<Option<Outcome>, WorkerError> {
     let resp = client
         .lease_task(v1::LeaseTaskRequest {
             worker_id: id,
-            wait_ms: wait.as_millis() as u32,
+            wait_us: wait.as_micros() as u64,
             max_rows,
         })
         .await?
         .into_inner();
-    Ok(resp.outcome.map(|o| (o, resp.run)))
+    Ok(resp.outcome)
 }
 
 async fn release(

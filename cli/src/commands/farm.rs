@@ -179,7 +179,7 @@ impl From<Results> for v1::PixelEncoding {
         match r {
             Results::Lz4 => E::Rgb8Lz4,
             Results::Rgb8 => E::Rgb8,
-            Results::Float => E::Unspecified,
+            Results::Float => E::F32,
         }
     }
 }

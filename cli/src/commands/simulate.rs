@@ -364,14 +364,14 @@ fn validate_cmd(v: &ValidateArgs) -> Result<(), String> {
     let (n0, first) = (&jobs[0].0, &jobs[0].1);
     let s0 = first.summary.clone().unwrap_or_default();
     let overhead =
-        ((s0.wall_ms as f64 / 1000.0) * *n0 as f64 - t1).max(0.0) / s0.tasks.len().max(1) as f64;
+        ((s0.wall_us as f64 / 1e6) * *n0 as f64 - t1).max(0.0) / s0.tasks.len().max(1) as f64;
     println!(
         "per-task overhead calibrated on the {n0}-worker run: {:.3} ms",
         overhead * 1e3
     );
     for (n, job) in &jobs {
         let s = job.summary.clone().unwrap_or_default();
-        let wall = s.wall_ms as f64 / 1000.0;
+        let wall = s.wall_us as f64 / 1e6;
         let transfer = validate::mean_transfer(job);
         let mut out = format!(
             "{n}, {wall:.3}, {:.1}, {:.1}, {:.3}",

@@ -69,7 +69,7 @@ fn result_bytes(enc: PixelEncoding, costs: &RowCosts, run: &[Assignment]) -> u64
     let bytes = |a: &Assignment| {
         let px = a.pixels() as u64;
         match (enc, &costs.lz4_bytes) {
-            (PixelEncoding::Unspecified, _) => px * BYTES_PER_PIXEL,
+            (PixelEncoding::F32, _) => px * BYTES_PER_PIXEL,
             (PixelEncoding::Rgb8Lz4, Some(rows)) => {
                 let frac = f64::from(a.x1 - a.x0) / f64::from(costs.width);
                 let b: f64 = (a.y0..a.y1).map(|y| rows[y as usize]).sum();
@@ -545,7 +545,7 @@ mod tests {
         };
         let cfg = SimConfig {
             prefetch: 0,
-            results: PixelEncoding::Unspecified,
+            results: PixelEncoding::F32,
             ..SimConfig::new(1, TaskPolicy::Rows(1), net)
         };
         let r = simulate(&costs, &cfg);
@@ -611,7 +611,7 @@ mod tests {
             panic!("a task")
         };
         assert_eq!(
-            result_bytes(PixelEncoding::Unspecified, &costs, std::slice::from_ref(&a)),
+            result_bytes(PixelEncoding::F32, &costs, std::slice::from_ref(&a)),
             MESSAGE_BYTES + 2 * 8 * 12
         );
         assert_eq!(

@@ -28,12 +28,9 @@ impl From<JobState> for v1::JobState {
     }
 }
 
-fn ms(d: Duration) -> u64 {
-    d.as_millis() as u64
-}
-
-fn us(d: Duration) -> u64 {
-    d.as_micros() as u64
+/// A duration on the wire: whole microseconds (every `_us` field).
+pub(crate) fn us(d: Duration) -> u64 {
+    u64::try_from(d.as_micros()).unwrap_or(u64::MAX)
 }
 
 impl From<&TaskTiming> for v1::TaskTiming {
@@ -63,7 +60,7 @@ impl From<&JobView> for v1::Job {
                 name: s.name.clone(),
                 rows: s.rows,
                 tasks: s.tasks,
-                busy_ms: ms(s.busy),
+                busy_us: us(s.busy),
                 share: f64::from(s.rows) / f64::from(v.height.max(1)),
                 pixels: s.pixels,
             })
@@ -87,12 +84,12 @@ impl From<&JobView> for v1::Job {
                 .map(|p| p.display().to_string())
                 .unwrap_or_default(),
             summary: Some(v1::JobSummary {
-                queued_ms: ms(v.queued_for),
-                wall_ms: ms(v.wall),
+                queued_us: us(v.queued_for),
+                wall_us: us(v.wall),
                 rows_per_second: v.rows_per_second(),
                 workers,
                 counters: counters_to_wire(&v.counters),
-                t1_estimate_ms: ms(v.t1_estimate()),
+                t1_estimate_us: us(v.t1_estimate()),
                 effective_utilisation: v.effective_utilisation().unwrap_or(0.0),
                 late_results: v.late_results,
                 expired_leases: v.expired_leases,
@@ -120,7 +117,7 @@ pub fn task_to_wire(
         height: a.height,
         y0: a.y0,
         y1: a.y1,
-        lease_timeout_ms: ms(lease_timeout),
+        lease_timeout_us: us(lease_timeout),
         x0: a.x0,
         x1: a.x1,
         result_encoding: results as i32,

@@ -4,12 +4,12 @@
 //! decoding result pixels, wire tasks. Must not touch: the scheduler's decisions or the store
 //! except through [`Farm`].
 
-use super::convert::task_to_wire;
+use super::convert::{task_to_wire, us};
 use super::{BoxStream, chunked};
 use crate::error::FarmError;
 use crate::farm::{Farm, Leased};
 use crate::limits;
-use crate::scheduler::{ReleaseReason, TaskReport};
+use crate::scheduler::{Assignment, ReleaseReason, TaskReport};
 use octofarm_proto::convert::{counters_from_wire, decode_pixels};
 use octofarm_proto::v1;
 use octofarm_proto::v1::worker_service_server::WorkerService;
@@ -19,6 +19,17 @@ use tonic::{Request, Response, Status};
 
 /// The worker face.
 pub(crate) struct Workers(pub(crate) Arc<Farm>);
+
+impl Workers {
+    /// A leased run on the wire, in row order.
+    fn tasks_to_wire(&self, run: &[Assignment]) -> Vec<v1::Task> {
+        let timeout = self.0.config.scheduler.lease_timeout;
+        let results = self.0.config.results;
+        run.iter()
+            .map(|a| task_to_wire(a, timeout, results))
+            .collect()
+    }
+}
 
 #[tonic::async_trait]
 impl WorkerService for Workers {
@@ -48,8 +59,8 @@ impl WorkerService for Workers {
         let timeout = s.config().lease_timeout;
         Ok(Response::new(v1::RegisterResponse {
             worker_id,
-            lease_timeout_ms: timeout.as_millis() as u64,
-            heartbeat_interval_ms: (timeout / 3).as_millis().max(1) as u64,
+            lease_timeout_us: us(timeout),
+            heartbeat_interval_us: us(timeout / 3).max(1),
         }))
     }
 
@@ -59,29 +70,21 @@ impl WorkerService for Workers {
     ) -> Result<Response<v1::LeaseTaskResponse>, Status> {
         use v1::lease_task_response::Outcome;
         let req = req.into_inner();
-        let wait = Duration::from_millis(u64::from(req.wait_ms));
-        let timeout = self.0.config.scheduler.lease_timeout;
-        let results = self.0.config.results;
-        let (outcome, run) = match self.0.lease_wait(req.worker_id, req.max_rows, wait).await? {
-            Leased::Run(run) => {
-                let mut run = run.iter().map(|a| task_to_wire(a, timeout, results));
-                let first = run.next().map(Outcome::Task);
-                (first, run.collect())
-            }
-            Leased::NoTask { retry_after } => (
-                Some(Outcome::NoTask(v1::NoTask {
-                    retry_after_ms: retry_after.as_millis() as u32,
-                })),
-                Vec::new(),
-            ),
-            Leased::Stop => (
-                Some(Outcome::Stop(v1::Stop {
-                    reason: "the master is shutting down".into(),
-                })),
-                Vec::new(),
-            ),
+        let wait = Duration::from_micros(req.wait_us);
+        let outcome = match self.0.lease_wait(req.worker_id, req.max_rows, wait).await? {
+            Leased::Run(run) => Outcome::Run(v1::Run {
+                tasks: self.tasks_to_wire(&run),
+            }),
+            Leased::NoTask { retry_after } => Outcome::NoTask(v1::NoTask {
+                retry_after_us: us(retry_after),
+            }),
+            Leased::Stop => Outcome::Stop(v1::Stop {
+                reason: "the master is shutting down".into(),
+            }),
         };
-        Ok(Response::new(v1::LeaseTaskResponse { outcome, run }))
+        Ok(Response::new(v1::LeaseTaskResponse {
+            outcome: Some(outcome),
+        }))
     }
 
     async fn heartbeat(
@@ -99,11 +102,8 @@ impl WorkerService for Workers {
         req: Request<v1::CompleteTaskRequest>,
     ) -> Result<Response<v1::CompleteTaskResponse>, Status> {
         let req = req.into_inner();
-        limits::check_run(req.run_lease_ids.len())?;
-        // The run's leases, lease_id's first.
-        let leases: Vec<u64> = std::iter::once(req.lease_id)
-            .chain(req.run_lease_ids.iter().copied())
-            .collect();
+        limits::check_run(req.lease_ids.len())?;
+        let leases = req.lease_ids;
         // The leases' size bounds the packed decode; an unknown (or another worker's)
         // lease decodes to nothing and `complete_run` names the real problem.
         let expected = self.0.sched().run_pixels(req.worker_id, &leases);
@@ -114,11 +114,7 @@ impl WorkerService for Workers {
         .map_err(FarmError::from)?;
         let counters = counters_from_wire(&req.counters);
         let report = TaskReport {
-            render: if req.render_us > 0 {
-                Duration::from_micros(req.render_us)
-            } else {
-                Duration::from_millis(req.render_ms)
-            },
+            render: Duration::from_micros(req.render_us),
             worker_wait: Duration::from_micros(req.worker_wait_us),
         };
         let handed = self
@@ -132,18 +128,8 @@ impl WorkerService for Workers {
         };
         reply.accepted = reply.tasks_accepted as usize == leases.len();
         if req.lease_next && !self.0.shutting_down() {
-            let timeout = self.0.config.scheduler.lease_timeout;
-            let results = self.0.config.results;
-            let mut run = self
-                .0
-                .lease_run(req.worker_id, req.lease_max_rows)?
-                .iter()
-                .map(|a| task_to_wire(a, timeout, results))
-                .collect::<Vec<_>>();
-            if !run.is_empty() {
-                reply.next = Some(run.remove(0));
-                reply.next_run = run;
-            }
+            let run = self.0.lease_run(req.worker_id, req.lease_max_rows)?;
+            reply.next = self.tasks_to_wire(&run);
         }
         Ok(Response::new(reply))
     }
