@@ -238,6 +238,7 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
             name: "ok".into(),
             threads: 1,
             version: String::new(),
+            pid: 0,
         })
         .await
         .unwrap()
@@ -281,6 +282,7 @@ async fn unknown_ids_are_not_found_and_limits_are_enforced() {
                 name,
                 threads,
                 version: String::new(),
+                pid: 0,
             })
             .await
             .unwrap_err();

@@ -4,7 +4,6 @@
 
 mod common;
 use common::*;
-use octofarm_master::scheduler::SchedulerConfig;
 use octofarm_proto::v1;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
@@ -14,17 +13,14 @@ async fn a_scene_over_the_budget_fails_its_job_and_the_worker_renders_the_next()
     // Proves: at 64x48, teapot-12's bound (about 187 MB) is over a 150 MB budget and
     // shells-1's (about 106 MB) is under it; the first job ends FAILED naming both
     // figures, the second finishes on the same process, identical to a local render.
-    // One failed task fails a job here, so that one worker decides it.
+    // The master runs its defaults: the one worker refuses the task three times, is kept
+    // off the job, and with no live worker left that could render it the job fails.
     let started = Instant::now();
     let at = || format!("{:6.3} s", started.elapsed().as_secs_f64());
     let settings = sized(64, 48);
     let big = scene("spd/teapot-12.nff");
     let small = scene("spd/shells-1.nff");
-    let mut config = test_config(Duration::from_secs(10));
-    config.scheduler = SchedulerConfig {
-        max_task_failures: 1,
-        ..config.scheduler
-    };
+    let config = test_config(Duration::from_secs(10));
     let master = Master::start(config).await;
     let mut client = master.client().await;
     let job_big = submit(&mut client, &big, &settings).await;
@@ -54,7 +50,11 @@ async fn a_scene_over_the_budget_fails_its_job_and_the_worker_renders_the_next()
     );
     assert_eq!(failed.state(), v1::JobState::Failed, "{failed:?}");
     assert!(
-        failed.error.contains("need up to 1")
+        failed
+            .error
+            .contains(": no live worker can render it (small[")
+            && failed.error.contains("]: 3 failures, last: ")
+            && failed.error.contains("need up to 1")
             && failed
                 .error
                 .contains(" MB, over this worker's --max-memory 150.0 MB"),

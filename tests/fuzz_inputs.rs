@@ -215,6 +215,7 @@ fn request_decoding_never_panics_on_random_or_mutated_messages() {
             name: "w".into(),
             threads: 2,
             version: "0.1".into(),
+            pid: 0,
         }
         .encode_to_vec(),
     ];

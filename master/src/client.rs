@@ -127,9 +127,10 @@ pub fn state_name(job: &v1::Job) -> &'static str {
     }
 }
 
-/// One line per job for `octofarm jobs`.
+/// One line per job for `octofarm jobs`; then, indented, the workers lost on it and why it
+/// failed, when there is anything to say.
 pub fn format_job_line(job: &v1::Job) -> String {
-    format!(
+    let mut line = format!(
         "{:>5}  {:<10}  {:>5}/{:<5}  {:>2} workers  {}x{}  {}",
         job.job_id,
         state_name(job),
@@ -139,7 +140,27 @@ pub fn format_job_line(job: &v1::Job) -> String {
         job.width,
         job.height,
         job.scene_name
-    )
+    );
+    if let Some(lost) = lost_workers(job) {
+        let _ = write!(line, "\n       {lost}");
+    }
+    if !job.error.is_empty() {
+        let _ = write!(line, "\n       error: {}", job.error);
+    }
+    line
+}
+
+/// `workers lost: 3 (host-a x3)`, or `None` when no worker was lost on the job.
+pub fn lost_workers(job: &v1::Job) -> Option<String> {
+    let lost = &job.summary.as_ref()?.lost_workers;
+    let total: u32 = lost.iter().map(|l| l.registrations).sum();
+    (total > 0).then(|| {
+        let each: Vec<String> = lost
+            .iter()
+            .map(|l| format!("{} x{}", l.name, l.registrations))
+            .collect();
+        format!("workers lost: {total} ({})", each.join(", "))
+    })
 }
 
 /// Per-worker task timings (render, transfer, worker-side wait, queue wait), from the
@@ -240,6 +261,9 @@ pub fn format_summary(job: &v1::Job) -> String {
             s.workers.len(),
             s.t1_estimate_us as f64 / 1e6
         );
+    }
+    if let Some(lost) = lost_workers(job) {
+        let _ = writeln!(out, "{lost}");
     }
     if s.expired_leases + s.late_results + s.failed_tasks > 0 {
         let _ = writeln!(

@@ -183,7 +183,46 @@ impl Farm {
         if let Some(first) = run.first() {
             self.publish(first.job_id, None);
         }
+        self.settle_failures();
         Ok(run)
+    }
+
+    /// Extend the worker's leases ([`Scheduler::heartbeat`]); returns the revoked ones.
+    pub(crate) fn heartbeat(
+        &self,
+        worker: WorkerId,
+        leases: &[LeaseId],
+    ) -> Result<Vec<LeaseId>, FarmError> {
+        let revoked = self.sched().heartbeat(worker, leases)?;
+        self.settle_failures();
+        Ok(revoked)
+    }
+
+    /// Jobs the scheduler failed since the last look (a poison task, or no worker able to
+    /// render them): each stored as failed with its reason, then announced. Returns at
+    /// once; the store writes run on the blocking pool.
+    pub(crate) fn settle_failures(&self) {
+        let failed: Vec<(JobId, Option<String>)> = {
+            let mut s = self.sched();
+            s.take_failed()
+                .into_iter()
+                .map(|id| (id, s.job(id).ok().and_then(|v| v.error)))
+                .collect()
+        };
+        for (job, error) in failed {
+            self.work.notify_waiters();
+            let Some(store) = self.store.clone() else {
+                self.publish(job, None);
+                continue;
+            };
+            let events = self.events.clone();
+            tokio::task::spawn_blocking(move || {
+                if let Err(e) = store.append_end(job, JobState::Failed, error.as_deref()) {
+                    eprintln!("octofarm master: store: job {job}: {e}");
+                }
+                let _ = events.send(Event { job, rows: None });
+            });
+        }
     }
 
     /// Lease a run, waiting up to `wait` (at most [`MAX_LEASE_WAIT`]) for work to appear.
@@ -330,17 +369,29 @@ impl Farm {
         reason: ReleaseReason,
         message: &str,
     ) -> Result<JobId, FarmError> {
-        let job = self.sched().release(worker, lease, reason, message)?;
+        let (job, failed) = {
+            let mut s = self.sched();
+            let job = s.release(worker, lease, reason, message)?;
+            let failed = s.take_failed();
+            let failed: Vec<(JobId, Option<String>)> = failed
+                .into_iter()
+                .map(|id| (id, s.job(id).ok().and_then(|v| v.error)))
+                .collect();
+            (job, failed)
+        };
         if let Some(store) = &self.store {
-            let view = self.sched().job(job)?;
-            if view.state == JobState::Failed {
+            for (id, error) in failed.iter().cloned() {
                 let store = store.clone();
-                let error = view.error.clone();
                 tokio::task::spawn_blocking(move || {
-                    store.append_end(job, JobState::Failed, error.as_deref())
+                    store.append_end(id, JobState::Failed, error.as_deref())
                 })
                 .await
                 .map_err(|e| FarmError::Other(e.to_string()))??;
+            }
+        }
+        for &(id, _) in &failed {
+            if id != job {
+                self.publish(id, None);
             }
         }
         self.work.notify_waiters();
@@ -348,15 +399,22 @@ impl Farm {
         Ok(job)
     }
 
-    /// Requeue the tasks of expired leases; wake waiting workers and tell watchers.
+    /// Requeue the tasks of expired leases and do the scheduler's upkeep
+    /// ([`Scheduler::housekeep`]); store failed jobs, wake waiting workers, tell watchers.
     pub(crate) fn expire_due(&self) {
-        let touched = self.sched().expire_due();
+        let touched = {
+            let mut s = self.sched();
+            let touched = s.expire_due();
+            s.housekeep();
+            touched
+        };
         if !touched.is_empty() {
             self.work.notify_waiters();
             for job in touched {
                 self.publish(job, None);
             }
         }
+        self.settle_failures();
     }
 
     /// Write a finished job's image (PNG) and mark it Finished (or Failed).

@@ -210,6 +210,8 @@ pub struct WorkerView {
     pub id: WorkerId,
     /// Name it registered with.
     pub name: String,
+    /// Process id it registered with (0 = not told).
+    pub pid: u32,
     /// Render threads it registered with (0 = not told).
     pub threads: u32,
     /// Called within the lease timeout.
@@ -272,6 +274,8 @@ pub struct JobView {
     pub expired_leases: u32,
     /// Tasks reported failed.
     pub failed_tasks: u32,
+    /// Registrations lost while holding a task of it, as (worker name, how many), by name.
+    pub lost_workers: Vec<(String, u32)>,
 }
 
 impl JobView {

@@ -28,6 +28,11 @@ pub const MAX_HEARTBEAT_LEASES: usize = 4096;
 /// Most leases handed in as one run (a worker asks for a few rows at a time).
 pub const MAX_RUN_LEASES: usize = 4096;
 
+/// Most worker registrations the master keeps: past this, registering forgets the longest
+/// silent one without a live lease (so a client registering in a loop costs a bounded
+/// amount; a forgotten worker is told to register again).
+pub const MAX_REGISTRATIONS: usize = 4096;
+
 /// Refuse a hand-in of no lease or of more than [`MAX_RUN_LEASES`] leases.
 pub fn check_run(leases: usize) -> Result<(), FarmError> {
     if leases == 0 {

@@ -25,6 +25,7 @@ pub async fn register(w: &mut WorkerClient, name: &str) -> u64 {
         name: name.into(),
         threads: 1,
         version: "test".into(),
+        pid: 0,
     })
     .await
     .unwrap()

@@ -293,6 +293,7 @@ impl Worker {
                 name: self.name.clone(),
                 threads: self.threads as u32,
                 version: env!("CARGO_PKG_VERSION").to_string(),
+                pid: std::process::id(),
             })
             .await?
             .into_inner();

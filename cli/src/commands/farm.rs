@@ -13,7 +13,7 @@ use crate::scene_upload;
 use indicatif::{ProgressBar, ProgressStyle};
 use octofarm_master::client::{self, DEFAULT_MASTER};
 use octofarm_master::job::{DEFAULT_POLICY, TaskPolicy};
-use octofarm_master::scheduler::SchedulerConfig;
+use octofarm_master::scheduler::{DEFAULT_MAX_TASK_LOSSES, SchedulerConfig};
 use octofarm_master::{FarmError, MasterConfig};
 use octofarm_proto::v1;
 use octofarm_shared::RenderSettings;
@@ -121,6 +121,12 @@ pub struct ServeArgs {
         allow_negative_numbers = true
     )]
     pub lease_timeout: f64,
+    /// Fail a job when one of its tasks has cost this many distinct worker registrations:
+    /// lost while rendering it (silent past --lease-timeout: crashed, killed, cut off) or
+    /// failed on it (e.g. refused under --max-memory). The job's error names the rows and
+    /// the workers; the queue moves on.
+    #[arg(long, env = "OCTOFARM_MAX_TASK_LOSSES", value_name = "K", default_value_t = DEFAULT_MAX_TASK_LOSSES, value_parser = clap::value_parser!(u32).range(1..))]
+    pub max_task_losses: u32,
     /// Also serve the web dashboard and Prometheus /metrics over HTTP here
     /// (e.g. 127.0.0.1:8080; 0.0.0.0:8080 for other hosts). With --token the pages want
     /// it too: open http://ADDR/?token=TOKEN once, or send Authorization: Bearer.
@@ -409,6 +415,7 @@ async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
             lease_timeout: Duration::from_secs_f64(a.lease_timeout),
             rows_per_task: a.rows_per_task.unwrap_or(0),
             policy: a.policy,
+            max_task_losses: a.max_task_losses,
             ..SchedulerConfig::default()
         },
         results: a.results.into(),

@@ -74,6 +74,10 @@
   function renderFarm(f) {
     state.farm = f;
     $("farm-note").textContent = f.workers.length + " workers registered; a worker silent for " + dur(f.lease_timeout_ms) + " is lost and its tasks go to the others.";
+    const loops = (f.lost || []).filter((l) => l.crash_looping);
+    const cl = $("crash-loops");
+    cl.hidden = !loops.length;
+    cl.textContent = loops.map((l) => "worker " + l.name + " has lost " + l.registrations + " registrations in the last " + dur(f.lost_window_ms) + ": crash-looping").join(". ");
     const body = $("workers").tBodies[0];
     if (!f.workers.length) {
       body.innerHTML = '<tr><td colspan="7" class="muted">no workers have registered</td></tr>';
@@ -81,7 +85,7 @@
     }
     body.innerHTML = f.workers.map((w) =>
       '<tr data-worker="' + w.id + '">' +
-      "<td>" + esc(w.name) + ' <span class="muted">#' + w.id + "</span></td>" +
+      "<td>" + esc(w.name) + ' <span class="muted">#' + w.id + (w.pid ? " pid " + w.pid : "") + "</span></td>" +
       '<td class="num">' + (w.threads || "?") + "</td>" +
       "<td>" + badge(w.state) + "</td>" +
       "<td>" + (w.tasks.length ? w.tasks.map((t) => '<a href="/jobs/' + t.job + '">job ' + t.job + "</a> rows " + t.y0 + "–" + (t.y1 - 1)).join(", ") : '<span class="muted">–</span>') + "</td>" +
@@ -134,6 +138,10 @@
       $("active").textContent = j.active_workers;
       $("rays").textContent = big(j.rays);
       $("eu").textContent = j.effective_utilisation != null ? (100 * j.effective_utilisation).toFixed(0) + "%" : "–";
+      const lost = j.lost_workers || [];
+      $("lost").textContent = lost.length
+        ? lost.reduce((n, l) => n + l.registrations, 0) + " (" + lost.map((l) => l.name + " ×" + l.registrations).join(", ") + ")"
+        : "none";
       const err = $("error");
       err.hidden = !j.error;
       err.textContent = j.error || "";

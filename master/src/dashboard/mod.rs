@@ -295,11 +295,11 @@ async fn api_jobs(State(app): State<App>) -> Response {
 }
 
 async fn api_farm(State(app): State<App>) -> Response {
-    let (workers, timeout) = {
+    let (workers, lost, timeout) = {
         let s = app.farm.sched();
-        (s.workers(), s.config().lease_timeout)
+        (s.workers(), s.lost_registrations(), s.config().lease_timeout)
     };
-    json(views::farm(&workers, timeout))
+    json(views::farm(&workers, &lost, timeout))
 }
 
 async fn api_job(State(app): State<App>, Path(id): Path<u64>) -> Response {

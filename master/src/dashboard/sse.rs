@@ -188,7 +188,11 @@ pub(super) async fn farm(State(app): State<App>) -> Response {
                 }
                 let msg = {
                     let s = farm.sched();
-                    views::farm(&s.workers(), s.config().lease_timeout)
+                    views::farm(
+                        &s.workers(),
+                        &s.lost_registrations(),
+                        s.config().lease_timeout,
+                    )
                 };
                 if tx.send(event("farm", &msg)).await.is_err() {
                     return;

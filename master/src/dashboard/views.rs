@@ -5,6 +5,7 @@
 //! preview equals the image). Must not touch: the scheduler's state (it only reads views).
 
 use crate::job::{JobState, JobView, WorkerView};
+use crate::scheduler::poison::{CRASH_LOOP_LOSSES, CRASH_LOOP_WINDOW};
 use base64::Engine as _;
 use serde_json::{Value, json};
 use std::time::Duration;
@@ -37,6 +38,7 @@ pub fn job(j: &JobView) -> Value {
         "rays": rays,
         "effective_utilisation": j.effective_utilisation(),
         "expired_leases": j.expired_leases,
+        "lost_workers": j.lost_workers.iter().map(|(name, n)| json!({"name": name, "registrations": n})).collect::<Vec<_>>(),
         "image": (j.state == JobState::Finished).then(|| format!("/jobs/{}/image.png", j.id)),
         "workers": j.shares.iter().map(|s| json!({
             "id": s.worker_id,
@@ -62,8 +64,10 @@ fn worker_state(w: &WorkerView) -> &'static str {
     }
 }
 
-/// The farm page: every worker, with its busy share since it registered.
-pub fn farm(workers: &[WorkerView], lease_timeout: Duration) -> Value {
+/// The farm page: every worker, with its busy share since it registered, and the names
+/// that lost registrations lately (`lost`, `(name, how many)` in the crash-loop window;
+/// [`CRASH_LOOP_LOSSES`] or more is flagged as crash-looping).
+pub fn farm(workers: &[WorkerView], lost: &[(String, u32)], lease_timeout: Duration) -> Value {
     let list: Vec<Value> = workers
         .iter()
         .map(|w| {
@@ -76,6 +80,7 @@ pub fn farm(workers: &[WorkerView], lease_timeout: Duration) -> Value {
             json!({
                 "id": w.id,
                 "name": w.name,
+                "pid": w.pid,
                 "threads": w.threads,
                 "state": worker_state(w),
                 "tasks": w.leases.iter().map(|(job, y0, y1)| json!({"job": job, "y0": y0, "y1": y1})).collect::<Vec<_>>(),
@@ -90,6 +95,12 @@ pub fn farm(workers: &[WorkerView], lease_timeout: Duration) -> Value {
     json!({
         "lease_timeout_ms": ms(lease_timeout),
         "workers": list,
+        "lost_window_ms": ms(CRASH_LOOP_WINDOW),
+        "lost": lost.iter().map(|(name, n)| json!({
+            "name": name,
+            "registrations": n,
+            "crash_looping": *n >= CRASH_LOOP_LOSSES,
+        })).collect::<Vec<_>>(),
     })
 }
 

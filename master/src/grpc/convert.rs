@@ -95,6 +95,14 @@ impl From<&JobView> for v1::Job {
                 expired_leases: v.expired_leases,
                 failed_tasks: v.failed_tasks,
                 tasks: v.timings.iter().map(Into::into).collect(),
+                lost_workers: v
+                    .lost_workers
+                    .iter()
+                    .map(|(name, n)| v1::LostWorkers {
+                        name: name.clone(),
+                        registrations: *n,
+                    })
+                    .collect(),
             }),
             policy: v.policy.to_string(),
         }

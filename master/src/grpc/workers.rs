@@ -54,7 +54,7 @@ impl WorkerService for Workers {
         }
         limits::check_name("worker name", &req.name)?;
         let mut s = self.0.sched();
-        let worker_id = s.register(&req.name);
+        let worker_id = s.register_with(&req.name, req.pid);
         s.set_worker_threads(worker_id, req.threads);
         let timeout = s.config().lease_timeout;
         Ok(Response::new(v1::RegisterResponse {
@@ -93,7 +93,7 @@ impl WorkerService for Workers {
     ) -> Result<Response<v1::HeartbeatResponse>, Status> {
         let req = req.into_inner();
         limits::check_heartbeat(req.lease_ids.len())?;
-        let revoked = self.0.sched().heartbeat(req.worker_id, &req.lease_ids)?;
+        let revoked = self.0.heartbeat(req.worker_id, &req.lease_ids)?;
         Ok(Response::new(v1::HeartbeatResponse { revoked }))
     }
 

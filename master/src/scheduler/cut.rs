@@ -69,6 +69,7 @@ pub(super) fn cut(job: &mut Job, workers: u32) -> Option<usize> {
         state: TaskState::Pending,
         failures: 0,
         ready_at: job.submitted_at,
+        blame: Default::default(),
     });
     Some(job.tasks.len() - 1)
 }

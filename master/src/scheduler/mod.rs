@@ -9,10 +9,19 @@
 //!
 //! Job states are in [`crate::job`]. Task states: Pending (in the job's queue) -> Leased (one
 //! live lease) -> Done; a lease that expires, is released or fails puts the task back at the
-//! front of the queue.
+//! front of the queue. A task that keeps taking its workers down, or that no worker can
+//! render, fails its job ([`poison`] has the rules and their reasons).
+//!
+//! Registrations: a worker registers under a name (its host's, by default) and process id;
+//! one silent past half the lease timeout when a lease of it expires is *lost*. At most
+//! [`KEEP_LOST_PER_NAME`] lost registrations of one name, and none silent for longer than
+//! [`FORGET_SILENT_AFTER`], are kept; over [`crate::limits::MAX_REGISTRATIONS`] the longest
+//! silent one without a live lease is forgotten at the next register (a forgotten worker
+//! hears UnknownWorker and registers again).
 
 pub mod clock;
 mod cut;
+pub mod poison;
 
 use crate::error::FarmError;
 use crate::job::{
@@ -22,6 +31,7 @@ use crate::job::{
 pub use clock::{Clock, ManualClock};
 use cut::{cut, requeue};
 use octofarm_shared::{Counters, RenderSettings};
+use poison::{Blame, LossLog, WorkerFailures};
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -40,7 +50,26 @@ pub struct SchedulerConfig {
     pub max_worker_failures: u32,
     /// Failures of one task after which its job fails.
     pub max_task_failures: u32,
+    /// Distinct registrations lost while holding one task (or that failed it) after which
+    /// its job fails (`serve --max-task-losses`).
+    pub max_task_losses: u32,
 }
+
+/// Default [`SchedulerConfig::max_task_losses`]: one lost worker is bad luck, two may be,
+/// three on the same task is the task.
+pub const DEFAULT_MAX_TASK_LOSSES: u32 = 3;
+
+/// Lost registrations of one name kept for the farm page; older ones are forgotten (their
+/// losses stay counted in the jobs and the crash-loop log).
+pub const KEEP_LOST_PER_NAME: usize = 3;
+
+/// A registration silent this long, with no live lease, is forgotten.
+pub const FORGET_SILENT_AFTER: Duration = poison::CRASH_LOOP_WINDOW;
+
+/// Shortest time since its last call within which a worker counts as live when deciding that
+/// no live worker can take a job: an idle worker long-polls for work (up to 5 s a call), so
+/// a short lease timeout alone would miss it.
+const LIVE_WINDOW_MIN: Duration = Duration::from_secs(10);
 
 impl Default for SchedulerConfig {
     fn default() -> Self {
@@ -50,6 +79,7 @@ impl Default for SchedulerConfig {
             policy: DEFAULT_POLICY,
             max_worker_failures: 3,
             max_task_failures: 5,
+            max_task_losses: DEFAULT_MAX_TASK_LOSSES,
         }
     }
 }
@@ -151,6 +181,8 @@ struct Task {
     failures: u32,
     /// When it last became ready to lease (cut from a job counts from the submit).
     ready_at: Duration,
+    /// Registrations lost while holding it, or that failed it.
+    blame: Blame,
 }
 
 #[derive(Debug)]
@@ -179,8 +211,11 @@ struct Job {
     rows_unstored: u32,
     counters: Counters,
     shares: BTreeMap<WorkerId, Share>,
-    failures: HashMap<WorkerId, u32>,
+    /// Each worker's failed tasks of this job.
+    failures: HashMap<WorkerId, WorkerFailures>,
     banned: HashSet<WorkerId>,
+    /// Registrations lost while holding a task of it, by name (bounded, [`poison::tally`]).
+    lost: BTreeMap<String, u32>,
     submitted_at: Duration,
     first_lease_at: Option<Duration>,
     last_row_at: Option<Duration>,
@@ -199,6 +234,9 @@ struct Lease {
     expires: Duration,
     /// When it was issued.
     leased_at: Duration,
+    /// The first lease of the run it was issued in (its own id when alone): a worker renders
+    /// its runs in the order it leased them.
+    run: LeaseId,
     /// False once expired, released, revoked or completed: kept to recognise late results.
     live: bool,
 }
@@ -212,6 +250,11 @@ struct Worker {
     threads: u32,
     /// When it registered; the dashboard's busy share counts from here.
     registered_at: Duration,
+    /// Its process id (0 = not told).
+    pid: u32,
+    /// Once lost: the run it is blamed for (the first it had not handed in); cleared when it
+    /// calls again.
+    lost: Option<LeaseId>,
 }
 
 /// A run is at most 1/`RUN_SHARE` of the rows left per other live worker
@@ -233,6 +276,10 @@ pub struct Scheduler {
     /// Ids of the live leases only, so expiry and listings cost O(live), not O(history).
     live: HashSet<LeaseId>,
     workers: HashMap<WorkerId, Worker>,
+    /// Lost registrations by name, for the crash-loop warning.
+    loss_log: LossLog,
+    /// Jobs failed since the last [`Scheduler::take_failed`] (the farm stores them).
+    failed: Vec<JobId>,
     next_job: JobId,
     next_worker: WorkerId,
     next_lease: LeaseId,
@@ -248,6 +295,8 @@ impl Scheduler {
             leases: HashMap::new(),
             live: HashSet::new(),
             workers: HashMap::new(),
+            loss_log: LossLog::default(),
+            failed: Vec::new(),
             next_job: 1,
             next_worker: 1,
             next_lease: 1,
@@ -295,6 +344,7 @@ impl Scheduler {
                 shares: BTreeMap::new(),
                 failures: HashMap::new(),
                 banned: HashSet::new(),
+                lost: BTreeMap::new(),
                 submitted_at: self.clock.now(),
                 first_lease_at: None,
                 last_row_at: None,
@@ -311,6 +361,30 @@ impl Scheduler {
 
     /// A worker joins; returns its id.
     pub fn register(&mut self, name: &str) -> WorkerId {
+        self.register_with(name, 0)
+    }
+
+    /// A worker joins with its process id (0 = unknown); returns its id. At
+    /// [`crate::limits::MAX_REGISTRATIONS`] the longest silent registration without a live
+    /// lease is forgotten first.
+    pub fn register_with(&mut self, name: &str, pid: u32) -> WorkerId {
+        if self.workers.len() >= crate::limits::MAX_REGISTRATIONS {
+            let holding: HashSet<WorkerId> = self
+                .live
+                .iter()
+                .filter_map(|l| self.leases.get(l))
+                .map(|l| l.worker)
+                .collect();
+            if let Some(&oldest) = self
+                .workers
+                .iter()
+                .filter(|(id, _)| !holding.contains(id))
+                .min_by_key(|(id, w)| (w.last_seen, **id))
+                .map(|(id, _)| id)
+            {
+                self.workers.remove(&oldest);
+            }
+        }
         let id = self.next_worker;
         self.next_worker += 1;
         self.workers.insert(
@@ -320,9 +394,19 @@ impl Scheduler {
                 last_seen: self.clock.now(),
                 threads: 0,
                 registered_at: self.clock.now(),
+                pid,
+                lost: None,
             },
         );
         id
+    }
+
+    /// A registration as reasons name it ([`poison::label`]).
+    fn label(&self, worker: WorkerId) -> String {
+        match self.workers.get(&worker) {
+            Some(w) => poison::label(&w.name, w.pid),
+            None => format!("worker {worker}"),
+        }
     }
 
     fn known_worker(&self, worker: WorkerId) -> Result<&Worker, FarmError> {
@@ -331,11 +415,13 @@ impl Scheduler {
             .ok_or(FarmError::UnknownWorker(worker))
     }
 
-    /// Note that a worker called (it counts as live for the lease timeout).
+    /// Note that a worker called (it counts as live for the lease timeout; a lost one is
+    /// back).
     fn seen(&mut self, worker: WorkerId) {
         let now = self.clock.now();
         if let Some(w) = self.workers.get_mut(&worker) {
             w.last_seen = now;
+            w.lost = None;
         }
     }
 
@@ -383,6 +469,7 @@ impl Scheduler {
                 WorkerView {
                     id,
                     name: w.name.clone(),
+                    pid: w.pid,
                     threads: w.threads,
                     live: now.saturating_sub(w.last_seen) <= self.config.lease_timeout,
                     leases,
@@ -428,6 +515,7 @@ impl Scheduler {
                 worker,
                 expires: now + self.config.lease_timeout,
                 leased_at: now,
+                run: lease_id,
                 live: true,
             },
         );
@@ -490,7 +578,12 @@ impl Scheduler {
                 break;
             }
             match self.lease(worker)? {
-                LeaseOutcome::Task(a) => run.push(a),
+                LeaseOutcome::Task(a) => {
+                    if let Some(l) = self.leases.get_mut(&a.lease_id) {
+                        l.run = run[0].lease_id;
+                    }
+                    run.push(a)
+                }
                 LeaseOutcome::NoTask => break,
             }
         }
@@ -517,7 +610,12 @@ impl Scheduler {
         Ok(revoked)
     }
 
-    /// Put expired leases' tasks back in their queues; returns the jobs touched.
+    /// Put expired leases' tasks back in their queues; returns the jobs touched. A
+    /// registration silent for half the lease timeout or more when its lease expires is
+    /// lost, and blamed for the first run it had not handed in (the one it was rendering,
+    /// or had just rendered): that run's tasks count it, and a task lost on
+    /// `max_task_losses` distinct registrations fails its job. Its other leases go back
+    /// without blame, as do leases of a worker still calling (a lost reply, not a loss).
     pub fn expire_due(&mut self) -> Vec<JobId> {
         let now = self.clock.now();
         let mut touched = Vec::new();
@@ -527,21 +625,180 @@ impl Scheduler {
             .filter(|id| self.leases.get(id).is_some_and(|l| l.expires <= now))
             .copied()
             .collect();
+        // Mark the newly lost registrations while every lease of theirs is still live.
+        let mut lost_now: Vec<WorkerId> = due
+            .iter()
+            .filter_map(|id| self.leases.get(id))
+            .map(|l| l.worker)
+            .collect();
+        lost_now.sort_unstable();
+        lost_now.dedup();
+        for worker in lost_now {
+            self.mark_lost(worker, now);
+        }
+        let mut to_fail = Vec::new();
         for id in due {
             self.live.remove(&id);
             let Some(lease) = self.leases.get_mut(&id) else {
                 continue;
             };
             lease.live = false;
-            if let Some(job) = self.jobs.get_mut(&lease.job) {
+            let (job_id, task_ix, worker, run) = (lease.job, lease.task, lease.worker, lease.run);
+            let blamed = self
+                .workers
+                .get(&worker)
+                .is_some_and(|w| w.lost == Some(run));
+            let label = self.label(worker);
+            if let Some(job) = self.jobs.get_mut(&job_id) {
                 job.expired_leases += 1;
-                requeue(job, lease.task, id, now);
+                requeue(job, task_ix, id, now);
                 touched.push(job.id);
+                let task = &mut job.tasks[task_ix];
+                if blamed
+                    && task.state != TaskState::Done
+                    && !job.state.is_final()
+                    && task.blame.lost(worker, label) >= self.config.max_task_losses as usize
+                {
+                    let rows = poison::rows(task.y0, task.y1, task.x0, task.x1, job.sub.width);
+                    to_fail.push((job_id, task.blame.lost_reason(&rows)));
+                }
             }
+        }
+        for (job, reason) in to_fail {
+            self.fail(job, reason);
         }
         touched.sort_unstable();
         touched.dedup();
         touched
+    }
+
+    /// If `worker` is silent for half the lease timeout or more and not yet lost, mark it
+    /// lost, blamed for its first live run; count it in that run's job and the loss log,
+    /// and forget the oldest lost registrations of its name past [`KEEP_LOST_PER_NAME`].
+    fn mark_lost(&mut self, worker: WorkerId, now: Duration) {
+        let Some(w) = self.workers.get(&worker) else {
+            return;
+        };
+        if w.lost.is_some() || now.saturating_sub(w.last_seen) < self.config.lease_timeout / 2 {
+            return;
+        }
+        let Some((run, job)) = self
+            .live
+            .iter()
+            .filter_map(|id| self.leases.get(id))
+            .filter(|l| l.worker == worker)
+            .map(|l| (l.run, l.job))
+            .min()
+        else {
+            return;
+        };
+        let name = w.name.clone();
+        if let Some(w) = self.workers.get_mut(&worker) {
+            w.lost = Some(run);
+        }
+        if let Some(j) = self.jobs.get_mut(&job) {
+            poison::tally(&mut j.lost, &name);
+        }
+        self.loss_log.record(&name, now);
+        let mut lost: Vec<(Duration, WorkerId)> = self
+            .workers
+            .iter()
+            .filter(|(_, w)| w.lost.is_some() && w.name == name)
+            .map(|(&id, w)| (w.last_seen, id))
+            .collect();
+        if lost.len() > KEEP_LOST_PER_NAME {
+            lost.sort_unstable();
+            let holding = self.holding();
+            for &(_, id) in &lost[..lost.len() - KEEP_LOST_PER_NAME] {
+                if id != worker && !holding.contains(&id) {
+                    self.workers.remove(&id);
+                }
+            }
+        }
+    }
+
+    /// Workers holding a live lease.
+    fn holding(&self) -> HashSet<WorkerId> {
+        self.live
+            .iter()
+            .filter_map(|l| self.leases.get(l))
+            .map(|l| l.worker)
+            .collect()
+    }
+
+    /// Fail a job that is not final yet with `reason`: its queue emptied, its leases
+    /// revoked, and it noted for [`Scheduler::take_failed`].
+    fn fail(&mut self, job_id: JobId, reason: String) {
+        let Some(job) = self.jobs.get_mut(&job_id) else {
+            return;
+        };
+        if job.state.is_final() {
+            return;
+        }
+        job.state = JobState::Failed;
+        job.error = Some(reason);
+        job.pending.clear();
+        self.revoke_job_leases(job_id);
+        self.failed.push(job_id);
+    }
+
+    /// Jobs that failed since the last call, for the farm to store and announce.
+    pub fn take_failed(&mut self) -> Vec<JobId> {
+        std::mem::take(&mut self.failed)
+    }
+
+    /// Periodic upkeep (the farm's ticker): forget registrations silent for
+    /// [`FORGET_SILENT_AFTER`] without a live lease, and fail jobs that every live worker
+    /// is kept off.
+    pub fn housekeep(&mut self) {
+        let now = self.clock.now();
+        let holding = self.holding();
+        self.workers.retain(|id, w| {
+            holding.contains(id) || now.saturating_sub(w.last_seen) <= FORGET_SILENT_AFTER
+        });
+        let banned: Vec<JobId> = self
+            .jobs
+            .values()
+            .filter(|j| !j.banned.is_empty() && !j.state.is_final())
+            .map(|j| j.id)
+            .collect();
+        for job in banned {
+            self.fail_if_unservable(job);
+        }
+    }
+
+    /// Fail the job if there are live workers, every one of them is kept off it by its
+    /// failures, and no other worker holds a lease of it.
+    fn fail_if_unservable(&mut self, job_id: JobId) {
+        let now = self.clock.now();
+        let window = self.config.lease_timeout.max(LIVE_WINDOW_MIN);
+        let Some(job) = self.jobs.get(&job_id) else {
+            return;
+        };
+        let mut live: Vec<WorkerId> = self
+            .workers
+            .iter()
+            .filter(|(_, w)| now.saturating_sub(w.last_seen) <= window)
+            .map(|(&id, _)| id)
+            .collect();
+        let rendering = self
+            .live
+            .iter()
+            .filter_map(|l| self.leases.get(l))
+            .any(|l| l.job == job_id && !job.banned.contains(&l.worker));
+        if live.is_empty() || rendering || live.iter().any(|w| !job.banned.contains(w)) {
+            return;
+        }
+        live.sort_unstable();
+        let reason =
+            poison::unservable_reason(live.iter().filter_map(|w| job.failures.get(w)));
+        self.fail(job_id, reason);
+    }
+
+    /// Names that lost registrations in the last [`poison::CRASH_LOOP_WINDOW`], with how
+    /// many, by name; [`poison::CRASH_LOOP_LOSSES`] or more is a crash loop.
+    pub fn lost_registrations(&self) -> Vec<(String, u32)> {
+        self.loss_log.recent(self.clock.now())
     }
 
     /// Hand in a task's pixels with its render time only. Errors leave the image untouched.
@@ -787,22 +1044,38 @@ impl Scheduler {
         };
         requeue(job, task_ix, lease_id, now);
         if reason == ReleaseReason::Failed {
+            let label = match self.workers.get(&worker) {
+                Some(w) => poison::label(&w.name, w.pid),
+                None => format!("worker {worker}"),
+            };
+            let t = &job.tasks[task_ix];
+            let rows = poison::rows(t.y0, t.y1, t.x0, t.x1, job.sub.width);
             job.failed_tasks += 1;
-            let fails = job.failures.entry(worker).or_insert(0);
-            *fails += 1;
-            if *fails >= self.config.max_worker_failures {
-                job.banned.insert(worker);
-            }
+            let fails = job.failures.entry(worker).or_insert_with(|| WorkerFailures {
+                count: 0,
+                label: label.clone(),
+                rows: String::new(),
+                message: String::new(),
+            });
+            fails.count += 1;
+            fails.rows = rows.clone();
+            fails.message = message.to_string();
+            let banned_now =
+                fails.count >= self.config.max_worker_failures && job.banned.insert(worker);
             let task = &mut job.tasks[task_ix];
             task.failures += 1;
-            if task.failures >= self.config.max_task_failures && !job.state.is_final() {
-                job.state = JobState::Failed;
-                job.error = Some(format!(
-                    "rows {}..{} failed {} times; last: {message}",
-                    task.y0, task.y1, task.failures
-                ));
-                job.pending.clear();
-                self.revoke_job_leases(job_id);
+            let distinct = task.blame.failed(worker, label, message);
+            let reason = if distinct >= self.config.max_task_losses as usize {
+                Some(task.blame.failed_reason(&rows, None))
+            } else if task.failures >= self.config.max_task_failures {
+                Some(task.blame.failed_reason(&rows, Some(task.failures)))
+            } else {
+                None
+            };
+            match reason {
+                Some(reason) => self.fail(job_id, reason),
+                None if banned_now => self.fail_if_unservable(job_id),
+                None => {}
             }
         }
         Ok(job_id)
@@ -946,6 +1219,7 @@ impl Scheduler {
                         state: TaskState::Pending,
                         failures: 0,
                         ready_at: now,
+                        blame: Blame::default(),
                     });
                     job.pending.push_back(job.tasks.len() - 1);
                 }
@@ -961,6 +1235,7 @@ impl Scheduler {
                     state: TaskState::Pending,
                     failures: 0,
                     ready_at: now,
+                    blame: Blame::default(),
                 });
                 job.pending.push_back(job.tasks.len() - 1);
             }
@@ -1167,6 +1442,7 @@ impl Scheduler {
             late_results: job.late_results,
             expired_leases: job.expired_leases,
             failed_tasks: job.failed_tasks,
+            lost_workers: job.lost.iter().map(|(n, &c)| (n.clone(), c)).collect(),
         }
     }
 }
@@ -1584,10 +1860,11 @@ mod tests {
 
     #[test]
     fn a_task_failing_everywhere_fails_the_job() {
-        // Proves: a task that fails max_task_failures times fails its job with the message.
+        // Proves: a task that fails on max_task_losses (3) distinct workers fails its job
+        // with the message.
         let (mut s, _) = farm();
         let job = s.submit(submission(1)).unwrap();
-        for i in 0..5 {
+        for i in 0..3 {
             let w = s.register(&format!("w{i}"));
             let l = lease(&mut s, w);
             s.release(w, l.lease_id, ReleaseReason::Failed, "no luck")
