@@ -297,7 +297,11 @@ async fn api_jobs(State(app): State<App>) -> Response {
 async fn api_farm(State(app): State<App>) -> Response {
     let (workers, lost, timeout) = {
         let s = app.farm.sched();
-        (s.workers(), s.lost_registrations(), s.config().lease_timeout)
+        (
+            s.workers(),
+            s.lost_registrations(),
+            s.config().lease_timeout,
+        )
     };
     json(views::farm(&workers, &lost, timeout))
 }

@@ -790,8 +790,7 @@ impl Scheduler {
             return;
         }
         live.sort_unstable();
-        let reason =
-            poison::unservable_reason(live.iter().filter_map(|w| job.failures.get(w)));
+        let reason = poison::unservable_reason(live.iter().filter_map(|w| job.failures.get(w)));
         self.fail(job_id, reason);
     }
 
@@ -1051,12 +1050,15 @@ impl Scheduler {
             let t = &job.tasks[task_ix];
             let rows = poison::rows(t.y0, t.y1, t.x0, t.x1, job.sub.width);
             job.failed_tasks += 1;
-            let fails = job.failures.entry(worker).or_insert_with(|| WorkerFailures {
-                count: 0,
-                label: label.clone(),
-                rows: String::new(),
-                message: String::new(),
-            });
+            let fails = job
+                .failures
+                .entry(worker)
+                .or_insert_with(|| WorkerFailures {
+                    count: 0,
+                    label: label.clone(),
+                    rows: String::new(),
+                    message: String::new(),
+                });
             fails.count += 1;
             fails.rows = rows.clone();
             fails.message = message.to_string();

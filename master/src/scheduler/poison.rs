@@ -113,7 +113,10 @@ impl Blame {
             .collect();
         let times = times.map(|t| format!(" {t} times")).unwrap_or_default();
         let workers = if n == 1 { "worker" } else { "workers" };
-        format!("{rows}: failed{times} on {n} {workers} ({})", each.join("; "))
+        format!(
+            "{rows}: failed{times} on {n} {workers} ({})",
+            each.join("; ")
+        )
     }
 }
 
@@ -262,7 +265,11 @@ mod tests {
             assert_eq!(lease(&mut s, w1).y0, 0);
             go_silent(&mut s, &clock);
         }
-        assert_eq!(s.jobs[&a].tasks[0].blame.losses(), 1, "w1 twice counts once");
+        assert_eq!(
+            s.jobs[&a].tasks[0].blame.losses(),
+            1,
+            "w1 twice counts once"
+        );
         for pid in [102, 103] {
             let w = s.register_with("host", pid);
             assert_eq!(lease(&mut s, w).y0, 0, "the lost row goes first");
@@ -332,8 +339,13 @@ mod tests {
         for _ in 0..3 {
             let l = lease(&mut s, w);
             assert_eq!(l.job_id, a);
-            s.release(w, l.lease_id, ReleaseReason::Failed, "scene needs 3.1 GiB, limit 1 GiB")
-                .unwrap();
+            s.release(
+                w,
+                l.lease_id,
+                ReleaseReason::Failed,
+                "scene needs 3.1 GiB, limit 1 GiB",
+            )
+            .unwrap();
         }
         let v = s.job(a).unwrap();
         assert_eq!(v.state, JobState::Failed);
@@ -358,7 +370,8 @@ mod tests {
             let w = s.register(&format!("w{i}"));
             let l = lease(&mut s, w);
             assert_eq!(l.y0, 0);
-            s.release(w, l.lease_id, ReleaseReason::Failed, msg).unwrap();
+            s.release(w, l.lease_id, ReleaseReason::Failed, msg)
+                .unwrap();
         }
         let v = s.job(a).unwrap();
         assert_eq!(
@@ -366,6 +379,27 @@ mod tests {
             Some("row 0: failed on 3 workers (w0: too big; w1: out of memory; w2: no luck)")
         );
         assert!(matches!(s.lease(spare).unwrap(), LeaseOutcome::NoTask));
+    }
+
+    #[test]
+    fn a_task_failing_five_times_on_two_workers_fails_its_job() {
+        // Proves: two workers failing one task in turn (K = 3 distinct never reached) fail
+        // its job at the fifth failure (max_task_failures), naming both with their last
+        // messages.
+        let (mut s, _) = farm();
+        let a = job(&mut s, 2);
+        let ws = [s.register_with("a", 1), s.register_with("b", 2)];
+        for i in 0..5 {
+            let w = ws[i % 2];
+            let l = lease(&mut s, w);
+            assert_eq!((l.job_id, l.y0), (a, 0));
+            s.release(w, l.lease_id, ReleaseReason::Failed, &format!("try {i}"))
+                .unwrap();
+        }
+        assert_eq!(
+            s.job(a).unwrap().error.as_deref(),
+            Some("row 0: failed 5 times on 2 workers (a[1]: try 4; b[2]: try 3)")
+        );
     }
 
     #[test]
@@ -377,13 +411,20 @@ mod tests {
         let (bad, good) = (s.register("bad"), s.register("good"));
         for _ in 0..3 {
             let l = lease(&mut s, bad);
-            s.release(bad, l.lease_id, ReleaseReason::Failed, "boom").unwrap();
+            s.release(bad, l.lease_id, ReleaseReason::Failed, "boom")
+                .unwrap();
         }
         s.housekeep();
         assert_eq!(s.job(a).unwrap().state, JobState::Running);
         let l = lease(&mut s, good);
-        s.complete(good, l.lease_id, &[[0.0; 3]; 4], &Counters::default(), Duration::ZERO)
-            .unwrap();
+        s.complete(
+            good,
+            l.lease_id,
+            &[[0.0; 3]; 4],
+            &Counters::default(),
+            Duration::ZERO,
+        )
+        .unwrap();
         assert_eq!(s.job(a).unwrap().state, JobState::Assembling);
     }
 
@@ -441,7 +482,11 @@ mod tests {
     fn reasons_name_the_rows_and_each_registration_once() {
         let mut b = Blame::default();
         assert_eq!(b.lost(1, label("a", 11)), 1);
-        assert_eq!(b.lost(1, label("a", 11)), 1, "the same registration counts once");
+        assert_eq!(
+            b.lost(1, label("a", 11)),
+            1,
+            "the same registration counts once"
+        );
         assert_eq!(b.lost(2, label("a", 12)), 2);
         assert_eq!(
             b.lost_reason(&rows(12, 13, 0, 4, 4)),
