@@ -13,6 +13,7 @@ use crate::config::MasterConfig;
 use crate::error::FarmError;
 use crate::job::{JobId, JobState, JobView, LeaseId, Submission, WorkerId};
 use crate::metrics::RpcLatency;
+use crate::pixels::Pixels;
 use crate::scheduler::{Assignment, Clock, Completion, ReleaseReason, Scheduler, TaskReport};
 use crate::store::{Piece, Store};
 use octofarm_shared::Counters;
@@ -258,61 +259,52 @@ impl Farm {
     }
 
     /// Hand in a run's pixels (the leases in row order, their pixels concatenated). Durable
-    /// before acknowledged: accepted pieces are on disk before this returns, and held out of
-    /// every job view until they are. A job whose last rows came in is assembled.
+    /// before acknowledged: accepted pieces are on disk (in their job's format, as the
+    /// scheduler now holds them) before this returns, and held out of every job view until
+    /// they are. A job whose last rows came in is assembled.
     pub(crate) async fn complete_run(
         self: &Arc<Self>,
         worker: WorkerId,
         leases: &[LeaseId],
-        pixels: Vec<[f32; 3]>,
+        pixels: &Pixels,
         counters: &Counters,
         report: TaskReport,
     ) -> Result<Handed, FarmError> {
-        let (completions, pieces, held) = {
+        let (completions, accepted, held) = {
             let mut s = self.sched();
             let pieces: Vec<_> = leases.iter().map(|&l| s.lease_piece(l)).collect();
-            let c = s.complete_run(worker, leases, &pixels, counters, report)?;
+            let c = s.complete_run(worker, leases, pixels, counters, report)?;
             // Rows a durable master accepts are held out of every job view until they
             // are on disk (a watcher must never see a row a crash could still lose).
             let mut held: Vec<(JobId, u32)> = Vec::new();
+            // The accepted pieces to store, in row order, as the run's tasks.
+            let mut accepted: Vec<(JobId, Piece)> = Vec::new();
             if self.store.is_some() {
-                for c in &c {
-                    if let Completion::Accepted { job_id, y0, y1, .. } = *c
-                        && y1 > y0
-                    {
+                for (c, piece) in c.iter().zip(&pieces) {
+                    let Completion::Accepted { job_id, y0, y1, .. } = *c else {
+                        continue;
+                    };
+                    if y1 > y0 {
                         s.hold_unstored(job_id, y1 - y0);
                         held.push((job_id, y1 - y0));
                     }
-                }
-            }
-            (c, pieces, held)
-        };
-        if let Some(store) = &self.store {
-            // Cut the pixels into the pieces from the back, so a lone task's pixels move
-            // into its piece without a copy.
-            let mut pixels = pixels;
-            let mut accepted = Vec::new();
-            for (c, piece) in completions.iter().zip(&pieces).rev() {
-                let Some((job, y0, y1, x0, x1)) = *piece else {
-                    continue;
-                };
-                let n = (y1 - y0) as usize * (x1 - x0) as usize;
-                let pixels = pixels.split_off(pixels.len().saturating_sub(n));
-                if matches!(c, Completion::Accepted { .. }) {
-                    accepted.push((
-                        job,
-                        Piece {
-                            y0,
-                            y1,
+                    if let Some((job, py0, py1, x0, x1)) = *piece
+                        && let Some(pixels) = s.piece_pixels(job, (py0, py1, x0, x1))
+                    {
+                        let piece = Piece {
+                            y0: py0,
+                            y1: py1,
                             x0,
                             x1,
                             pixels,
-                        },
-                    ));
+                        };
+                        accepted.push((job, piece));
+                    }
                 }
             }
-            // In row order, as the run's tasks.
-            accepted.reverse();
+            (c, accepted, held)
+        };
+        if let Some(store) = &self.store {
             let stored = if accepted.is_empty() {
                 Ok(Ok(()))
             } else {
@@ -423,8 +415,7 @@ impl Farm {
         let farm = self.clone();
         let result = tokio::task::spawn_blocking(move || -> Result<_, String> {
             let (w, h, px) = input.map_err(|e| e.to_string())?;
-            let png =
-                octofarm_shared::image_out::encode_png(w, h, &px).map_err(|e| e.to_string())?;
+            let png = crate::pixels::encode_png(w, h, &px).map_err(|e| e.to_string())?;
             let path = match &farm.config.data_dir {
                 Some(dir) => {
                     std::fs::create_dir_all(dir).map_err(|e| format!("{}: {e}", dir.display()))?;
@@ -507,6 +498,7 @@ mod tests {
             width: W,
             height: H,
             rows_per_task: None,
+            output: crate::job::PixelFormat::Rgb8,
         }
     }
 
@@ -546,7 +538,7 @@ mod tests {
                 .complete_run(
                     worker,
                     &leases,
-                    pixels,
+                    &Pixels::F32(pixels),
                     &Counters::default(),
                     TaskReport::default(),
                 )
@@ -622,7 +614,7 @@ mod tests {
             .complete_run(
                 worker,
                 &[run[0].lease_id],
-                vec![[0.5; 3]; run[0].pixels()],
+                &Pixels::F32(vec![[0.5; 3]; run[0].pixels()]),
                 &Counters::default(),
                 TaskReport::default(),
             )

@@ -15,6 +15,7 @@
 //! | Cancelled  | a client cancelled it; its leases revoked   | (final)                       |
 //! | Failed     | it cannot finish (see `error`)              | (final)                       |
 
+pub use crate::pixels::PixelFormat;
 use octofarm_shared::{Counters, RenderSettings};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -157,6 +158,9 @@ pub struct Submission {
     pub height: u32,
     /// Scanlines per task; `None` = the scheduler's default.
     pub rows_per_task: Option<u32>,
+    /// What the master keeps of each pixel: 8-bit for the PNG (every submit today), floats
+    /// only for a job with a float output.
+    pub output: PixelFormat,
 }
 
 /// One accepted task's timing, as the master saw it (thesis ch. IV: where the time went).

@@ -12,6 +12,7 @@
 //! | [`error`] | the crate's one error enum |
 //! | [`job`] | job, worker and lease ids, job states, submissions, task policies, job and worker views |
 //! | [`limits`] | what the master accepts from a peer: sizes, names, finite pixels |
+//! | [`pixels`] | pixels as the master keeps them: 8-bit for the PNG, floats only for a float output; the PNG bytes |
 //! | [`store`] | the durable store of `--data-dir`: per-job append-only logs with CRC32 records |
 //! | [`scheduler`] | tasks, leases, runs, cutting, expiry, summaries: synchronous, injected clock |
 //! | [`metrics`] | gRPC call latencies and the Prometheus text of `/metrics` |
@@ -36,6 +37,7 @@ pub mod grpc;
 pub mod job;
 pub mod limits;
 pub mod metrics;
+pub mod pixels;
 pub mod scheduler;
 pub mod server;
 pub mod store;

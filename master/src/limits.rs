@@ -16,7 +16,8 @@ pub const MAX_NAME_BYTES: usize = 1024;
 pub const MAX_MESSAGE_CHARS: usize = 2048;
 
 /// Most pixels in one job's image (4096 x 4096): the master keeps every job's pixels in
-/// memory (12 bytes each, 192 MiB at this size), so this bounds what one submit can cost.
+/// memory (3 bytes each for the 8-bit PNG, 48 MiB at this size; 12 for a float output),
+/// so this bounds what one submit can cost.
 pub const MAX_JOB_PIXELS: u64 = 4096 * 4096;
 
 /// Most render threads a worker may announce.

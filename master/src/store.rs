@@ -13,9 +13,16 @@
 //!
 //! | kind | payload | when |
 //! |---|---|---|
-//! | 1 SUBMIT | header JSON length u32, header JSON (name, settings, size, policy), scene bytes | first record, written to a temp file, fsynced, renamed |
-//! | 2 PIECE | y0, y1, x0, x1: u32 LE; then (y1-y0)*(x1-x0)*3 f32 LE | each accepted task, before CompleteTask answers |
+//! | 1 SUBMIT | header JSON length u32, header JSON (name, settings, size, policy, output format), scene bytes | first record, written to a temp file, fsynced, renamed |
+//! | 4 PIECE_RGB8 | y0, y1, x0, x1: u32 LE; then (y1-y0)*(x1-x0)*3 bytes r, g, b | each accepted task of an 8-bit job (every job today), before CompleteTask answers |
+//! | 2 PIECE_F32 | y0, y1, x0, x1: u32 LE; then (y1-y0)*(x1-x0)*3 f32 LE | each accepted task of a job with a float output, likewise |
 //! | 3 END | state u8 (4 finished, 5 cancelled, 6 failed), error text | on a final state |
+//!
+//! A piece is stored in its job's format ([`PixelFormat`]): 3 bytes a pixel for the PNG,
+//! 12 only for a float output. Logs written before 8-bit pieces existed (float pieces, no
+//! format in the header) are read: the job is an 8-bit one and its float pieces are
+//! quantised as the PNG writer quantises, so its image is the one it would have had. An
+//! 8-bit piece in a float job's log is corruption.
 //!
 //! Why append-only files with a CRC32 per record rather than an embedded database: the
 //! data is write-once (a job's pieces never change), the only reads are a full replay at
@@ -30,6 +37,7 @@
 
 use crate::error::FarmError;
 use crate::job::{JobId, JobState, Submission, TaskPolicy};
+use crate::pixels::{PixelFormat, Pixels};
 use octofarm_shared::RenderSettings;
 use std::collections::HashMap;
 use std::fs::{self, File, OpenOptions};
@@ -38,8 +46,9 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 
 const KIND_SUBMIT: u8 = 1;
-const KIND_PIECE: u8 = 2;
+const KIND_PIECE_F32: u8 = 2;
 const KIND_END: u8 = 3;
+const KIND_PIECE_RGB8: u8 = 4;
 
 /// Largest record accepted on replay (a 4096-pixel-wide image's whole height is far less):
 /// a length over this is corruption, not a reason to allocate.
@@ -56,8 +65,8 @@ pub struct Piece {
     pub x0: u32,
     /// One past the last column.
     pub x1: u32,
-    /// Row-major linear RGB.
-    pub pixels: Vec<[f32; 3]>,
+    /// Row-major, in the job's format.
+    pub pixels: Pixels,
 }
 
 /// A job as replayed from its log.
@@ -89,6 +98,9 @@ struct Header {
     height: u32,
     rows_per_task: Option<u32>,
     policy: String,
+    /// Absent in logs from before 8-bit pieces: those jobs are 8-bit.
+    #[serde(default)]
+    output: PixelFormat,
 }
 
 /// The store in a data directory.
@@ -223,6 +235,7 @@ impl Store {
             height: sub.height,
             rows_per_task: sub.rows_per_task,
             policy: policy.to_string(),
+            output: sub.output,
         };
         let json = serde_json::to_vec(&header).map_err(|e| FarmError::Other(e.to_string()))?;
         let mut payload = Vec::with_capacity(json.len() + 4 + sub.scene.len());
@@ -272,16 +285,25 @@ impl Store {
         lock(&self.logs).get(&id).map_or(0, |l| lock(&l.sync).syncs)
     }
 
-    /// Append an accepted piece; returns once it is durable.
+    /// Append an accepted piece (in its job's format); returns once it is durable.
     pub fn append_piece(&self, id: JobId, piece: &Piece) -> Result<(), FarmError> {
-        let mut payload = Vec::with_capacity(16 + piece.pixels.len() * 12);
+        let (kind, bytes) = match &piece.pixels {
+            Pixels::Rgb8(b) => (KIND_PIECE_RGB8, b.len()),
+            Pixels::F32(p) => (KIND_PIECE_F32, p.len() * 12),
+        };
+        let mut payload = Vec::with_capacity(16 + bytes);
         for v in [piece.y0, piece.y1, piece.x0, piece.x1] {
             payload.extend_from_slice(&v.to_le_bytes());
         }
-        for c in piece.pixels.iter().flatten() {
-            payload.extend_from_slice(&c.to_le_bytes());
+        match &piece.pixels {
+            Pixels::Rgb8(b) => payload.extend_from_slice(b),
+            Pixels::F32(p) => {
+                for c in p.iter().flatten() {
+                    payload.extend_from_slice(&c.to_le_bytes());
+                }
+            }
         }
-        self.append(id, KIND_PIECE, &payload)
+        self.append(id, kind, &payload)
     }
 
     /// Record a final state.
@@ -417,14 +439,16 @@ pub fn replay(id: JobId, bytes: &[u8]) -> Result<(StoredJob, Option<usize>), Str
         let here = at;
         match next(&mut at) {
             Ok(None) => break,
-            Ok(Some((KIND_PIECE, p))) => match decode_piece(p, &job.sub) {
-                Ok(piece) => job.pieces.push(piece),
-                Err(e) => {
-                    job.problem = Some(format!("piece at byte {here}: {e}"));
-                    job.corrupt = true;
-                    break;
+            Ok(Some((kind @ (KIND_PIECE_F32 | KIND_PIECE_RGB8), p))) => {
+                match decode_piece(kind, p, &job.sub) {
+                    Ok(piece) => job.pieces.push(piece),
+                    Err(e) => {
+                        job.problem = Some(format!("piece at byte {here}: {e}"));
+                        job.corrupt = true;
+                        break;
+                    }
                 }
-            },
+            }
             Ok(Some((KIND_END, p))) => {
                 let state = match p.first() {
                     Some(4) => JobState::Finished,
@@ -475,12 +499,13 @@ fn decode_submit(p: &[u8]) -> Result<(Submission, TaskPolicy), String> {
             width: h.width,
             height: h.height,
             rows_per_task: h.rows_per_task,
+            output: h.output,
         },
         policy,
     ))
 }
 
-fn decode_piece(p: &[u8], sub: &Submission) -> Result<Piece, String> {
+fn decode_piece(kind: u8, p: &[u8], sub: &Submission) -> Result<Piece, String> {
     let v: Vec<u32> = (0..4).filter_map(|i| u32_at(p, i * 4)).collect();
     let [y0, y1, x0, x1] = v[..] else {
         return Err("short piece".into());
@@ -492,16 +517,27 @@ fn decode_piece(p: &[u8], sub: &Submission) -> Result<Piece, String> {
     }
     let n = (y1 - y0) as usize * (x1 - x0) as usize;
     let data = &p[16..];
-    if data.len() != n * 12 {
+    let per_pixel = if kind == KIND_PIECE_RGB8 { 3 } else { 12 };
+    if data.len() != n * per_pixel {
         return Err(format!("{} pixel bytes for {n} pixels", data.len()));
     }
-    let pixels = data
-        .chunks_exact(12)
-        .map(|c| {
-            let f = |i: usize| f32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
-            [f(0), f(4), f(8)]
-        })
-        .collect();
+    let pixels = if kind == KIND_PIECE_RGB8 {
+        if sub.output == PixelFormat::F32 {
+            return Err("an 8-bit piece in the log of a job with a float output".into());
+        }
+        Pixels::Rgb8(data.to_vec())
+    } else {
+        let px: Vec<[f32; 3]> = data
+            .chunks_exact(12)
+            .map(|c| {
+                let f = |i: usize| f32::from_le_bytes([c[i], c[i + 1], c[i + 2], c[i + 3]]);
+                [f(0), f(4), f(8)]
+            })
+            .collect();
+        // What the master accepted was finite and non-negative; anything else is damage.
+        crate::limits::check_pixels(&px).map_err(|e| e.to_string())?;
+        Pixels::F32(px)
+    };
     Ok(Piece {
         y0,
         y1,
@@ -526,16 +562,17 @@ mod tests {
             width: 4,
             height: 2,
             rows_per_task: None,
+            output: PixelFormat::Rgb8,
         }
     }
 
-    fn piece(y: u32, v: f32) -> Piece {
+    fn piece(y: u32, v: u8) -> Piece {
         Piece {
             y0: y,
             y1: y + 1,
             x0: 0,
             x1: 4,
-            pixels: vec![[v, v + 0.25, v + 0.5]; 4],
+            pixels: Pixels::Rgb8([v, v.wrapping_add(64), v.wrapping_add(128)].repeat(4)),
         }
     }
 
@@ -550,15 +587,15 @@ mod tests {
         let dir = tmp("roundtrip");
         let s = Store::open(&dir).unwrap();
         s.create(7, &sub(), TaskPolicy::Rows(1)).unwrap();
-        s.append_piece(7, &piece(1, 0.5)).unwrap();
-        s.append_piece(7, &piece(0, 0.125)).unwrap();
+        s.append_piece(7, &piece(1, 128)).unwrap();
+        s.append_piece(7, &piece(0, 32)).unwrap();
         s.append_end(7, JobState::Finished, None).unwrap();
         let (jobs, bad) = s.load().unwrap();
         assert!(bad.is_empty());
         assert_eq!(jobs.len(), 1);
         let j = &jobs[0];
         assert_eq!((j.id, j.sub.width, j.sub.height), (7, 4, 2));
-        assert_eq!(j.pieces, vec![piece(1, 0.5), piece(0, 0.125)]);
+        assert_eq!(j.pieces, vec![piece(1, 128), piece(0, 32)]);
         assert_eq!(j.end, Some((JobState::Finished, None)));
         assert!(j.problem.is_none() && !j.corrupt);
         s.remove(7).unwrap();
@@ -571,19 +608,19 @@ mod tests {
         let dir = tmp("torn");
         let s = Store::open(&dir).unwrap();
         s.create(1, &sub(), TaskPolicy::Rows(1)).unwrap();
-        s.append_piece(1, &piece(0, 0.5)).unwrap();
+        s.append_piece(1, &piece(0, 128)).unwrap();
         let path = s.log_path(1);
         let whole = fs::read(&path).unwrap().len();
-        s.append_piece(1, &piece(1, 0.75)).unwrap();
+        s.append_piece(1, &piece(1, 192)).unwrap();
         // Cut the last record in half, as a crash during the write would.
         let f = OpenOptions::new().write(true).open(&path).unwrap();
         f.set_len(whole as u64 + 20).unwrap();
         let (jobs, _) = s.load().unwrap();
-        assert_eq!(jobs[0].pieces, vec![piece(0, 0.5)]);
+        assert_eq!(jobs[0].pieces, vec![piece(0, 128)]);
         assert!(!jobs[0].corrupt);
         assert!(jobs[0].problem.as_deref().unwrap().contains("torn"));
         assert_eq!(fs::read(&path).unwrap().len(), whole, "tail truncated");
-        s.append_piece(1, &piece(1, 0.75)).unwrap();
+        s.append_piece(1, &piece(1, 192)).unwrap();
         let (jobs, _) = s.load().unwrap();
         assert_eq!(jobs[0].pieces.len(), 2);
         assert!(jobs[0].problem.is_none());
@@ -597,7 +634,7 @@ mod tests {
         s.create(3, &sub(), TaskPolicy::Rows(1)).unwrap();
         let path = s.log_path(3);
         let before = fs::read(&path).unwrap().len();
-        s.append_piece(3, &piece(0, 0.5)).unwrap();
+        s.append_piece(3, &piece(0, 128)).unwrap();
         let mut bytes = fs::read(&path).unwrap();
         bytes[before + 30] ^= 0x10;
         fs::write(&path, &bytes).unwrap();
@@ -611,6 +648,68 @@ mod tests {
         let (jobs, bad) = s.load().unwrap();
         assert!(jobs.is_empty());
         assert!(bad[0].contains("job-3.log"), "{bad:?}");
+        let _ = fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn pieces_are_stored_in_their_jobs_format_and_old_float_logs_are_read() {
+        // Proves: an 8-bit job's piece takes 3 bytes a pixel on disk (plus framing), a
+        // float piece 12; a log from before 8-bit pieces (no output format in the header,
+        // float pieces) replays as an 8-bit job with its float pieces; an 8-bit piece in a
+        // float job's log is corruption.
+        let dir = tmp("formats");
+        let s = Store::open(&dir).unwrap();
+        s.create(1, &sub(), TaskPolicy::Rows(1)).unwrap();
+        let path = s.log_path(1);
+        let before = fs::read(&path).unwrap().len();
+        s.append_piece(1, &piece(0, 9)).unwrap();
+        let rgb8_record = fs::read(&path).unwrap().len() - before;
+        assert_eq!(rgb8_record, 8 + 1 + 16 + 4 * 3);
+        let float = Piece {
+            pixels: Pixels::F32(vec![[0.5, 0.25, 2.0]; 4]),
+            ..piece(1, 0)
+        };
+        s.append_piece(1, &float).unwrap();
+        let float_record = fs::read(&path).unwrap().len() - before - rgb8_record;
+        assert_eq!(float_record, 8 + 1 + 16 + 4 * 12);
+        // The old format: the header without `output`, then float pieces.
+        let mut header = serde_json::to_value(Header {
+            scene_name: "t.nff".into(),
+            scene_hash: sub().scene_hash,
+            settings: RenderSettings::default(),
+            width: 4,
+            height: 2,
+            rows_per_task: None,
+            policy: "rows:1".into(),
+            output: PixelFormat::F32,
+        })
+        .unwrap();
+        header.as_object_mut().unwrap().remove("output");
+        let json = serde_json::to_vec(&header).unwrap();
+        let mut payload = (json.len() as u32).to_le_bytes().to_vec();
+        payload.extend_from_slice(&json);
+        payload.extend_from_slice(&sub().scene);
+        let mut old = record(KIND_SUBMIT, &payload);
+        let float_piece = &fs::read(&path).unwrap()[before + rgb8_record..];
+        old.extend_from_slice(float_piece);
+        let (job, torn) = replay(2, &old).unwrap();
+        assert_eq!(
+            (job.sub.output, torn, job.corrupt),
+            (PixelFormat::Rgb8, None, false)
+        );
+        assert_eq!(job.pieces, vec![float.clone()]);
+        // A float job's log with an 8-bit piece.
+        let floats = Submission {
+            output: PixelFormat::F32,
+            ..sub()
+        };
+        s.create(3, &floats, TaskPolicy::Rows(1)).unwrap();
+        s.append_piece(3, &float).unwrap();
+        s.append_piece(3, &piece(0, 9)).unwrap();
+        let (jobs, _) = s.load().unwrap();
+        let j = jobs.iter().find(|j| j.id == 3).unwrap();
+        assert!(j.corrupt, "{:?}", j.problem);
+        assert_eq!(j.pieces, vec![float]);
         let _ = fs::remove_dir_all(&dir);
     }
 
@@ -650,7 +749,7 @@ mod tests {
                 sc.spawn(move || {
                     for i in 0..50u32 {
                         let y = t * 50 + i;
-                        store.append_piece(1, &piece(y, y as f32)).unwrap();
+                        store.append_piece(1, &piece(y, y as u8)).unwrap();
                     }
                 });
             }
@@ -659,8 +758,8 @@ mod tests {
         assert!((1..=400).contains(&syncs), "{syncs}");
         eprintln!("group commit: 400 pieces from 8 threads took {syncs} fdatasyncs");
         store.create(2, &sub(), TaskPolicy::Rows(1)).unwrap();
-        store.append_piece(2, &piece(0, 0.5)).unwrap();
-        store.append_piece(2, &piece(1, 0.5)).unwrap();
+        store.append_piece(2, &piece(0, 128)).unwrap();
+        store.append_piece(2, &piece(1, 128)).unwrap();
         assert_eq!(store.syncs(2), 2, "alone: one sync per piece");
         let (jobs, problems) = store.load().unwrap();
         assert!(problems.is_empty(), "{problems:?}");
@@ -668,7 +767,7 @@ mod tests {
         let mut rows: Vec<u32> = job.pieces.iter().map(|p| p.y0).collect();
         rows.sort_unstable();
         assert_eq!(rows, (0..400).collect::<Vec<_>>());
-        assert!(job.pieces.iter().all(|p| *p == piece(p.y0, p.y0 as f32)));
+        assert!(job.pieces.iter().all(|p| *p == piece(p.y0, p.y0 as u8)));
         let _ = fs::remove_dir_all(&dir);
     }
 }

@@ -179,20 +179,44 @@ pub fn encode_pixels(px: &[[f32; 3]], enc: v1::PixelEncoding) -> (Vec<f32>, Vec<
     }
 }
 
+/// A result's pixels as they came: 8-bit bytes (RGB8, RGB8_LZ4) or floats (F32).
+#[derive(Debug, Clone, PartialEq)]
+pub enum ResultPixels {
+    /// r, g, b bytes per pixel, quantised as the PNG writer quantises.
+    Rgb8(Vec<u8>),
+    /// Linear RGB per pixel.
+    F32(Vec<[f32; 3]>),
+}
+
+impl ResultPixels {
+    /// How many pixels.
+    pub fn len(&self) -> usize {
+        match self {
+            ResultPixels::Rgb8(b) => b.len() / 3,
+            ResultPixels::F32(p) => p.len(),
+        }
+    }
+
+    /// True when there is no pixel.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+}
+
 /// The pixels of a `CompleteTaskRequest` (`encoding`, `pixels`, `packed`) for a lease of
-/// `expected` pixels. 8-bit values come back as `v / 255`, which the PNG writer turns
-/// into `v` again, so the image is the one float pixels would give. A packed buffer of
-/// the wrong size is refused; LZ4 never allocates more than the lease's size.
+/// `expected` pixels: 8-bit encodings stay 8-bit (the bytes the PNG will hold), F32 stays
+/// floats. A packed buffer of the wrong size is refused; LZ4 never allocates more than the
+/// lease's size. (Float sizes are the master's check: it knows the lease.)
 pub fn decode_pixels(
     encoding: i32,
     floats: &[f32],
     packed: &[u8],
     expected: usize,
-) -> Result<Vec<[f32; 3]>, ConvertError> {
+) -> Result<ResultPixels, ConvertError> {
     let enc = v1::PixelEncoding::try_from(encoding)
         .map_err(|_| ConvertError::UnknownEncoding(encoding))?;
     if enc == v1::PixelEncoding::F32 {
-        return pixels_from_wire(floats);
+        return pixels_from_wire(floats).map(ResultPixels::F32);
     }
     if !floats.is_empty() {
         return Err(ConvertError::BothPixelForms);
@@ -203,12 +227,6 @@ pub fn decode_pixels(
         got,
         pixels: expected,
     };
-    let to_floats = |bytes: &[u8]| -> Vec<[f32; 3]> {
-        bytes
-            .chunks_exact(3)
-            .map(|c| [c[0], c[1], c[2]].map(|v| f32::from(v) / 255.0))
-            .collect()
-    };
     if enc == v1::PixelEncoding::Rgb8Lz4 {
         let mut out = vec![0u8; want];
         let n = lz4_flex::block::decompress_into(packed, &mut out)
@@ -216,11 +234,11 @@ pub fn decode_pixels(
         if n != want {
             return Err(size_error(n));
         }
-        Ok(to_floats(&out))
+        Ok(ResultPixels::Rgb8(out))
     } else if packed.len() != want {
         Err(size_error(packed.len()))
     } else {
-        Ok(to_floats(packed))
+        Ok(ResultPixels::Rgb8(packed.to_vec()))
     }
 }
 
@@ -281,8 +299,13 @@ mod tests {
             v1::PixelEncoding::Rgb8Lz4,
         ] {
             let (floats, packed) = encode_pixels(&px, enc);
-            let back = decode_pixels(enc as i32, &floats, &packed, px.len()).unwrap();
-            let got: Vec<[u8; 3]> = back.iter().map(|p| p.map(to_u8)).collect();
+            let got: Vec<[u8; 3]> = match decode_pixels(enc as i32, &floats, &packed, px.len()) {
+                Ok(ResultPixels::F32(back)) => back.iter().map(|p| p.map(to_u8)).collect(),
+                Ok(ResultPixels::Rgb8(back)) => {
+                    back.chunks_exact(3).map(|c| [c[0], c[1], c[2]]).collect()
+                }
+                Err(e) => panic!("{enc:?}: {e}"),
+            };
             assert_eq!(got, want, "{enc:?}");
         }
         let flat = vec![[0.5f32; 3]; 1000];

@@ -39,7 +39,8 @@ pub mod plot;
 pub mod validate;
 
 pub use costs::RowCosts;
-use octofarm_master::job::{JobState, Submission, TaskPolicy, WorkerId};
+use octofarm_master::job::{JobState, PixelFormat, Submission, TaskPolicy, WorkerId};
+use octofarm_master::pixels::PixelSlice;
 use octofarm_master::scheduler::{
     Assignment, Completion, ManualClock, Scheduler, SchedulerConfig, TaskReport,
 };
@@ -314,6 +315,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
             width: costs.width,
             height: costs.height,
             rows_per_task: None,
+            output: PixelFormat::Rgb8,
         })
         .expect("a simulated job is valid");
     let latency = cfg.network.latency;
@@ -324,7 +326,8 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
             Duration::ZERO
         }
     };
-    let zeros = vec![[0f32; 3]; costs.width as usize * costs.height as usize];
+    // What workers send by default: 8-bit pixels, which the master keeps as they come.
+    let zeros = vec![0u8; costs.width as usize * costs.height as usize * 3];
     let counters = Counters::default();
 
     let mut agenda = Agenda::default();
@@ -426,7 +429,13 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
                 let leases: Vec<_> = task.iter().map(|a| a.lease_id).collect();
                 let px: usize = task.iter().map(Assignment::pixels).sum();
                 let c = sched
-                    .complete_run(id, &leases, &zeros[..px], &counters, report)
+                    .complete_run(
+                        id,
+                        &leases,
+                        PixelSlice::Rgb8(&zeros[..px * 3]),
+                        &counters,
+                        report,
+                    )
                     .expect("a valid result");
                 tasks += task.len();
                 if c.iter().any(|c| {
@@ -605,6 +614,7 @@ mod tests {
                 width: 8,
                 height: 3,
                 rows_per_task: Some(2),
+                output: PixelFormat::Rgb8,
             })
             .unwrap();
         let LeaseOutcome::Task(a) = sched.lease(w).unwrap() else {

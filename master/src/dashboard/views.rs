@@ -5,6 +5,7 @@
 //! preview equals the image). Must not touch: the scheduler's state (it only reads views).
 
 use crate::job::{JobState, JobView, WorkerView};
+use crate::pixels::Pixels;
 use crate::scheduler::poison::{CRASH_LOOP_LOSSES, CRASH_LOOP_WINDOW};
 use base64::Engine as _;
 use serde_json::{Value, json};
@@ -104,9 +105,9 @@ pub fn farm(workers: &[WorkerView], lost: &[(String, u32)], lease_timeout: Durat
     })
 }
 
-/// Rows `y0..y1` of an image as base64 RGB8, quantised as the PNG is.
-pub fn rows_rgb8(y0: u32, y1: u32, pixels: &[[f32; 3]]) -> Value {
-    let rgb = octofarm_shared::image_out::to_rgb8(pixels);
+/// Rows `y0..y1` of an image as base64 RGB8, the bytes the PNG holds.
+pub fn rows_rgb8(y0: u32, y1: u32, pixels: &Pixels) -> Value {
+    let rgb = pixels.rgb8();
     json!({
         "y0": y0,
         "y1": y1,

@@ -6,10 +6,11 @@
 //! [`crate::limits`]). Must not touch: scheduling decisions.
 
 use crate::error::FarmError;
-use crate::job::{JobState, JobView, Submission, TaskTiming};
+use crate::job::{JobState, JobView, PixelFormat, Submission, TaskTiming};
 use crate::limits;
+use crate::pixels::Pixels;
 use crate::scheduler::Assignment;
-use octofarm_proto::convert::counters_to_wire;
+use octofarm_proto::convert::{ResultPixels, counters_to_wire};
 use octofarm_proto::{scene_hash, v1};
 use octofarm_shared::{RenderSettings, nff};
 use std::sync::Arc;
@@ -109,12 +110,26 @@ impl From<&JobView> for v1::Job {
     }
 }
 
-/// A leased task on the wire.
+impl From<ResultPixels> for Pixels {
+    fn from(p: ResultPixels) -> Self {
+        match p {
+            ResultPixels::Rgb8(b) => Pixels::Rgb8(b),
+            ResultPixels::F32(p) => Pixels::F32(p),
+        }
+    }
+}
+
+/// A leased task on the wire. Its pixels are asked for in `results` (`serve --results`),
+/// or as floats when its job keeps floats.
 pub fn task_to_wire(
     a: &Assignment,
     lease_timeout: Duration,
     results: v1::PixelEncoding,
 ) -> v1::Task {
+    let results = match a.output {
+        PixelFormat::Rgb8 => results,
+        PixelFormat::F32 => v1::PixelEncoding::F32,
+    };
     v1::Task {
         lease_id: a.lease_id,
         job_id: a.job_id,
@@ -167,5 +182,7 @@ pub(crate) fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Subm
         width,
         height,
         rows_per_task: (req.rows_per_task > 0).then_some(req.rows_per_task),
+        // No submit asks for a float output yet: the PNG is the output.
+        output: PixelFormat::Rgb8,
     })
 }

@@ -12,7 +12,6 @@ use crate::farm::{Event, Farm};
 use crate::job::JobId;
 use octofarm_proto::v1;
 use octofarm_proto::v1::job_service_server::JobService;
-use octofarm_shared::image_out::to_rgb8;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::sync::{broadcast, mpsc};
@@ -193,7 +192,7 @@ fn snapshot(farm: &Farm, job: JobId, pixels: bool) -> Result<v1::JobProgress, St
             .map(|(y0, y1, px)| v1::RowBlock {
                 y0,
                 y1,
-                rgb8: to_rgb8(&px),
+                rgb8: px.into_rgb8(),
             })
             .collect()
     } else {
@@ -223,7 +222,7 @@ fn progress(farm: &Farm, job: JobId, rows: &[(u32, u32)]) -> Result<v1::JobProgr
         .map(|(y0, y1)| v1::RowBlock {
             y0,
             y1,
-            rgb8: to_rgb8(&s.rows(job, y0, y1)),
+            rgb8: s.rows(job, y0, y1).into_rgb8(),
         })
         .collect();
     Ok(v1::JobProgress {

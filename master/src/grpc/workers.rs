@@ -9,6 +9,7 @@ use super::{BoxStream, chunked};
 use crate::error::FarmError;
 use crate::farm::{Farm, Leased};
 use crate::limits;
+use crate::pixels::Pixels;
 use crate::scheduler::{Assignment, ReleaseReason, TaskReport};
 use octofarm_proto::convert::{counters_from_wire, decode_pixels};
 use octofarm_proto::v1;
@@ -108,10 +109,11 @@ impl WorkerService for Workers {
         // lease decodes to nothing and `complete_run` names the real problem.
         let expected = self.0.sched().run_pixels(req.worker_id, &leases);
         let pixels = match expected {
-            Some(n) => decode_pixels(req.encoding, &req.pixels, &req.packed, n),
-            None => Ok(Vec::new()),
-        }
-        .map_err(FarmError::from)?;
+            Some(n) => decode_pixels(req.encoding, &req.pixels, &req.packed, n)
+                .map_err(FarmError::from)?
+                .into(),
+            None => Pixels::Rgb8(Vec::new()),
+        };
         let counters = counters_from_wire(&req.counters);
         let report = TaskReport {
             render: Duration::from_micros(req.render_us),
@@ -119,7 +121,7 @@ impl WorkerService for Workers {
         };
         let handed = self
             .0
-            .complete_run(req.worker_id, &leases, pixels, &counters, report)
+            .complete_run(req.worker_id, &leases, &pixels, &counters, report)
             .await?;
         let mut reply = v1::CompleteTaskResponse {
             tasks_accepted: handed.accepted,

@@ -28,6 +28,7 @@ use crate::job::{
     DEFAULT_POLICY, JobId, JobState, JobView, LeaseId, Share, Submission, TaskPolicy, TaskTiming,
     WorkerId, WorkerView,
 };
+use crate::pixels::{PixelFormat, PixelSlice, Pixels};
 pub use clock::{Clock, ManualClock};
 use cut::{cut, requeue};
 use octofarm_shared::{Counters, RenderSettings};
@@ -109,6 +110,8 @@ pub struct Assignment {
     pub x0: u32,
     /// One past the segment's last pixel; `width` for whole rows.
     pub x1: u32,
+    /// What the job keeps of each pixel (a float output wants float results).
+    pub output: PixelFormat,
 }
 
 impl Assignment {
@@ -203,7 +206,8 @@ struct Job {
     row_px_done: Vec<u32>,
     /// Accepted tasks' timings.
     timings: Vec<TaskTiming>,
-    pixels: Vec<[f32; 3]>,
+    /// The image so far, in the job's output format (row-major).
+    pixels: Pixels,
     rows_done: u32,
     /// Rows of `rows_done` accepted but not yet on disk (a durable master
     /// stores them after `complete_run`): views leave them out, so no client
@@ -323,7 +327,7 @@ impl Scheduler {
         };
         let id = self.next_job;
         self.next_job += 1;
-        let pixels = vec![[0.0; 3]; sub.width as usize * sub.height as usize];
+        let pixels = Pixels::black(sub.output, sub.width as usize * sub.height as usize);
         self.jobs.insert(
             id,
             Job {
@@ -532,6 +536,7 @@ impl Scheduler {
             y1: task.y1,
             x0: task.x0,
             x1: task.x1,
+            output: job.sub.output,
         }))
     }
 
@@ -801,11 +806,11 @@ impl Scheduler {
     }
 
     /// Hand in a task's pixels with its render time only. Errors leave the image untouched.
-    pub fn complete(
+    pub fn complete<'p>(
         &mut self,
         worker: WorkerId,
         lease_id: LeaseId,
-        pixels: &[[f32; 3]],
+        pixels: impl Into<PixelSlice<'p>>,
         counters: &Counters,
         busy: Duration,
     ) -> Result<Completion, FarmError> {
@@ -818,14 +823,16 @@ impl Scheduler {
 
     /// Hand in a task's pixels with the worker's timing. Errors leave the image untouched.
     /// A segment that does not finish its row is `Accepted` with `y0 == y1` (no new row).
-    pub fn complete_timed(
+    /// Float pixels for an 8-bit job are quantised as the PNG writer quantises them.
+    pub fn complete_timed<'p>(
         &mut self,
         worker: WorkerId,
         lease_id: LeaseId,
-        pixels: &[[f32; 3]],
+        pixels: impl Into<PixelSlice<'p>>,
         counters: &Counters,
         report: TaskReport,
     ) -> Result<Completion, FarmError> {
+        let pixels = pixels.into();
         let busy = report.render;
         let worker_name = self.known_worker(worker)?.name.clone();
         self.seen(worker);
@@ -852,7 +859,7 @@ impl Scheduler {
                 got: pixels.len(),
             });
         }
-        crate::limits::check_pixels(pixels)?;
+        pixels.check_into(job.pixels.format())?;
         lease.live = false;
         self.live.remove(&lease_id);
         if job.tasks[task_ix].state == TaskState::Done {
@@ -877,7 +884,7 @@ impl Scheduler {
         job.tasks[task_ix].state = TaskState::Done;
         let w = job.sub.width as usize;
         let first = y0 as usize * w + x0 as usize;
-        job.pixels[first..first + pixels.len()].copy_from_slice(pixels);
+        job.pixels.write(first, pixels)?;
         // Rows this task finished (a segment finishes its row only with the row's last piece).
         let mut finished = (y1, y0);
         for y in y0..y1 {
@@ -937,14 +944,18 @@ impl Scheduler {
     /// Checked as a whole first: a bad run changes nothing. Then each task is completed on
     /// its own ([`Scheduler::complete_timed`]: late duplicates dropped, the rest accepted);
     /// the counters go with the first, render time is shared by rows.
-    pub fn complete_run(
+    pub fn complete_run<'p>(
         &mut self,
         worker: WorkerId,
         leases: &[LeaseId],
-        pixels: &[[f32; 3]],
+        pixels: impl Into<PixelSlice<'p>>,
         counters: &Counters,
         report: TaskReport,
     ) -> Result<Vec<Completion>, FarmError> {
+        let pixels = pixels.into();
+        if leases.is_empty() {
+            return Err(FarmError::BadRun("no lease handed in".into()));
+        }
         if leases.len() == 1 {
             return Ok(vec![
                 self.complete_timed(worker, leases[0], pixels, counters, report)?,
@@ -989,7 +1000,7 @@ impl Scheduler {
                 got: pixels.len(),
             });
         }
-        crate::limits::check_pixels(pixels)?;
+        pixels.check_into(self.jobs[&pieces[0].0].pixels.format())?;
         let mut out = Vec::with_capacity(leases.len());
         let mut at = 0;
         let none = Counters::default();
@@ -1004,7 +1015,7 @@ impl Scheduler {
                 worker_wait: report.worker_wait + (report.render - render),
             };
             let c = unmerged.unwrap_or(&none);
-            let done = self.complete_timed(worker, id, &pixels[at..at + n], c, share)?;
+            let done = self.complete_timed(worker, id, pixels.range(at..at + n), c, share)?;
             if matches!(done, Completion::Accepted { .. }) {
                 unmerged = None;
             }
@@ -1198,7 +1209,7 @@ impl Scheduler {
             for y in p.y0..p.y1 {
                 let src = (y - p.y0) as usize * n;
                 let dst = y as usize * w as usize + p.x0 as usize;
-                job.pixels[dst..dst + n].copy_from_slice(&p.pixels[src..src + n]);
+                job.pixels.write(dst, p.pixels.range(src..src + n))?;
                 covered[y as usize].push((p.x0, p.x1));
             }
         }
@@ -1285,7 +1296,7 @@ impl Scheduler {
     }
 
     /// The pixels of a job in `Assembling`, for writing its image.
-    pub fn image_input(&self, job_id: JobId) -> Result<(u32, u32, Vec<[f32; 3]>), FarmError> {
+    pub fn image_input(&self, job_id: JobId) -> Result<(u32, u32, Pixels), FarmError> {
         let job = self
             .jobs
             .get(&job_id)
@@ -1344,7 +1355,7 @@ impl Scheduler {
     }
 
     /// Runs of finished rows with their pixels (for a watcher's first message).
-    pub fn finished_rows(&self, job_id: JobId) -> Vec<(u32, u32, Vec<[f32; 3]>)> {
+    pub fn finished_rows(&self, job_id: JobId) -> Vec<(u32, u32, Pixels)> {
         let Some(job) = self.jobs.get(&job_id) else {
             return Vec::new();
         };
@@ -1361,21 +1372,36 @@ impl Scheduler {
                 (
                     y0,
                     y1,
-                    job.pixels[y0 as usize * w..y1 as usize * w].to_vec(),
+                    job.pixels
+                        .range(y0 as usize * w..y1 as usize * w)
+                        .to_owned(),
                 )
             })
             .collect()
     }
 
     /// Pixels of rows `y0..y1` of a job (for watch events).
-    pub fn rows(&self, job_id: JobId, y0: u32, y1: u32) -> Vec<[f32; 3]> {
+    pub fn rows(&self, job_id: JobId, y0: u32, y1: u32) -> Pixels {
         self.jobs
             .get(&job_id)
-            .map(|j| {
+            .map_or(Pixels::Rgb8(Vec::new()), |j| {
                 let w = j.sub.width as usize;
-                j.pixels[y0 as usize * w..y1 as usize * w].to_vec()
+                j.pixels.range(y0 as usize * w..y1 as usize * w).to_owned()
             })
-            .unwrap_or_default()
+    }
+
+    /// The pixels of an accepted piece `(y0, y1, x0, x1)` of a job, in its format (for
+    /// storing; a piece is whole rows or part of one row, so its pixels are contiguous).
+    pub fn piece_pixels(
+        &self,
+        job_id: JobId,
+        (y0, y1, x0, x1): (u32, u32, u32, u32),
+    ) -> Option<Pixels> {
+        let j = self.jobs.get(&job_id)?;
+        let w = j.sub.width as usize;
+        let first = y0 as usize * w + x0 as usize;
+        let n = (y1 - y0) as usize * (x1 - x0) as usize;
+        (first + n <= j.pixels.len()).then(|| j.pixels.range(first..first + n).to_owned())
     }
 
     /// Whether job `job_id` has reached a final state (an unknown job counts as final:
@@ -1475,11 +1501,17 @@ mod tests {
             width: W,
             height,
             rows_per_task: None,
+            output: PixelFormat::Rgb8,
         }
     }
 
-    fn row(v: f32, rows: u32) -> Vec<[f32; 3]> {
-        vec![[v; 3]; (W * rows) as usize]
+    fn row(v: u8, rows: u32) -> Pixels {
+        Pixels::Rgb8(vec![v; (W * rows * 3) as usize])
+    }
+
+    /// One row of value `y` for each `y` of `ys`, as one band.
+    fn band(ys: std::ops::Range<u8>) -> Pixels {
+        Pixels::Rgb8(ys.flat_map(|y| vec![y; W as usize * 3]).collect())
     }
 
     fn lease(s: &mut Scheduler, w: WorkerId) -> Assignment {
@@ -1490,7 +1522,7 @@ mod tests {
     }
 
     fn done(s: &mut Scheduler, w: WorkerId, a: &Assignment) -> Completion {
-        let px = row(a.y0 as f32, a.y1 - a.y0);
+        let px = row(a.y0 as u8, a.y1 - a.y0);
         s.complete(
             w,
             a.lease_id,
@@ -1523,7 +1555,7 @@ mod tests {
         l.dedup();
         assert_eq!(l.len(), 8, "one lease per task");
         // Handed in as one band: every task done, the rows in place.
-        let px: Vec<[f32; 3]> = (0..8).flat_map(|y| row(y as f32, 1)).collect();
+        let px = band(0..8);
         let c = s
             .complete_run(
                 w,
@@ -1535,7 +1567,7 @@ mod tests {
             .unwrap();
         assert!(c.iter().all(|c| matches!(c, Completion::Accepted { .. })));
         assert_eq!(s.job(job).unwrap().rows_done, 8);
-        assert_eq!(s.rows(job, 3, 4), row(3.0, 1));
+        assert_eq!(s.rows(job, 3, 4), row(3, 1));
         // The next run follows on.
         assert_eq!(s.lease_run(w, 8).unwrap()[0].y0, 8);
     }
@@ -1548,7 +1580,7 @@ mod tests {
         let w = s.register("w");
         let job = s.submit(submission(200)).unwrap();
         let run = s.lease_run(w, 8).unwrap();
-        let px: Vec<[f32; 3]> = (0..8).flat_map(|y| row(y as f32, 1)).collect();
+        let px = band(0..8);
         s.complete_run(
             w,
             &ids(&run),
@@ -1622,7 +1654,7 @@ mod tests {
         let ra = s.lease_run(a, 4).unwrap();
         let rb = s.lease_run(b, 4).unwrap();
         let l = ids(&ra);
-        let px = |rows: u32| row(1.0, rows);
+        let px = |rows: u32| row(1, rows);
         let none = Counters::default();
         let t = TaskReport::default();
         // A gap, a repeat, another worker's lease, the wrong total size.
@@ -1654,7 +1686,7 @@ mod tests {
             Err(FarmError::UnknownLease(999))
         ));
         assert_eq!(s.job(job).unwrap().rows_done, 0, "nothing went in");
-        assert_eq!(s.rows(job, 0, 1), row(0.0, 1));
+        assert_eq!(s.rows(job, 0, 1), row(0, 1));
         // The good run still goes in afterwards.
         assert_eq!(s.run_pixels(a, &l), Some(16));
         let c = s.complete_run(a, &l, &px(4), &none, t).unwrap();
@@ -1679,7 +1711,7 @@ mod tests {
         let Completion::Accepted { .. } = done(&mut s, b, &rb[0]) else {
             panic!("b's row goes in")
         };
-        let px = row(7.0, 3);
+        let px = row(7, 3);
         let c = s
             .complete_run(
                 a,
@@ -1698,7 +1730,7 @@ mod tests {
         }
         assert_eq!(s.job(job).unwrap().rows_done, 3);
         for r in 0..3 {
-            let want = if r == y { y as f32 } else { 7.0 };
+            let want = if r == y { y as u8 } else { 7 };
             assert_eq!(s.rows(job, r, r + 1), row(want, 1), "row {r}");
         }
     }
@@ -1726,7 +1758,10 @@ mod tests {
         }
         assert_eq!(s.job(job).unwrap().state, JobState::Assembling);
         let (_, _, px) = s.image_input(job).unwrap();
-        assert_eq!(px[(W * 2) as usize], [2.0; 3]);
+        assert_eq!(
+            px.range(2 * W as usize..2 * W as usize + 1),
+            PixelSlice::Rgb8(&[2; 3])
+        );
         assert!(matches!(s.lease(w).unwrap(), LeaseOutcome::NoTask));
     }
 
@@ -1816,27 +1851,27 @@ mod tests {
         let c = Counters::default();
         let d = Duration::ZERO;
         assert!(matches!(
-            s.complete(a, la.lease_id, &row(9.0, 2), &c, d),
+            s.complete(a, la.lease_id, &row(9, 2), &c, d),
             Err(FarmError::WrongLength {
                 expected: 4,
                 got: 8
             })
         ));
         assert!(matches!(
-            s.complete(a, 999, &row(9.0, 1), &c, d),
+            s.complete(a, 999, &row(9, 1), &c, d),
             Err(FarmError::UnknownLease(999))
         ));
         assert!(matches!(
-            s.complete(b, la.lease_id, &row(9.0, 1), &c, d),
+            s.complete(b, la.lease_id, &row(9, 1), &c, d),
             Err(FarmError::NotYourLease { .. })
         ));
         assert!(matches!(
-            s.complete(77, la.lease_id, &row(9.0, 1), &c, d),
+            s.complete(77, la.lease_id, &row(9, 1), &c, d),
             Err(FarmError::UnknownWorker(77))
         ));
         let v = s.job(job).unwrap();
         assert_eq!(v.rows_done, 0);
-        assert!(s.image_input(job).unwrap().2.iter().all(|p| *p == [0.0; 3]));
+        assert!(s.image_input(job).unwrap().2.rgb8().iter().all(|&b| b == 0));
         assert!(matches!(done(&mut s, a, &la), Completion::Accepted { .. }));
     }
 
@@ -1917,9 +1952,9 @@ mod tests {
         let lb = lease(&mut s, b);
         clock.advance(Duration::from_millis(100));
         let c = Counters::default();
-        s.complete(a, la.lease_id, &row(0.0, 1), &c, Duration::from_millis(90))
+        s.complete(a, la.lease_id, &row(0, 1), &c, Duration::from_millis(90))
             .unwrap();
-        s.complete(b, lb.lease_id, &row(0.0, 1), &c, Duration::from_millis(70))
+        s.complete(b, lb.lease_id, &row(0, 1), &c, Duration::from_millis(70))
             .unwrap();
         let v = s.job(job).unwrap();
         assert_eq!(v.wall, Duration::from_millis(100));
@@ -2096,7 +2131,7 @@ mod tests {
             render: Duration::from_millis(20),
             worker_wait: Duration::from_millis(4),
         };
-        s.complete_timed(w, a.lease_id, &row(0.0, 1), &Counters::default(), report)
+        s.complete_timed(w, a.lease_id, &row(0, 1), &Counters::default(), report)
             .unwrap();
         assert!(
             s.job(job).unwrap().timings.is_empty(),
