@@ -201,6 +201,12 @@ impl<'a> From<&'a [[f32; 3]]> for PixelSlice<'a> {
     }
 }
 
+impl<'a, const N: usize> From<&'a [[f32; 3]; N]> for PixelSlice<'a> {
+    fn from(p: &'a [[f32; 3]; N]) -> Self {
+        PixelSlice::F32(p)
+    }
+}
+
 impl<'a> From<&'a Vec<[f32; 3]>> for PixelSlice<'a> {
     fn from(p: &'a Vec<[f32; 3]>) -> Self {
         PixelSlice::F32(p)
