@@ -114,7 +114,7 @@ async fn every_rpc_refuses_a_missing_or_wrong_token_and_changes_nothing() {
         .await
         .unwrap();
     let jobs = client
-        .list_jobs(v1::ListJobsRequest {})
+        .list_jobs(v1::ListJobsRequest::default())
         .await
         .unwrap()
         .into_inner();
@@ -209,7 +209,7 @@ async fn over_tls_with_a_token_a_job_renders_and_plain_text_is_refused() {
     };
     let plain = octofarm_master::client::connect_with(&master.url, &no_tls)
         .await
-        .map(|mut c| async move { c.list_jobs(v1::ListJobsRequest {}).await });
+        .map(|mut c| async move { c.list_jobs(v1::ListJobsRequest::default()).await });
     match plain {
         Err(_) => {}
         Ok(call) => assert!(call.await.is_err(), "plain text refused by a TLS master"),

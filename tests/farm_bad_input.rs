@@ -21,6 +21,7 @@ async fn an_invalid_scene_is_refused_with_the_parser_message_and_nothing_is_queu
             scene_name: "bad.nff".into(),
             settings: None,
             rows_per_task: 0,
+            ..Default::default()
         })
         .await
         .expect_err("bad scene refused");
@@ -36,7 +37,7 @@ async fn an_invalid_scene_is_refused_with_the_parser_message_and_nothing_is_queu
         .expect_err("empty scene refused");
     assert_eq!(empty.code(), Code::InvalidArgument);
     let list = client
-        .list_jobs(v1::ListJobsRequest {})
+        .list_jobs(v1::ListJobsRequest::default())
         .await
         .unwrap()
         .into_inner();

@@ -33,7 +33,7 @@ async fn two_jobs_submitted_together_both_finish_correctly() {
         "job B differs"
     );
     let list = client
-        .list_jobs(v1::ListJobsRequest {})
+        .list_jobs(v1::ListJobsRequest::default())
         .await
         .unwrap()
         .into_inner();

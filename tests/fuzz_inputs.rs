@@ -191,6 +191,7 @@ fn request_decoding_never_panics_on_random_or_mutated_messages() {
                 ..Default::default()
             }),
             rows_per_task: 2,
+            ..Default::default()
         }
         .encode_to_vec(),
         v1::CompleteTaskRequest {

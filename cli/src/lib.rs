@@ -9,7 +9,8 @@
 //!
 //! | module | owns |
 //! |---|---|
-//! | [`commands`] | the flag tree ([`Cli`]) and one file per command: `render`, `bench`, `report`, the farm commands (`serve`, `submit`, `jobs`, `watch`, `fetch`, `cancel`, `rm`), `simulate`, `health` |
+//! | [`commands`] | the flag tree ([`Cli`]) and one file per command: `render`, `bench`, `report`, the farm commands (`serve`, `submit`, `jobs`, `watch`, `fetch`, `cancel`, `rm`; `priority`, `pause`, `resume`, `retry`, `resubmit` in `control`), `simulate`, `health` |
+| [`json`] | the `--json` objects of the farm commands (schema in `docs/json.md`) |
 //! | [`render_opts`] | the render options every rendering command shares, mapped onto `RenderSettings` |
 //! | [`image_format`] | which image format an `-o FILE` names (`.png`, `.pfm`), refusing others |
 //! | [`scene_upload`] | a scene's size against the master's limit, before sending and when refused |
@@ -24,6 +25,7 @@
 pub mod commands;
 pub mod error;
 pub mod image_format;
+pub mod json;
 pub mod local_farm;
 pub mod render_opts;
 pub mod scene_upload;

@@ -57,17 +57,44 @@ pub async fn submit(
     settings: &RenderSettings,
     rows_per_task: u32,
 ) -> Result<v1::Job, FarmError> {
-    let resp = client
-        .submit_job(v1::SubmitJobRequest {
+    submit_request(
+        client,
+        v1::SubmitJobRequest {
             scene,
             scene_name: scene_name.to_string(),
             settings: Some(settings.into()),
             rows_per_task,
-        })
-        .await?
-        .into_inner();
+            ..Default::default()
+        },
+    )
+    .await
+}
+
+/// Submit a whole request (name, labels, priority too); returns the queued job.
+pub async fn submit_request(
+    client: &mut JobClient,
+    req: v1::SubmitJobRequest,
+) -> Result<v1::Job, FarmError> {
+    let resp = client.submit_job(req).await?.into_inner();
     resp.job
         .ok_or_else(|| FarmError::Other("master sent no job".into()))
+}
+
+/// Every job `req` selects, oldest first, following the pages (its page_token is the
+/// starting point).
+pub async fn list_all(
+    client: &mut JobClient,
+    mut req: v1::ListJobsRequest,
+) -> Result<Vec<v1::Job>, FarmError> {
+    let mut jobs = Vec::new();
+    loop {
+        let page = client.list_jobs(req.clone()).await?.into_inner();
+        jobs.extend(page.jobs);
+        if page.next_page_token.is_empty() {
+            return Ok(jobs);
+        }
+        req.page_token = page.next_page_token;
+    }
 }
 
 /// Follow a job until it reaches a final state, calling `on_progress` on every message.
@@ -124,11 +151,13 @@ pub fn state_name(job: &v1::Job) -> &'static str {
         v1::JobState::Finished => "finished",
         v1::JobState::Cancelled => "cancelled",
         v1::JobState::Failed => "failed",
+        v1::JobState::Paused => "paused",
     }
 }
 
 /// One line per job for `octofarm jobs`; then, indented, the workers lost on it and why it
-/// failed, when there is anything to say.
+/// failed, when there is anything to say. The
+/// first line ends with the job's name, priority and labels, when set.
 pub fn format_job_line(job: &v1::Job) -> String {
     let mut line = format!(
         "{:>5}  {:<10}  {:>5}/{:<5}  {:>2} workers  {}x{}  {}",
@@ -141,6 +170,17 @@ pub fn format_job_line(job: &v1::Job) -> String {
         job.height,
         job.scene_name
     );
+    if !job.name.is_empty() {
+        let _ = write!(line, "  name {}", job.name);
+    }
+    if job.priority != 0 {
+        let _ = write!(line, "  priority {}", job.priority);
+    }
+    let mut labels: Vec<_> = job.labels.iter().collect();
+    labels.sort_unstable();
+    for (k, v) in labels {
+        let _ = write!(line, "  {k}={v}");
+    }
     if let Some(lost) = lost_workers(job) {
         let _ = write!(line, "\n       {lost}");
     }

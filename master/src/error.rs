@@ -73,6 +73,17 @@ pub enum FarmError {
         /// Its state's name.
         state: &'static str,
     },
+    /// The job is in a state that does not allow this (pause a finished job, retry a
+    /// running one...).
+    #[error("job {job} is {state}: cannot {action} it")]
+    WrongState {
+        /// The job.
+        job: JobId,
+        /// Its state's name.
+        state: &'static str,
+        /// What was asked, as a verb ("pause", "retry").
+        action: &'static str,
+    },
     /// No job has a scene with this hash.
     #[error("no scene with hash {0}")]
     UnknownScene(String),

@@ -1,6 +1,7 @@
 //! The farm: the scheduler behind one lock, the durable store, and the change events every
-//! watcher follows. Submit, lease, complete, release, cancel, delete and assemble, each
-//! durable before it is acknowledged.
+//! watcher follows. Submit, lease, complete, release, cancel, delete, assemble, and the job
+//! controls (priority, pause, resume, retry, resubmit), each durable before it is
+//! acknowledged.
 //!
 //! Owns: the order of scheduler call, store write and event for each operation (a job is
 //! on disk before its submit is answered; accepted rows are on disk before the worker hears
@@ -11,10 +12,10 @@
 
 use crate::config::MasterConfig;
 use crate::error::FarmError;
-use crate::job::{JobId, JobState, JobView, LeaseId, Submission, WorkerId};
+use crate::job::{JobId, JobState, JobView, LeaseId, Submission, Summary, WorkerId};
 use crate::metrics::RpcLatency;
 use crate::scheduler::{Assignment, Clock, Completion, ReleaseReason, Scheduler, TaskReport};
-use crate::store::{Piece, Store};
+use crate::store::{Note, Piece, Store};
 use octofarm_shared::Counters;
 use std::sync::{Arc, Mutex, MutexGuard};
 use std::time::Duration;
@@ -130,7 +131,7 @@ impl Farm {
             let id = s.submit(sub)?;
             let view = s.job(id)?;
             if let (Some(store), Some(copy)) = (&self.store, copy)
-                && let Err(e) = store.create(id, &copy, view.policy)
+                && let Err(e) = store.create(id, &copy, view.policy, view.submitted_unix_us)
             {
                 let _ = s.cancel(id);
                 let _ = s.remove(id);
@@ -146,17 +147,94 @@ impl Farm {
     /// Cancel a job (gRPC CancelJob and the dashboard's button): in the scheduler, then
     /// durably in the store (a restarted master keeps it cancelled), then tell watchers.
     pub(crate) async fn cancel(&self, id: JobId) -> Result<JobView, FarmError> {
+        let before = self.sched().job(id)?.state;
         let view = self.sched().cancel(id)?;
-        if let Some(store) = &self.store
-            && view.state == JobState::Cancelled
-        {
-            let store = store.clone();
-            tokio::task::spawn_blocking(move || store.append_end(id, JobState::Cancelled, None))
-                .await
-                .map_err(|e| FarmError::Other(format!("store task panicked: {e}")))??;
+        if view.state == JobState::Cancelled && !before.is_final() {
+            self.store_end(id, JobState::Cancelled, None).await?;
         }
         self.publish(id, None);
         Ok(view)
+    }
+
+    /// Store a job's final state with its summary (nothing without a store).
+    async fn store_end(
+        &self,
+        id: JobId,
+        state: JobState,
+        error: Option<String>,
+    ) -> Result<(), FarmError> {
+        let Some(store) = &self.store else {
+            return Ok(());
+        };
+        let summary = self.sched().summary(id)?;
+        let store = store.clone();
+        tokio::task::spawn_blocking(move || {
+            store.append_end(id, state, error.as_deref(), Some(summary))
+        })
+        .await
+        .map_err(|e| FarmError::Other(format!("store task panicked: {e}")))?
+    }
+
+    /// Store a note on a job (nothing without a store).
+    async fn store_note(&self, id: JobId, note: Note) -> Result<(), FarmError> {
+        let Some(store) = &self.store else {
+            return Ok(());
+        };
+        let store = store.clone();
+        tokio::task::spawn_blocking(move || store.append_note(id, &note))
+            .await
+            .map_err(|e| FarmError::Other(format!("store task panicked: {e}")))?
+    }
+
+    /// Set a job's priority; stored before it is acknowledged. Only new leases follow it.
+    pub(crate) async fn set_priority(&self, id: JobId, priority: i32) -> Result<JobView, FarmError> {
+        let view = self.sched().set_priority(id, priority)?;
+        self.store_note(id, Note::Priority { priority }).await?;
+        self.work.notify_waiters();
+        self.publish(id, None);
+        Ok(view)
+    }
+
+    /// Pause a job (no new leases; leased tasks finish); stored before acknowledged.
+    pub(crate) async fn pause(&self, id: JobId) -> Result<JobView, FarmError> {
+        let before = self.sched().job(id)?.state;
+        let view = self.sched().pause(id)?;
+        if before != JobState::Paused && view.state == JobState::Paused {
+            self.store_note(id, Note::Paused).await?;
+        }
+        self.publish(id, None);
+        Ok(view)
+    }
+
+    /// Resume a paused job; stored before acknowledged.
+    pub(crate) async fn resume(&self, id: JobId) -> Result<JobView, FarmError> {
+        let before = self.sched().job(id)?.state;
+        let view = self.sched().resume(id)?;
+        if before == JobState::Paused {
+            self.store_note(id, Note::Resumed).await?;
+        }
+        self.work.notify_waiters();
+        self.publish(id, None);
+        Ok(view)
+    }
+
+    /// Queue again the unfinished rows of a failed or cancelled job (its finished rows
+    /// kept); stored before acknowledged. A job whose rows were all in is assembled again.
+    pub(crate) async fn retry(self: &Arc<Self>, id: JobId) -> Result<JobView, FarmError> {
+        let assemble = self.sched().retry(id)?;
+        self.store_note(id, Note::Retried).await?;
+        self.work.notify_waiters();
+        self.publish(id, None);
+        if assemble {
+            self.assemble(id).await;
+        }
+        self.sched().job(id)
+    }
+
+    /// Submit a job again: a new job with the scene, settings and meta of `id`.
+    pub(crate) fn resubmit(&self, id: JobId) -> Result<(JobId, JobView), FarmError> {
+        let sub = self.sched().submission(id)?;
+        self.submit(sub)
     }
 
     /// Remove a final job, from the scheduler and then from the store.
@@ -202,14 +280,17 @@ impl Farm {
     /// render them): each stored as failed with its reason, then announced. Returns at
     /// once; the store writes run on the blocking pool.
     pub(crate) fn settle_failures(&self) {
-        let failed: Vec<(JobId, Option<String>)> = {
+        let failed: Vec<(JobId, Option<String>, Option<Summary>)> = {
             let mut s = self.sched();
             s.take_failed()
                 .into_iter()
-                .map(|id| (id, s.job(id).ok().and_then(|v| v.error)))
+                .map(|id| {
+                    let error = s.job(id).ok().and_then(|v| v.error);
+                    (id, error, s.summary(id).ok())
+                })
                 .collect()
         };
-        for (job, error) in failed {
+        for (job, error, summary) in failed {
             self.work.notify_waiters();
             let Some(store) = self.store.clone() else {
                 self.publish(job, None);
@@ -217,7 +298,7 @@ impl Farm {
             };
             let events = self.events.clone();
             tokio::task::spawn_blocking(move || {
-                if let Err(e) = store.append_end(job, JobState::Failed, error.as_deref()) {
+                if let Err(e) = store.append_end(job, JobState::Failed, error.as_deref(), summary) {
                     eprintln!("octofarm master: store: job {job}: {e}");
                 }
                 let _ = events.send(Event { job, rows: None });
@@ -268,10 +349,21 @@ impl Farm {
         counters: &Counters,
         report: TaskReport,
     ) -> Result<Handed, FarmError> {
-        let (completions, pieces, held) = {
+        let (completions, pieces, held, starts) = {
             let mut s = self.sched();
             let pieces: Vec<_> = leases.iter().map(|&l| s.lease_piece(l)).collect();
             let c = s.complete_run(worker, leases, &pixels, counters, report)?;
+            // A job's start goes to the store with its first stored piece.
+            let mut starts: Vec<(JobId, u64)> = Vec::new();
+            if self.store.is_some() {
+                for c in &c {
+                    if let Completion::Accepted { job_id, .. } = *c
+                        && let Some(t) = s.take_unstored_start(job_id)
+                    {
+                        starts.push((job_id, t));
+                    }
+                }
+            }
             // Rows a durable master accepts are held out of every job view until they
             // are on disk (a watcher must never see a row a crash could still lose).
             let mut held: Vec<(JobId, u32)> = Vec::new();
@@ -285,7 +377,7 @@ impl Farm {
                     }
                 }
             }
-            (c, pieces, held)
+            (c, pieces, held, starts)
         };
         if let Some(store) = &self.store {
             // Cut the pixels into the pieces from the back, so a lone task's pixels move
@@ -318,6 +410,9 @@ impl Farm {
             } else {
                 let store = store.clone();
                 tokio::task::spawn_blocking(move || {
+                    starts.iter().try_for_each(|&(job, unix_us)| {
+                        store.append_note(job, &Note::Started { unix_us })
+                    })?;
                     accepted
                         .iter()
                         .try_for_each(|(job, piece)| store.append_piece(*job, piece))
@@ -379,15 +474,8 @@ impl Farm {
                 .collect();
             (job, failed)
         };
-        if let Some(store) = &self.store {
-            for (id, error) in failed.iter().cloned() {
-                let store = store.clone();
-                tokio::task::spawn_blocking(move || {
-                    store.append_end(id, JobState::Failed, error.as_deref())
-                })
-                .await
-                .map_err(|e| FarmError::Other(e.to_string()))??;
-            }
+        for (id, error) in failed.iter().cloned() {
+            self.store_end(id, JobState::Failed, error).await?;
         }
         for &(id, _) in &failed {
             if id != job {
@@ -439,9 +527,14 @@ impl Farm {
         })
         .await
         .unwrap_or_else(|e| Err(format!("image task panicked: {e}")));
+        let summary = {
+            let mut s = self.sched();
+            s.stamp_finished(job);
+            s.summary(job).ok()
+        };
         let stored = match (&self.store, &result) {
-            (Some(store), Ok(_)) => store.append_end(job, JobState::Finished, None),
-            (Some(store), Err(e)) => store.append_end(job, JobState::Failed, Some(e)),
+            (Some(store), Ok(_)) => store.append_end(job, JobState::Finished, None, summary),
+            (Some(store), Err(e)) => store.append_end(job, JobState::Failed, Some(e), summary),
             (None, _) => Ok(()),
         };
         if let Err(e) = stored {
@@ -477,6 +570,8 @@ fn restore(dir: &std::path::Path, sched: &mut Scheduler) -> Result<(Store, Vec<J
             }
         }
     }
+    // Job ids are never given twice on this directory.
+    sched.start_job_ids_at(store.next_job_id());
     // Ids from this boot never meet a lease or worker id from an earlier one.
     let boot = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -507,6 +602,7 @@ mod tests {
             width: W,
             height: H,
             rows_per_task: None,
+            meta: Default::default(),
         }
     }
 
@@ -633,6 +729,61 @@ mod tests {
         drop(farm);
         let (again, _, _stop) = open(Some(dir.clone()));
         assert_eq!(again.sched().job(id).unwrap().state, JobState::Cancelled);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[tokio::test]
+    async fn ids_controls_and_summaries_survive_a_reopen() {
+        // Proves: on a data dir, a deleted newest job's id is not given again after a
+        // reopen; a pause and a priority come back as they were; a finished job's summary
+        // and instants read the same after the reopen; a retried cancelled job comes back
+        // running with its rows.
+        let dir = tmp("controls");
+        let (farm, _, _stop) = open(Some(dir.clone()));
+        let (done_id, _) = farm.submit(submission()).unwrap();
+        let worker = farm.sched().register("w");
+        render_all(&farm, worker).await;
+        let before = farm.sched().job(done_id).unwrap();
+        assert!(before.started_unix_us.is_some() && before.finished_unix_us.is_some());
+        let (paused, _) = farm.submit(submission()).unwrap();
+        farm.pause(paused).await.unwrap();
+        farm.set_priority(paused, 7).await.unwrap();
+        let (retried, _) = farm.submit(submission()).unwrap();
+        let Leased::Run(run) = farm.lease_wait(worker, 1, Duration::ZERO).await.unwrap() else {
+            panic!("a task of the retried job");
+        };
+        assert_eq!(run[0].job_id, retried);
+        farm.complete_run(
+            worker,
+            &[run[0].lease_id],
+            vec![[0.0; 3]; run[0].pixels()],
+            &Counters::default(),
+            TaskReport::default(),
+        )
+        .await
+        .unwrap();
+        farm.cancel(retried).await.unwrap();
+        assert_eq!(farm.retry(retried).await.unwrap().state, JobState::Running);
+        let (gone, _) = farm.submit(submission()).unwrap();
+        farm.cancel(gone).await.unwrap();
+        farm.delete(gone).await.unwrap();
+        drop(farm);
+
+        let (again, _, _stop) = open(Some(dir.clone()));
+        let after = again.sched().job(done_id).unwrap();
+        assert_eq!(after.shares, before.shares);
+        assert_eq!(after.wall, before.wall);
+        assert_eq!(after.counters, before.counters);
+        assert_eq!(after.timings, before.timings);
+        assert_eq!(after.submitted_unix_us, before.submitted_unix_us);
+        assert_eq!(after.started_unix_us, before.started_unix_us);
+        assert_eq!(after.finished_unix_us, before.finished_unix_us);
+        let p = again.sched().job(paused).unwrap();
+        assert_eq!((p.state, p.meta.priority), (JobState::Paused, 7));
+        let r = again.sched().job(retried).unwrap();
+        assert_eq!((r.state, r.rows_done), (JobState::Running, 1));
+        let (next, _) = again.submit(submission()).unwrap();
+        assert_eq!(next, gone + 1, "the deleted newest job's id is not given again");
         let _ = std::fs::remove_dir_all(&dir);
     }
 

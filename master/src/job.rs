@@ -6,21 +6,27 @@
 //!
 //! Job states, as in the `.proto`:
 //!
-//! | state      | meaning                                     | next states                   |
-//! |------------|---------------------------------------------|-------------------------------|
-//! | Queued     | accepted, no task leased yet                | Running, Cancelled            |
-//! | Running    | at least one task leased or done            | Assembling, Cancelled, Failed |
-//! | Assembling | every row is in; the PNG is being written   | Finished, Failed              |
-//! | Finished   | the image is written and can be fetched     | (final)                       |
-//! | Cancelled  | a client cancelled it; its leases revoked   | (final)                       |
-//! | Failed     | it cannot finish (see `error`)              | (final)                       |
+//! | state      | meaning                                         | next states                   |
+//! |------------|-------------------------------------------------|-------------------------------|
+//! | Queued     | accepted, no task leased yet                    | Running, Paused, Cancelled    |
+//! | Running    | at least one task leased or done                | Assembling, Paused, Cancelled, Failed |
+//! | Paused     | no new leases; leased tasks still finish        | Queued/Running (resume), Assembling (its leased tasks were the last rows), Cancelled, Failed |
+//! | Assembling | every row is in; the PNG is being written       | Finished, Failed              |
+//! | Finished   | the image is written and can be fetched         | (final)                       |
+//! | Cancelled  | a client cancelled it; its leases revoked       | Queued/Running (retry)        |
+//! | Failed     | it cannot finish (see `error`)                  | Queued/Running (retry)        |
+//!
+//! Which job the next lease comes from: the highest [`JobMeta::priority`], then the lowest id
+//! (the oldest), decided at lease time only (leased tasks are not taken back).
 
 use octofarm_shared::{Counters, RenderSettings};
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-/// A job's id, unique on one master run.
+/// A job's id, never reused on one data directory (the store keeps the next one).
 pub type JobId = u64;
 /// A worker's id, valid until the master restarts.
 pub type WorkerId = u64;
@@ -116,6 +122,8 @@ pub enum JobState {
     Cancelled,
     /// Cannot finish.
     Failed,
+    /// No new leases until resumed; leased tasks still finish.
+    Paused,
 }
 
 impl JobState {
@@ -136,8 +144,90 @@ impl JobState {
             JobState::Finished => "finished",
             JobState::Cancelled => "cancelled",
             JobState::Failed => "failed",
+            JobState::Paused => "paused",
         }
     }
+
+    /// Parse a [`JobState::name`].
+    pub fn parse(s: &str) -> Option<JobState> {
+        [
+            JobState::Queued,
+            JobState::Running,
+            JobState::Paused,
+            JobState::Assembling,
+            JobState::Finished,
+            JobState::Cancelled,
+            JobState::Failed,
+        ]
+        .into_iter()
+        .find(|j| j.name() == s)
+    }
+}
+
+/// What a user names a job by and how urgent it is (`submit --name --label --priority`),
+/// checked by [`crate::limits::check_meta`].
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JobMeta {
+    /// A name for listings; empty = none.
+    #[serde(default)]
+    pub name: String,
+    /// Labels, key -> value.
+    #[serde(default)]
+    pub labels: BTreeMap<String, String>,
+    /// Higher runs first; equal priorities run oldest first.
+    #[serde(default)]
+    pub priority: i32,
+}
+
+/// Which jobs a listing shows, and where a page starts.
+#[derive(Debug, Clone, Default)]
+pub struct JobQuery {
+    /// Only this state.
+    pub state: Option<JobState>,
+    /// Only jobs with exactly this name.
+    pub name: Option<String>,
+    /// Only jobs carrying every one of these labels.
+    pub labels: BTreeMap<String, String>,
+    /// Only jobs with a larger id (the previous page's last).
+    pub after: JobId,
+    /// Most jobs in the page (at least 1).
+    pub limit: usize,
+}
+
+impl JobQuery {
+    /// Whether a job with this state and meta is selected (paging aside).
+    pub fn matches(&self, state: JobState, meta: &JobMeta) -> bool {
+        self.state.is_none_or(|s| s == state)
+            && self.name.as_ref().is_none_or(|n| *n == meta.name)
+            && self
+                .labels
+                .iter()
+                .all(|(k, v)| meta.labels.get(k) == Some(v))
+    }
+}
+
+/// What a job's summary is made of, as stored when the job ends and restored after a
+/// restart, so that the job reads the same before and after.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// When its first task was leased (microseconds since the Unix epoch).
+    pub started_unix_us: Option<u64>,
+    /// When it reached its final state.
+    pub finished_unix_us: Option<u64>,
+    /// T(N): first lease to last row.
+    pub wall: Duration,
+    /// Per-worker shares, by worker id.
+    pub shares: Vec<Share>,
+    /// Merged counters.
+    pub counters: Counters,
+    /// Accepted tasks' timings, in completion order.
+    pub timings: Vec<TaskTiming>,
+    /// Late duplicate results dropped.
+    pub late_results: u32,
+    /// Leases that expired.
+    pub expired_leases: u32,
+    /// Tasks reported failed.
+    pub failed_tasks: u32,
 }
 
 /// What a client submits, already parsed and checked by the service.
@@ -157,10 +247,12 @@ pub struct Submission {
     pub height: u32,
     /// Scanlines per task; `None` = the scheduler's default.
     pub rows_per_task: Option<u32>,
+    /// Name, labels and priority.
+    pub meta: JobMeta,
 }
 
 /// One accepted task's timing, as the master saw it (thesis ch. IV: where the time went).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct TaskTiming {
     /// Who rendered it.
     pub worker_id: WorkerId,
@@ -186,7 +278,7 @@ pub struct TaskTiming {
 }
 
 /// One worker's part in a job.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Share {
     /// Worker id.
     pub worker_id: WorkerId,
@@ -276,6 +368,14 @@ pub struct JobView {
     pub failed_tasks: u32,
     /// Registrations lost while holding a task of it, as (worker name, how many), by name.
     pub lost_workers: Vec<(String, u32)>,
+    /// Name, labels and priority.
+    pub meta: JobMeta,
+    /// Submit time, microseconds since the Unix epoch.
+    pub submitted_unix_us: u64,
+    /// First lease, microseconds since the Unix epoch.
+    pub started_unix_us: Option<u64>,
+    /// Final state reached, microseconds since the Unix epoch.
+    pub finished_unix_us: Option<u64>,
 }
 
 impl JobView {

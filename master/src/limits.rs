@@ -12,6 +12,24 @@ use crate::error::FarmError;
 /// Longest scene or worker name, in bytes (listings and parser messages show it).
 pub const MAX_NAME_BYTES: usize = 1024;
 
+/// Longest job name (`submit --name`), in bytes.
+pub const MAX_JOB_NAME_BYTES: usize = 128;
+
+/// Most labels on one job (`submit --label`, repeated).
+pub const MAX_LABELS: usize = 16;
+
+/// Longest label key, in bytes (1 at least; letters, digits and `._/-`).
+pub const MAX_LABEL_KEY_BYTES: usize = 64;
+
+/// Longest label value, in bytes.
+pub const MAX_LABEL_VALUE_BYTES: usize = 128;
+
+/// Jobs in a ListJobs page when the request does not say.
+pub const DEFAULT_PAGE_SIZE: usize = 100;
+
+/// Most jobs in one ListJobs page (a larger page_size is taken as this).
+pub const MAX_PAGE_SIZE: usize = 1000;
+
 /// Longest failure message kept from a ReleaseTask (longer ones are cut, not refused).
 pub const MAX_MESSAGE_CHARS: usize = 2048;
 
@@ -58,6 +76,50 @@ pub fn check_name(what: &str, name: &str) -> Result<(), FarmError> {
         return Err(FarmError::InvalidSettings(format!(
             "{what} contains control characters"
         )));
+    }
+    Ok(())
+}
+
+/// Refuse a job name over [`MAX_JOB_NAME_BYTES`] or with control characters.
+pub fn check_job_name(name: &str) -> Result<(), FarmError> {
+    if name.len() > MAX_JOB_NAME_BYTES {
+        return Err(FarmError::InvalidSettings(format!(
+            "job name of {} bytes is over the {MAX_JOB_NAME_BYTES}-byte limit",
+            name.len()
+        )));
+    }
+    check_name("job name", name)
+}
+
+/// Refuse more than [`MAX_LABELS`] labels, a key that is empty, over
+/// [`MAX_LABEL_KEY_BYTES`] or not of letters, digits and `._/-`, or a value over
+/// [`MAX_LABEL_VALUE_BYTES`] or with control characters.
+pub fn check_labels<'a>(
+    labels: impl IntoIterator<Item = (&'a String, &'a String)>,
+) -> Result<(), FarmError> {
+    let bad = |m: String| Err(FarmError::InvalidSettings(m));
+    for (n, (k, v)) in labels.into_iter().enumerate() {
+        if n >= MAX_LABELS {
+            return bad(format!("more than {MAX_LABELS} labels"));
+        }
+        if k.is_empty()
+            || k.len() > MAX_LABEL_KEY_BYTES
+            || !k
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || "._/-".contains(c))
+        {
+            return bad(format!(
+                "label key {:?}: 1 to {MAX_LABEL_KEY_BYTES} bytes of letters, digits and ._/-",
+                clip(k)
+            ));
+        }
+        if v.len() > MAX_LABEL_VALUE_BYTES {
+            return bad(format!(
+                "label {k}: value of {} bytes is over the {MAX_LABEL_VALUE_BYTES}-byte limit",
+                v.len()
+            ));
+        }
+        check_name("label value", v)?;
     }
     Ok(())
 }
@@ -116,6 +178,27 @@ mod tests {
         assert!(check_name("scene name", "balls.nff").is_ok());
         assert!(check_name("scene name", &"x".repeat(MAX_NAME_BYTES + 1)).is_err());
         assert!(check_name("worker name", "a\u{1b}[2J").is_err());
+    }
+
+    #[test]
+    fn job_names_and_labels_are_bounded() {
+        use std::collections::BTreeMap;
+        assert!(check_job_name(&"n".repeat(MAX_JOB_NAME_BYTES)).is_ok());
+        assert!(check_job_name(&"n".repeat(MAX_JOB_NAME_BYTES + 1)).is_err());
+        let labels = |n: usize| -> BTreeMap<String, String> {
+            (0..n).map(|i| (format!("k{i}"), "v".into())).collect()
+        };
+        assert!(check_labels(&labels(MAX_LABELS)).is_ok());
+        assert!(check_labels(&labels(MAX_LABELS + 1)).is_err());
+        for key in ["", "a b", "a=b", &"k".repeat(MAX_LABEL_KEY_BYTES + 1)] {
+            let one: BTreeMap<String, String> = [(key.to_string(), "v".to_string())].into();
+            assert!(check_labels(&one).is_err(), "{key:?}");
+        }
+        let long: BTreeMap<String, String> =
+            [("k".into(), "v".repeat(MAX_LABEL_VALUE_BYTES + 1))].into();
+        assert!(check_labels(&long).is_err());
+        let ok: BTreeMap<String, String> = [("team/shot-1.a_b".into(), "x y".into())].into();
+        assert!(check_labels(&ok).is_ok());
     }
 
     #[test]

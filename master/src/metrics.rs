@@ -200,9 +200,10 @@ fn help(out: &mut String, name: &str, kind: &str, text: &str) {
 }
 
 /// Every job state, in the order of the state table.
-const STATES: [JobState; 6] = [
+const STATES: [JobState; 7] = [
     JobState::Queued,
     JobState::Running,
+    JobState::Paused,
     JobState::Assembling,
     JobState::Finished,
     JobState::Cancelled,

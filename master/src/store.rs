@@ -15,7 +15,12 @@
 //! |---|---|---|
 //! | 1 SUBMIT | header JSON length u32, header JSON (name, settings, size, policy), scene bytes | first record, written to a temp file, fsynced, renamed |
 //! | 2 PIECE | y0, y1, x0, x1: u32 LE; then (y1-y0)*(x1-x0)*3 f32 LE | each accepted task, before CompleteTask answers |
-//! | 3 END | state u8 (4 finished, 5 cancelled, 6 failed), error text | on a final state |
+//! | 3 END | state u8 (4 finished, 5 cancelled, 6 failed), error text | on a final state, right after a SUMMARY note (one write, one sync) |
+//! | 4 NOTE | JSON [`Note`]: `started`, `priority`, `paused`, `resumed`, `retried` (a later record undoes an END), `summary` ([`Summary`]: timings, shares, counters, instants) | with the first piece (`started`); on each change, before it is acknowledged |
+//!
+//! `DIR/jobs/next-job-id` holds the id the next job gets (decimal), written before the
+//! job's log, so no id is ever given twice, even after `rm` of the newest jobs and a
+//! restart (on load the next id is also past every log found).
 //!
 //! Why append-only files with a CRC32 per record rather than an embedded database: the
 //! data is write-once (a job's pieces never change), the only reads are a full replay at
@@ -29,7 +34,7 @@
 //! scheduler [`StoredJob`]s to restore) or the image encoding.
 
 use crate::error::FarmError;
-use crate::job::{JobId, JobState, Submission, TaskPolicy};
+use crate::job::{JobId, JobMeta, JobState, Submission, Summary, TaskPolicy};
 use octofarm_shared::RenderSettings;
 use std::collections::HashMap;
 use std::fs::{self, File, OpenOptions};
@@ -40,6 +45,34 @@ use std::sync::{Arc, Condvar, Mutex, MutexGuard};
 const KIND_SUBMIT: u8 = 1;
 const KIND_PIECE: u8 = 2;
 const KIND_END: u8 = 3;
+const KIND_NOTE: u8 = 4;
+
+/// The file with the next job id, in `DIR/jobs`.
+const NEXT_ID_FILE: &str = "next-job-id";
+
+/// A change to a job after its submit, stored as a NOTE record (JSON).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(tag = "note", rename_all = "snake_case")]
+pub enum Note {
+    /// Its first task was leased at this instant (microseconds since the Unix epoch).
+    Started {
+        /// The instant.
+        unix_us: u64,
+    },
+    /// Its priority was set.
+    Priority {
+        /// The new priority.
+        priority: i32,
+    },
+    /// It was paused.
+    Paused,
+    /// It was resumed.
+    Resumed,
+    /// It was retried: the END before this no longer holds.
+    Retried,
+    /// Its summary when it reached a final state.
+    Summary(Summary),
+}
 
 /// Largest record accepted on replay (a 4096-pixel-wide image's whole height is far less):
 /// a length over this is corruption, not a reason to allocate.
@@ -78,6 +111,14 @@ pub struct StoredJob {
     pub problem: Option<String>,
     /// A complete record failed its CRC or did not decode.
     pub corrupt: bool,
+    /// Submit time, microseconds since the Unix epoch (0 in logs written before it was kept).
+    pub submitted_unix_us: u64,
+    /// First lease, if stored.
+    pub started_unix_us: Option<u64>,
+    /// The last stored summary.
+    pub summary: Option<Summary>,
+    /// Paused (and not resumed since).
+    pub paused: bool,
 }
 
 #[derive(serde::Serialize, serde::Deserialize)]
@@ -89,6 +130,10 @@ struct Header {
     height: u32,
     rows_per_task: Option<u32>,
     policy: String,
+    #[serde(default)]
+    submitted_unix_us: u64,
+    #[serde(default)]
+    meta: JobMeta,
 }
 
 /// The store in a data directory.
@@ -97,6 +142,8 @@ pub struct Store {
     dir: PathBuf,
     /// Open logs of jobs written to since the start (closed at their END or removal).
     logs: Mutex<HashMap<JobId, Arc<Log>>>,
+    /// The id the next job gets, as in `NEXT_ID_FILE`.
+    next_id: Mutex<JobId>,
 }
 
 /// One job's open log, with group commit: appends are written under `written` in arrival
@@ -191,10 +238,39 @@ impl Store {
     pub fn open(dir: &Path) -> Result<Store, FarmError> {
         let jobs = dir.join("jobs");
         fs::create_dir_all(&jobs).map_err(io(&jobs))?;
+        let counter = jobs.join(NEXT_ID_FILE);
+        let next_id = match fs::read_to_string(&counter) {
+            Ok(text) => text.trim().parse::<JobId>().map_err(|e| {
+                FarmError::Other(format!("{}: {e}: not a job id", counter.display()))
+            })?,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => 1,
+            Err(e) => return Err(io(&counter)(e)),
+        };
         Ok(Store {
             dir: dir.to_path_buf(),
             logs: Mutex::default(),
+            next_id: Mutex::new(next_id.max(1)),
         })
+    }
+
+    /// The id the next job gets: past every id this directory ever gave (after
+    /// [`Store::load`], past every log found too).
+    pub fn next_job_id(&self) -> JobId {
+        *lock(&self.next_id)
+    }
+
+    /// Write `next` to the counter file (temp file, fsync, rename; the caller syncs the
+    /// directory).
+    fn write_next_id(&self, next: JobId) -> Result<(), FarmError> {
+        let path = self.dir.join("jobs").join(NEXT_ID_FILE);
+        let tmp = path.with_extension("tmp");
+        {
+            let mut f = File::create(&tmp).map_err(io(&tmp))?;
+            f.write_all(format!("{next}\n").as_bytes())
+                .and_then(|()| f.sync_all())
+                .map_err(io(&tmp))?;
+        }
+        fs::rename(&tmp, &path).map_err(io(&path))
     }
 
     /// The log of a job.
@@ -212,9 +288,22 @@ impl Store {
         File::open(&d).and_then(|f| f.sync_all()).map_err(io(&d))
     }
 
-    /// Store a new job: written to a temp file, fsynced, renamed into place, directory
-    /// fsynced. Returns once it is durable.
-    pub fn create(&self, id: JobId, sub: &Submission, policy: TaskPolicy) -> Result<(), FarmError> {
+    /// Store a new job: the id counter moved past `id`, then the log written to a temp
+    /// file, fsynced, renamed into place, directory fsynced. Returns once it is durable.
+    pub fn create(
+        &self,
+        id: JobId,
+        sub: &Submission,
+        policy: TaskPolicy,
+        submitted_unix_us: u64,
+    ) -> Result<(), FarmError> {
+        {
+            let mut next = lock(&self.next_id);
+            if id >= *next {
+                self.write_next_id(id + 1)?;
+                *next = id + 1;
+            }
+        }
         let header = Header {
             scene_name: sub.scene_name.clone(),
             scene_hash: sub.scene_hash.clone(),
@@ -223,6 +312,8 @@ impl Store {
             height: sub.height,
             rows_per_task: sub.rows_per_task,
             policy: policy.to_string(),
+            submitted_unix_us,
+            meta: sub.meta.clone(),
         };
         let json = serde_json::to_vec(&header).map_err(|e| FarmError::Other(e.to_string()))?;
         let mut payload = Vec::with_capacity(json.len() + 4 + sub.scene.len());
@@ -284,12 +375,19 @@ impl Store {
         self.append(id, KIND_PIECE, &payload)
     }
 
-    /// Record a final state.
+    /// Append a note; returns once it is durable.
+    pub fn append_note(&self, id: JobId, note: &Note) -> Result<(), FarmError> {
+        let json = serde_json::to_vec(note).map_err(|e| FarmError::Other(e.to_string()))?;
+        self.append(id, KIND_NOTE, &json)
+    }
+
+    /// Record a final state, with the job's summary (one write, one sync).
     pub fn append_end(
         &self,
         id: JobId,
         state: JobState,
         error: Option<&str>,
+        summary: Option<Summary>,
     ) -> Result<(), FarmError> {
         let code = match state {
             JobState::Finished => 4,
@@ -298,7 +396,17 @@ impl Store {
         };
         let mut payload = vec![code];
         payload.extend_from_slice(error.unwrap_or("").as_bytes());
-        let result = self.append(id, KIND_END, &payload);
+        let mut recs = Vec::new();
+        if let Some(summary) = summary {
+            let json = serde_json::to_vec(&Note::Summary(summary))
+                .map_err(|e| FarmError::Other(e.to_string()))?;
+            recs.extend(record(KIND_NOTE, &json));
+        }
+        recs.extend(record(KIND_END, &payload));
+        let path = self.log_path(id);
+        let result = self
+            .log(id, &path)
+            .and_then(|log| log.append_durable(&recs, &path));
         // Nothing follows an END: close the file.
         lock(&self.logs).remove(&id);
         result
@@ -337,6 +445,10 @@ impl Store {
             }
         }
         ids.sort_unstable();
+        if let Some(&last) = ids.last() {
+            let mut next = lock(&self.next_id);
+            *next = (*next).max(last + 1);
+        }
         let (mut jobs, mut unreadable) = (Vec::new(), Vec::new());
         for id in ids {
             let path = self.log_path(id);
@@ -402,7 +514,7 @@ pub fn replay(id: JobId, bytes: &[u8]) -> Result<(StoredJob, Option<usize>), Str
         Ok(None) => return Err("empty log".into()),
         Err((e, _)) => return Err(e),
     };
-    let (sub, policy) = decode_submit(sub_payload)?;
+    let (sub, policy, submitted_unix_us) = decode_submit(sub_payload)?;
     let mut job = StoredJob {
         id,
         sub,
@@ -411,6 +523,10 @@ pub fn replay(id: JobId, bytes: &[u8]) -> Result<(StoredJob, Option<usize>), Str
         end: None,
         problem: None,
         corrupt: false,
+        submitted_unix_us,
+        started_unix_us: None,
+        summary: None,
+        paused: false,
     };
     let mut torn = None;
     loop {
@@ -433,7 +549,21 @@ pub fn replay(id: JobId, bytes: &[u8]) -> Result<(StoredJob, Option<usize>), Str
                 };
                 let err = String::from_utf8_lossy(p.get(1..).unwrap_or(&[])).to_string();
                 job.end = Some((state, (!err.is_empty()).then_some(err)));
+                job.paused = false;
             }
+            Ok(Some((KIND_NOTE, p))) => match serde_json::from_slice::<Note>(p) {
+                Ok(Note::Started { unix_us }) => job.started_unix_us = Some(unix_us),
+                Ok(Note::Priority { priority }) => job.sub.meta.priority = priority,
+                Ok(Note::Paused) => job.paused = true,
+                Ok(Note::Resumed) => job.paused = false,
+                Ok(Note::Retried) => job.end = None,
+                Ok(Note::Summary(s)) => job.summary = Some(s),
+                Err(e) => {
+                    job.problem = Some(format!("note at byte {here}: {e}"));
+                    job.corrupt = true;
+                    break;
+                }
+            },
             Ok(Some((k, _))) => {
                 job.problem = Some(format!("unknown record kind {k} at byte {here}"));
                 job.corrupt = true;
@@ -453,7 +583,7 @@ pub fn replay(id: JobId, bytes: &[u8]) -> Result<(StoredJob, Option<usize>), Str
     Ok((job, torn))
 }
 
-fn decode_submit(p: &[u8]) -> Result<(Submission, TaskPolicy), String> {
+fn decode_submit(p: &[u8]) -> Result<(Submission, TaskPolicy, u64), String> {
     let n = u32_at(p, 0).ok_or("short submit record")? as usize;
     let json = p.get(4..4 + n).ok_or("short submit header")?;
     let h: Header = serde_json::from_slice(json).map_err(|e| format!("submit header: {e}"))?;
@@ -475,8 +605,10 @@ fn decode_submit(p: &[u8]) -> Result<(Submission, TaskPolicy), String> {
             width: h.width,
             height: h.height,
             rows_per_task: h.rows_per_task,
+            meta: h.meta,
         },
         policy,
+        h.submitted_unix_us,
     ))
 }
 
@@ -526,6 +658,7 @@ mod tests {
             width: 4,
             height: 2,
             rows_per_task: None,
+            meta: JobMeta::default(),
         }
     }
 
@@ -549,10 +682,10 @@ mod tests {
     fn a_job_round_trips_with_its_pieces_and_end() {
         let dir = tmp("roundtrip");
         let s = Store::open(&dir).unwrap();
-        s.create(7, &sub(), TaskPolicy::Rows(1)).unwrap();
+        s.create(7, &sub(), TaskPolicy::Rows(1), 0).unwrap();
         s.append_piece(7, &piece(1, 0.5)).unwrap();
         s.append_piece(7, &piece(0, 0.125)).unwrap();
-        s.append_end(7, JobState::Finished, None).unwrap();
+        s.append_end(7, JobState::Finished, None, None).unwrap();
         let (jobs, bad) = s.load().unwrap();
         assert!(bad.is_empty());
         assert_eq!(jobs.len(), 1);
@@ -570,7 +703,7 @@ mod tests {
     fn a_torn_tail_is_reported_dropped_and_appending_goes_on() {
         let dir = tmp("torn");
         let s = Store::open(&dir).unwrap();
-        s.create(1, &sub(), TaskPolicy::Rows(1)).unwrap();
+        s.create(1, &sub(), TaskPolicy::Rows(1), 0).unwrap();
         s.append_piece(1, &piece(0, 0.5)).unwrap();
         let path = s.log_path(1);
         let whole = fs::read(&path).unwrap().len();
@@ -594,7 +727,7 @@ mod tests {
     fn a_flipped_bit_is_corruption_not_data() {
         let dir = tmp("flip");
         let s = Store::open(&dir).unwrap();
-        s.create(3, &sub(), TaskPolicy::Rows(1)).unwrap();
+        s.create(3, &sub(), TaskPolicy::Rows(1), 0).unwrap();
         let path = s.log_path(3);
         let before = fs::read(&path).unwrap().len();
         s.append_piece(3, &piece(0, 0.5)).unwrap();
@@ -643,7 +776,7 @@ mod tests {
             height: 400,
             ..sub()
         };
-        store.create(1, &tall, TaskPolicy::Rows(1)).unwrap();
+        store.create(1, &tall, TaskPolicy::Rows(1), 0).unwrap();
         std::thread::scope(|sc| {
             for t in 0..8u32 {
                 let store = store.clone();
@@ -658,7 +791,7 @@ mod tests {
         let syncs = store.syncs(1);
         assert!((1..=400).contains(&syncs), "{syncs}");
         eprintln!("group commit: 400 pieces from 8 threads took {syncs} fdatasyncs");
-        store.create(2, &sub(), TaskPolicy::Rows(1)).unwrap();
+        store.create(2, &sub(), TaskPolicy::Rows(1), 0).unwrap();
         store.append_piece(2, &piece(0, 0.5)).unwrap();
         store.append_piece(2, &piece(1, 0.5)).unwrap();
         assert_eq!(store.syncs(2), 2, "alone: one sync per piece");

@@ -3,6 +3,8 @@
 //! Must not sleep where an event can be awaited.
 #![allow(dead_code)]
 
+pub mod process;
+
 use octofarm_master::MasterConfig;
 pub use octofarm_master::client::{self, JobClient};
 use octofarm_master::scheduler::SchedulerConfig;

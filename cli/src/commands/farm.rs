@@ -1,12 +1,15 @@
 //! The farm commands of `octofarm`: `serve`, `submit`, `jobs`, `watch`, `fetch`, `cancel`,
-//! and the farm path of `render` ([`render_on_local_farm`]).
+//! `rm`, the job controls (in [`super::control`]), and the farm path of `render`
+//! ([`render_on_local_farm`]).
 //!
 //! Owns: their flags, progress bars and printing. Thin: every call goes to the
 //! `octofarm_master` library (`run`, `client`) and [`crate::local_farm`]. Must not
 //! touch: the local render path (`commands::render`) or scheduling.
 
 use crate::error::CliError;
+use super::control::{self, Control, PriorityArgs};
 use crate::image_format::ImageFormat;
+use crate::json;
 use crate::local_farm::{self, LocalFarm};
 use crate::render_opts::RenderOpts;
 use crate::scene_upload;
@@ -39,6 +42,16 @@ pub enum FarmCommand {
     Cancel(JobArgs),
     /// Delete a finished, cancelled or failed job and its stored data from the master.
     Rm(JobArgs),
+    /// Set a job's priority (higher first); leased tasks finish, new leases follow it.
+    Priority(PriorityArgs),
+    /// Pause a job: no new leases; tasks already leased finish.
+    Pause(JobArgs),
+    /// Resume a paused job.
+    Resume(JobArgs),
+    /// Queue again the unfinished rows of a failed or cancelled job (finished rows kept).
+    Retry(JobArgs),
+    /// Submit a job again as a new job (same scene and settings); prints the new id.
+    Resubmit(JobArgs),
 }
 
 /// Where the master is.
@@ -204,6 +217,20 @@ pub struct SubmitArgs {
     /// Scanlines per task (default: the master's).
     #[arg(long, value_name = "N")]
     pub rows_per_task: Option<u32>,
+    /// A name for the job (listings, `jobs --name`); at most 128 bytes.
+    #[arg(long, value_name = "NAME")]
+    pub name: Option<String>,
+    /// A label KEY=VALUE (repeatable, at most 16; keys of letters, digits and ._/-, up to
+    /// 64 bytes; values up to 128 bytes); `jobs --label KEY=VALUE` selects by it.
+    #[arg(long = "label", value_name = "KEY=VALUE", value_parser = parse_label)]
+    pub labels: Vec<(String, String)>,
+    /// Priority: higher runs first, equal priorities oldest first.
+    #[arg(long, value_name = "N", default_value_t = 0, allow_negative_numbers = true)]
+    pub priority: i32,
+    /// Print JSON (docs/json.md) instead of text: the queued job; with --wait one object
+    /// a line as `watch --json`, then the image written.
+    #[arg(long)]
+    pub json: bool,
     /// Wait for the job to end, with a progress bar.
     #[arg(long)]
     pub wait: bool,
@@ -221,9 +248,22 @@ pub struct JobsArgs {
     /// The master to talk to.
     #[command(flatten)]
     pub master: MasterArg,
+    /// Only jobs in this state: queued, running, paused, assembling, finished, cancelled,
+    /// failed.
+    #[arg(long, value_name = "STATE", value_parser = parse_state)]
+    pub state: Option<v1::JobState>,
+    /// Only jobs with this label (repeatable: all must match).
+    #[arg(long = "label", value_name = "KEY=VALUE", value_parser = parse_label)]
+    pub labels: Vec<(String, String)>,
+    /// Only jobs with exactly this name.
+    #[arg(long, value_name = "NAME")]
+    pub name: Option<String>,
+    /// One JSON object a line (docs/json.md) instead of text.
+    #[arg(long)]
+    pub json: bool,
 }
 
-/// A job on a master (`watch`, `cancel`).
+/// A job on a master (`watch`, `cancel`, `rm`, `pause`, `resume`, `retry`, `resubmit`).
 #[derive(clap::Args, Debug)]
 pub struct JobArgs {
     /// The job id (as `submit` printed it).
@@ -234,6 +274,43 @@ pub struct JobArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Print JSON (docs/json.md) instead of text (`watch`: one object a line, each
+    /// progress message, the last one final).
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// `KEY=VALUE` of `--label`.
+fn parse_label(s: &str) -> Result<(String, String), String> {
+    match s.split_once('=') {
+        Some((k, v)) if !k.is_empty() => Ok((k.to_string(), v.to_string())),
+        _ => Err(format!("{s:?} is not KEY=VALUE")),
+    }
+}
+
+/// A state name of `jobs --state`.
+fn parse_state(s: &str) -> Result<v1::JobState, String> {
+    let all = [
+        v1::JobState::Queued,
+        v1::JobState::Running,
+        v1::JobState::Paused,
+        v1::JobState::Assembling,
+        v1::JobState::Finished,
+        v1::JobState::Cancelled,
+        v1::JobState::Failed,
+    ];
+    all.into_iter()
+        .find(|st| {
+            client::state_name(&v1::Job {
+                state: (*st).into(),
+                ..Default::default()
+            }) == s
+        })
+        .ok_or_else(|| {
+            format!(
+                "unknown state {s:?} (queued, running, paused, assembling, finished, cancelled, failed)"
+            )
+        })
 }
 
 /// Arguments of `octofarm fetch`.
@@ -253,6 +330,9 @@ pub struct FetchArgs {
     /// No progress bar.
     #[arg(long, short)]
     pub quiet: bool,
+    /// Print the image written as one JSON object (docs/json.md).
+    #[arg(long)]
+    pub json: bool,
 }
 
 fn block_on<T>(f: impl Future<Output = Result<T, FarmError>>) -> Result<T, FarmError> {
@@ -290,6 +370,11 @@ pub fn run(cmd: &FarmCommand) -> Result<(), CliError> {
             FarmCommand::Fetch(a) => fetch(a).await,
             FarmCommand::Cancel(a) => cancel(a).await,
             FarmCommand::Rm(a) => rm(a).await,
+            FarmCommand::Priority(a) => control::priority(a).await,
+            FarmCommand::Pause(a) => control::control(Control::Pause, a).await,
+            FarmCommand::Resume(a) => control::control(Control::Resume, a).await,
+            FarmCommand::Retry(a) => control::control(Control::Retry, a).await,
+            FarmCommand::Resubmit(a) => control::resubmit(a).await,
         }
     })?)
 }
@@ -474,21 +559,32 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
     let size = scene.len();
     let mut client = a.master.connect().await?;
     let name = a.scene.display().to_string();
-    let job = client::submit(
+    let job = client::submit_request(
         &mut client,
-        scene,
-        &name,
-        &a.opts.to_settings(),
-        a.rows_per_task.unwrap_or(0),
+        v1::SubmitJobRequest {
+            scene,
+            scene_name: name,
+            settings: Some((&a.opts.to_settings()).into()),
+            rows_per_task: a.rows_per_task.unwrap_or(0),
+            name: a.name.clone().unwrap_or_default(),
+            labels: a.labels.iter().cloned().collect(),
+            priority: a.priority,
+        },
     )
     .await
     .map_err(|e| scene_upload::explain(e, &a.scene, size))?;
     if !a.wait {
-        println!("{}", job.job_id);
+        if a.json {
+            json::print(&json::job(&job));
+        } else {
+            println!("{}", job.job_id);
+        }
         return Ok(());
     }
-    eprintln!("job {}", job.job_id);
-    let job = follow(&a.master, &mut client, job.job_id, a.quiet).await?;
+    if !a.json {
+        eprintln!("job {}", job.job_id);
+    }
+    let job = follow(&a.master, &mut client, job.job_id, a.quiet, a.json).await?;
     let written = match &a.out {
         Some(out) if job.state() == v1::JobState::Finished => {
             let png = client::fetch_image(&mut client, job.job_id).await?;
@@ -497,41 +593,68 @@ async fn submit(a: &SubmitArgs) -> Result<(), FarmError> {
         }
         _ => None,
     };
-    print!("{}", summary(&job, written));
+    match (a.json, written) {
+        (true, Some((path, bytes))) => json::print(&json::image(job.job_id, path, bytes)),
+        (true, None) => {}
+        (false, written) => print!("{}", summary(&job, written)),
+    }
     finished(&job)
 }
 
 async fn jobs(a: &JobsArgs) -> Result<(), FarmError> {
     let mut client = a.master.connect().await?;
-    let list = client.list_jobs(v1::ListJobsRequest {}).await?.into_inner();
-    if list.jobs.is_empty() {
+    let list = client::list_all(
+        &mut client,
+        v1::ListJobsRequest {
+            state: a.state.map_or(0, Into::into),
+            labels: a.labels.iter().cloned().collect(),
+            name: a.name.clone().unwrap_or_default(),
+            ..Default::default()
+        },
+    )
+    .await?;
+    if list.is_empty() && !a.json {
         eprintln!("no jobs");
     }
-    for job in &list.jobs {
-        println!("{}", client::format_job_line(job));
+    for job in &list {
+        if a.json {
+            json::print(&json::job(job));
+        } else {
+            println!("{}", client::format_job_line(job));
+        }
     }
     Ok(())
 }
 
 async fn watch(a: &JobArgs) -> Result<(), FarmError> {
     let mut client = a.master.connect().await?;
-    let job = follow(&a.master, &mut client, a.job, a.quiet).await?;
-    print!("{}", summary(&job, None));
+    let job = follow(&a.master, &mut client, a.job, a.quiet, a.json).await?;
+    if !a.json {
+        print!("{}", summary(&job, None));
+    }
     finished(&job)
 }
 
 async fn fetch(a: &FetchArgs) -> Result<(), FarmError> {
     let mut client = a.master.connect().await?;
     if a.wait {
-        let job = follow(&a.master, &mut client, a.job, a.quiet).await?;
+        let job = follow(&a.master, &mut client, a.job, a.quiet, false).await?;
         if job.state() != v1::JobState::Finished {
-            print!("{}", summary(&job, None));
+            if a.json {
+                json::print(&json::job(&job));
+            } else {
+                print!("{}", summary(&job, None));
+            }
             return finished(&job);
         }
     }
     let png = client::fetch_image(&mut client, a.job).await?;
     write_file(&a.out, &png)?;
-    println!("{}", wrote_line(&a.out, png.len()));
+    if a.json {
+        json::print(&json::image(a.job, &a.out, png.len()));
+    } else {
+        println!("{}", wrote_line(&a.out, png.len()));
+    }
     Ok(())
 }
 
@@ -541,7 +664,11 @@ async fn cancel(a: &JobArgs) -> Result<(), FarmError> {
         .cancel_job(v1::CancelJobRequest { job_id: a.job })
         .await?
         .into_inner();
-    println!("job {} {}", job.job_id, client::state_name(&job));
+    if a.json {
+        json::print(&json::job(&job));
+    } else {
+        println!("job {} {}", job.job_id, client::state_name(&job));
+    }
     Ok(())
 }
 
@@ -550,7 +677,11 @@ async fn rm(a: &JobArgs) -> Result<(), FarmError> {
     client
         .delete_job(v1::DeleteJobRequest { job_id: a.job })
         .await?;
-    println!("job {} deleted", a.job);
+    if a.json {
+        json::print(&json::deleted(a.job));
+    } else {
+        println!("job {} deleted", a.job);
+    }
     Ok(())
 }
 
@@ -563,7 +694,8 @@ const RECONNECT_FIRST_WAIT: Duration = Duration::from_millis(250);
 /// Longest wait between reconnection attempts.
 const RECONNECT_MAX_WAIT: Duration = Duration::from_secs(5);
 
-/// Watch a job with a progress bar until it ends (finished or not). A master that goes
+/// Watch a job with a progress bar until it ends (finished or not); with `as_json`, no
+/// bar but every progress message's job as a JSON line on stdout. A master that goes
 /// away meanwhile (restarted, its connection cut) is reconnected with backoff for up to
 /// [`RECONNECT_FOR`], saying so once on stderr; the watch resumes from the job's state
 /// then, and `client` is the new connection.
@@ -572,10 +704,20 @@ async fn follow(
     client: &mut client::JobClient,
     job_id: u64,
     quiet: bool,
+    as_json: bool,
 ) -> Result<v1::Job, FarmError> {
-    let bar = progress_bar(quiet);
+    let bar = progress_bar(quiet || as_json);
+    let on_progress = |p: &v1::JobProgress| {
+        if as_json {
+            if let Some(job) = &p.job {
+                json::print(&json::job(job));
+            }
+        } else {
+            show(&bar, p);
+        }
+    };
     let job = loop {
-        let lost = match client::wait(client, job_id, |p| show(&bar, p)).await {
+        let lost = match client::wait(client, job_id, &on_progress).await {
             Ok(job) if job.state().is_final() => break job,
             // The stream ended before the job did: the master is shutting down.
             Ok(_) => "the master closed the watch".to_string(),

@@ -4,6 +4,7 @@
 //! Must not touch: printing errors or exit codes (`main.rs`).
 
 pub mod bench;
+pub mod control;
 pub mod farm;
 pub mod health;
 pub mod render;
@@ -33,7 +34,8 @@ pub enum Command {
     Bench(bench::BenchArgs),
     /// Error against run time: a reference, a sweep of AA and ray-tree settings, CSV / Markdown / plot.
     Report(report::ReportArgs),
-    /// The farm commands: serve, submit, jobs, watch, fetch, cancel, rm.
+    /// The farm commands: serve, submit, jobs, watch, fetch, cancel, rm, priority, pause,
+    /// resume, retry, resubmit.
     #[command(flatten)]
     Farm(farm::FarmCommand),
     /// Simulate the farm over the master's own scheduler: costs, run, sweep, validate.

@@ -314,6 +314,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
             width: costs.width,
             height: costs.height,
             rows_per_task: None,
+            meta: Default::default(),
         })
         .expect("a simulated job is valid");
     let latency = cfg.network.latency;
@@ -605,6 +606,7 @@ mod tests {
                 width: 8,
                 height: 3,
                 rows_per_task: Some(2),
+                meta: Default::default(),
             })
             .unwrap();
         let LeaseOutcome::Task(a) = sched.lease(w).unwrap() else {

@@ -1,12 +1,12 @@
 //! Wire <-> domain for the master (its half of the conversions; the settings/counters/pixels
 //! half is in `octofarm_proto::convert`).
 //!
-//! Owns: `JobView` -> `v1::Job`, states, assignments -> `v1::Task`, and a submit request ->
-//! a checked [`Submission`] (the scene parsed, the settings and sizes within
-//! [`crate::limits`]). Must not touch: scheduling decisions.
+//! Owns: `JobView` -> `v1::Job`, states, assignments -> `v1::Task`, a submit request ->
+//! a checked [`Submission`] (the scene parsed, the settings, sizes, name and labels within
+//! [`crate::limits`]), and a list request -> a [`JobQuery`] and its page token. Must not touch: scheduling decisions.
 
 use crate::error::FarmError;
-use crate::job::{JobState, JobView, Submission, TaskTiming};
+use crate::job::{JobId, JobMeta, JobQuery, JobState, JobView, Submission, TaskTiming};
 use crate::limits;
 use crate::scheduler::Assignment;
 use octofarm_proto::convert::counters_to_wire;
@@ -24,8 +24,51 @@ impl From<JobState> for v1::JobState {
             JobState::Finished => v1::JobState::Finished,
             JobState::Cancelled => v1::JobState::Cancelled,
             JobState::Failed => v1::JobState::Failed,
+            JobState::Paused => v1::JobState::Paused,
         }
     }
+}
+
+/// A wire state as a filter: `None` for UNSPECIFIED (any state).
+fn state_filter(s: v1::JobState) -> Option<JobState> {
+    match s {
+        v1::JobState::Unspecified => None,
+        v1::JobState::Queued => Some(JobState::Queued),
+        v1::JobState::Running => Some(JobState::Running),
+        v1::JobState::Assembling => Some(JobState::Assembling),
+        v1::JobState::Finished => Some(JobState::Finished),
+        v1::JobState::Cancelled => Some(JobState::Cancelled),
+        v1::JobState::Failed => Some(JobState::Failed),
+        v1::JobState::Paused => Some(JobState::Paused),
+    }
+}
+
+/// A ListJobs request as a query (page size defaulted and capped, the page token parsed).
+pub(crate) fn list_query(req: v1::ListJobsRequest) -> Result<JobQuery, FarmError> {
+    let state = v1::JobState::try_from(req.state)
+        .map_err(|_| FarmError::InvalidSettings(format!("unknown job state {}", req.state)))?;
+    let after: JobId = if req.page_token.is_empty() {
+        0
+    } else {
+        req.page_token.parse().map_err(|_| {
+            FarmError::InvalidSettings(format!(
+                "page_token {:?} was not issued by this master",
+                limits::clip(&req.page_token)
+            ))
+        })?
+    };
+    limits::check_labels(&req.labels)?;
+    limits::check_job_name(&req.name)?;
+    Ok(JobQuery {
+        state: state_filter(state),
+        name: (!req.name.is_empty()).then_some(req.name),
+        labels: req.labels.into_iter().collect(),
+        after,
+        limit: match req.page_size {
+            0 => limits::DEFAULT_PAGE_SIZE,
+            n => (n as usize).min(limits::MAX_PAGE_SIZE),
+        },
+    })
 }
 
 /// A duration on the wire: whole microseconds (every `_us` field).
@@ -105,6 +148,17 @@ impl From<&JobView> for v1::Job {
                     .collect(),
             }),
             policy: v.policy.to_string(),
+            name: v.meta.name.clone(),
+            labels: v
+                .meta
+                .labels
+                .iter()
+                .map(|(k, v)| (k.clone(), v.clone()))
+                .collect(),
+            priority: v.meta.priority,
+            submitted_unix_us: v.submitted_unix_us,
+            started_unix_us: v.started_unix_us.unwrap_or(0),
+            finished_unix_us: v.finished_unix_us.unwrap_or(0),
         }
     }
 }
@@ -144,6 +198,13 @@ pub(crate) fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Subm
         });
     }
     limits::check_name("scene name", &req.scene_name)?;
+    limits::check_job_name(&req.name)?;
+    limits::check_labels(&req.labels)?;
+    let meta = JobMeta {
+        name: req.name,
+        labels: req.labels.into_iter().collect(),
+        priority: req.priority,
+    };
     let name = if req.scene_name.is_empty() {
         "scene.nff".to_string()
     } else {
@@ -167,5 +228,6 @@ pub(crate) fn check_submit(req: v1::SubmitJobRequest, max: usize) -> Result<Subm
         width,
         height,
         rows_per_task: (req.rows_per_task > 0).then_some(req.rows_per_task),
+        meta,
     })
 }

@@ -5,7 +5,7 @@
 //! [`WATCH_INTERVAL`]), progress snapshots as wire messages. Must not touch: the scheduler
 //! or the store except through [`Farm`].
 
-use super::convert::check_submit;
+use super::convert::{check_submit, list_query};
 use super::{BoxStream, chunked};
 use crate::error::FarmError;
 use crate::farm::{Event, Farm};
@@ -53,10 +53,65 @@ impl JobService for Jobs {
 
     async fn list_jobs(
         &self,
-        _req: Request<v1::ListJobsRequest>,
+        req: Request<v1::ListJobsRequest>,
     ) -> Result<Response<v1::ListJobsResponse>, Status> {
-        let jobs = self.0.sched().jobs().iter().map(Into::into).collect();
-        Ok(Response::new(v1::ListJobsResponse { jobs }))
+        let query = list_query(req.into_inner())?;
+        let (page, more) = self.0.sched().list(&query);
+        let next_page_token = match (more, page.last()) {
+            (true, Some(last)) => last.id.to_string(),
+            _ => String::new(),
+        };
+        Ok(Response::new(v1::ListJobsResponse {
+            jobs: page.iter().map(Into::into).collect(),
+            next_page_token,
+        }))
+    }
+
+    async fn set_job_priority(
+        &self,
+        req: Request<v1::SetJobPriorityRequest>,
+    ) -> Result<Response<v1::Job>, Status> {
+        let v1::SetJobPriorityRequest { job_id, priority } = req.into_inner();
+        let view = self.0.set_priority(job_id, priority).await?;
+        Ok(Response::new((&view).into()))
+    }
+
+    async fn pause_job(
+        &self,
+        req: Request<v1::PauseJobRequest>,
+    ) -> Result<Response<v1::Job>, Status> {
+        let view = self.0.pause(req.into_inner().job_id).await?;
+        Ok(Response::new((&view).into()))
+    }
+
+    async fn resume_job(
+        &self,
+        req: Request<v1::ResumeJobRequest>,
+    ) -> Result<Response<v1::Job>, Status> {
+        let view = self.0.resume(req.into_inner().job_id).await?;
+        Ok(Response::new((&view).into()))
+    }
+
+    async fn retry_job(
+        &self,
+        req: Request<v1::RetryJobRequest>,
+    ) -> Result<Response<v1::Job>, Status> {
+        let view = self.0.retry(req.into_inner().job_id).await?;
+        Ok(Response::new((&view).into()))
+    }
+
+    async fn resubmit_job(
+        &self,
+        req: Request<v1::ResubmitJobRequest>,
+    ) -> Result<Response<v1::SubmitJobResponse>, Status> {
+        if self.0.shutting_down() {
+            return Err(FarmError::ShuttingDown.into());
+        }
+        let (id, view) = self.0.resubmit(req.into_inner().job_id)?;
+        Ok(Response::new(v1::SubmitJobResponse {
+            job_id: id,
+            job: Some((&view).into()),
+        }))
     }
 
     type WatchJobStream = BoxStream<v1::JobProgress>;

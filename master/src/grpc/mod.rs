@@ -32,7 +32,9 @@ impl From<FarmError> for tonic::Status {
             | FarmError::InvalidSettings(_)
             | FarmError::Convert(_) => Status::invalid_argument(msg),
             FarmError::SceneTooLarge { .. } => Status::resource_exhausted(msg),
-            FarmError::NotFinished { .. } | FarmError::NotFinal { .. } => {
+            FarmError::NotFinished { .. }
+            | FarmError::NotFinal { .. }
+            | FarmError::WrongState { .. } => {
                 Status::failed_precondition(msg)
             }
             FarmError::ShuttingDown => Status::unavailable(msg),

@@ -12,7 +12,19 @@ use std::time::Duration;
 pub trait Clock: Send + Sync {
     /// The current time as an offset from the clock's start.
     fn now(&self) -> Duration;
+
+    /// The current time in microseconds since the Unix epoch, for the instants a job
+    /// records (submitted, started, finished). Default: the system clock.
+    fn unix_now_us(&self) -> u64 {
+        std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_micros() as u64)
+    }
 }
+
+/// [`ManualClock`]'s Unix time at its start (2023-11-14T22:13:20Z), so that tests see
+/// instants that move only with the clock.
+pub const MANUAL_EPOCH_UNIX_US: u64 = 1_700_000_000_000_000;
 
 /// A clock that moves only when told to (unit tests, and the discrete-event simulator in
 /// `simulate`, which needs sub-millisecond steps).
@@ -37,5 +49,9 @@ impl ManualClock {
 impl Clock for ManualClock {
     fn now(&self) -> Duration {
         Duration::from_nanos(self.ns.load(Ordering::SeqCst))
+    }
+
+    fn unix_now_us(&self) -> u64 {
+        MANUAL_EPOCH_UNIX_US + self.now().as_micros() as u64
     }
 }

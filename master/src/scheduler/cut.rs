@@ -8,13 +8,16 @@ use crate::job::{JobState, LeaseId, MIN_SEGMENT_PIXELS, TaskPolicy};
 use std::time::Duration;
 
 /// Put a task back at the front of its job's queue, unless it is done or held by another
-/// lease, or the job no longer runs.
+/// lease, or the job no longer runs (a paused job keeps it queued for its resume).
 pub(super) fn requeue(job: &mut Job, task_ix: usize, lease_id: LeaseId, now: Duration) {
     let task = &mut job.tasks[task_ix];
     if task.state == TaskState::Leased(lease_id) {
         task.state = TaskState::Pending;
         task.ready_at = now;
-        if matches!(job.state, JobState::Queued | JobState::Running) {
+        if matches!(
+            job.state,
+            JobState::Queued | JobState::Running | JobState::Paused
+        ) {
             job.pending.push_front(task_ix);
         }
     }

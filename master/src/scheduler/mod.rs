@@ -1,6 +1,6 @@
 //! The farm's scheduler: tasks, leases, runs, workers — plain synchronous code.
 //!
-//! Owns: the FIFO job queue, cutting a job into scanline tasks ([`cut`]), leasing them to
+//! Owns: the job queue (highest priority first, then oldest; pause, resume, retry), cutting a job into scanline tasks ([`cut`]), leasing them to
 //! workers singly or as runs, lease expiry (with an injected [`Clock`], [`clock`]), dropping
 //! late duplicates, keeping a failing worker off a job, assembling pixels, and each job's
 //! summary (thesis ch. IV: per-worker rows and busy time, effective utilisation). Must not
@@ -25,13 +25,14 @@ pub mod poison;
 
 use crate::error::FarmError;
 use crate::job::{
-    DEFAULT_POLICY, JobId, JobState, JobView, LeaseId, Share, Submission, TaskPolicy, TaskTiming,
-    WorkerId, WorkerView,
+    DEFAULT_POLICY, JobId, JobQuery, JobState, JobView, LeaseId, Share, Submission, Summary,
+    TaskPolicy, TaskTiming, WorkerId, WorkerView,
 };
 pub use clock::{Clock, ManualClock};
 use cut::{cut, requeue};
 use octofarm_shared::{Counters, RenderSettings};
 use poison::{Blame, LossLog, WorkerFailures};
+use std::cmp::Reverse;
 use std::collections::{BTreeMap, HashMap, HashSet, VecDeque};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -219,6 +220,18 @@ struct Job {
     submitted_at: Duration,
     first_lease_at: Option<Duration>,
     last_row_at: Option<Duration>,
+    /// T(N) carried over from a stored summary (a restored job), added to this run's.
+    wall_before: Duration,
+    /// Submit time, microseconds since the Unix epoch.
+    submitted_unix_us: u64,
+    /// First lease, microseconds since the Unix epoch.
+    started_unix_us: Option<u64>,
+    /// Whether the store has the start time (the farm stores it with the first piece).
+    start_stored: bool,
+    /// Final state reached, microseconds since the Unix epoch.
+    finished_unix_us: Option<u64>,
+    /// Its stored log is corrupt: it stays failed (no retry).
+    corrupt: bool,
     late_results: u32,
     expired_leases: u32,
     failed_tasks: u32,
@@ -308,7 +321,7 @@ impl Scheduler {
         &self.config
     }
 
-    /// Queue a job (FIFO behind the others) and cut it into tasks.
+    /// Queue a job (behind the others of its priority); it is cut into tasks as it is leased.
     pub fn submit(&mut self, sub: Submission) -> Result<JobId, FarmError> {
         if sub.width == 0 || sub.height == 0 {
             return Err(FarmError::InvalidSettings(format!(
@@ -348,6 +361,12 @@ impl Scheduler {
                 submitted_at: self.clock.now(),
                 first_lease_at: None,
                 last_row_at: None,
+                wall_before: Duration::ZERO,
+                submitted_unix_us: self.clock.unix_now_us(),
+                started_unix_us: None,
+                start_stored: false,
+                finished_unix_us: None,
+                corrupt: false,
                 late_results: 0,
                 expired_leases: 0,
                 failed_tasks: 0,
@@ -484,18 +503,25 @@ impl Scheduler {
         views
     }
 
-    /// Lease the oldest job's next task this worker may take, or nothing.
+    /// Lease the next task this worker may take from the job of highest priority (the
+    /// oldest among equals), or nothing. Paused jobs give none.
     pub fn lease(&mut self, worker: WorkerId) -> Result<LeaseOutcome, FarmError> {
         self.known_worker(worker)?;
         self.seen(worker);
         self.expire_due();
         let now = self.clock.now();
+        let unix_now = self.clock.unix_now_us();
         let live = self.live_workers();
-        let Some(job) = self.jobs.values_mut().find(|j| {
-            matches!(j.state, JobState::Queued | JobState::Running)
-                && (!j.pending.is_empty() || j.cut_y < j.sub.height)
-                && !j.banned.contains(&worker)
-        }) else {
+        let Some(job) = self
+            .jobs
+            .values_mut()
+            .filter(|j| {
+                matches!(j.state, JobState::Queued | JobState::Running)
+                    && (!j.pending.is_empty() || j.cut_y < j.sub.height)
+                    && !j.banned.contains(&worker)
+            })
+            .max_by_key(|j| (j.sub.meta.priority, Reverse(j.id)))
+        else {
             return Ok(LeaseOutcome::NoTask);
         };
         let Some(task_ix) = job.pending.pop_front().or_else(|| cut(job, live)) else {
@@ -505,6 +531,7 @@ impl Scheduler {
         self.next_lease += 1;
         job.state = JobState::Running;
         job.first_lease_at.get_or_insert(now);
+        job.started_unix_us.get_or_insert(unix_now);
         let task = &mut job.tasks[task_ix];
         task.state = TaskState::Leased(lease_id);
         self.leases.insert(
@@ -736,6 +763,7 @@ impl Scheduler {
             return;
         }
         job.state = JobState::Failed;
+        job.finished_unix_us = Some(self.clock.unix_now_us());
         job.error = Some(reason);
         job.pending.clear();
         self.revoke_job_leases(job_id);
@@ -861,7 +889,8 @@ impl Scheduler {
                 "late duplicate: the task is already done",
             ));
         }
-        if job.state != JobState::Running {
+        // A paused job takes the results of the tasks it had leased.
+        if !matches!(job.state, JobState::Running | JobState::Paused) {
             return Ok(Completion::Dropped("the job is no longer running"));
         }
         // A late result for a requeued (or re-leased) task is still the right pixels:
@@ -1106,10 +1135,160 @@ impl Scheduler {
             .ok_or(FarmError::UnknownJob(job_id))?;
         if !job.state.is_final() {
             job.state = JobState::Cancelled;
+            job.finished_unix_us = Some(self.clock.unix_now_us());
             job.pending.clear();
             self.revoke_job_leases(job_id);
         }
         self.job(job_id)
+    }
+
+    fn job_mut(&mut self, job_id: JobId) -> Result<&mut Job, FarmError> {
+        self.jobs
+            .get_mut(&job_id)
+            .ok_or(FarmError::UnknownJob(job_id))
+    }
+
+    /// Set a job's priority (any state but final). Tasks already leased are not taken
+    /// back: only new leases follow the new order.
+    pub fn set_priority(&mut self, job_id: JobId, priority: i32) -> Result<JobView, FarmError> {
+        let job = self.job_mut(job_id)?;
+        if job.state.is_final() {
+            return Err(FarmError::WrongState {
+                job: job_id,
+                state: job.state.name(),
+                action: "change the priority of",
+            });
+        }
+        job.sub.meta.priority = priority;
+        self.job(job_id)
+    }
+
+    /// Pause a queued or running job: no new leases; leased tasks still finish. Pausing a
+    /// paused job changes nothing.
+    pub fn pause(&mut self, job_id: JobId) -> Result<JobView, FarmError> {
+        let job = self.job_mut(job_id)?;
+        match job.state {
+            JobState::Queued | JobState::Running => job.state = JobState::Paused,
+            JobState::Paused => {}
+            state => {
+                return Err(FarmError::WrongState {
+                    job: job_id,
+                    state: state.name(),
+                    action: "pause",
+                });
+            }
+        }
+        self.job(job_id)
+    }
+
+    /// Resume a paused job (Queued if nothing of it was leased yet, else Running); a
+    /// queued or running job is left as it is.
+    pub fn resume(&mut self, job_id: JobId) -> Result<JobView, FarmError> {
+        let job = self.job_mut(job_id)?;
+        match job.state {
+            JobState::Paused => job.state = resumed_state(job),
+            JobState::Queued | JobState::Running => {}
+            state => {
+                return Err(FarmError::WrongState {
+                    job: job_id,
+                    state: state.name(),
+                    action: "resume",
+                });
+            }
+        }
+        self.job(job_id)
+    }
+
+    /// Queue again the unfinished rows of a failed or cancelled job, keeping its finished
+    /// rows, its summary and its id; its error, failure counts and bans are cleared.
+    /// Returns whether every row is already in (then the caller must write the image).
+    pub fn retry(&mut self, job_id: JobId) -> Result<bool, FarmError> {
+        let now = self.clock.now();
+        let job = self.job_mut(job_id)?;
+        if !matches!(job.state, JobState::Failed | JobState::Cancelled) || job.corrupt {
+            return Err(FarmError::WrongState {
+                job: job_id,
+                state: if job.corrupt {
+                    "failed with a corrupt log"
+                } else {
+                    job.state.name()
+                },
+                action: "retry",
+            });
+        }
+        job.error = None;
+        job.finished_unix_us = None;
+        job.failures.clear();
+        job.banned.clear();
+        job.pending.clear();
+        for (ix, task) in job.tasks.iter_mut().enumerate() {
+            task.failures = 0;
+            if task.state != TaskState::Done {
+                task.state = TaskState::Pending;
+                task.ready_at = now;
+                job.pending.push_back(ix);
+            }
+        }
+        if job.rows_done == job.sub.height {
+            job.state = JobState::Assembling;
+            return Ok(true);
+        }
+        job.state = resumed_state(job);
+        Ok(false)
+    }
+
+    /// The submission of a job (to submit it again).
+    pub fn submission(&self, job_id: JobId) -> Result<Submission, FarmError> {
+        self.jobs
+            .get(&job_id)
+            .map(|j| j.sub.clone())
+            .ok_or(FarmError::UnknownJob(job_id))
+    }
+
+    /// The summary of a job, to store it.
+    pub fn summary(&self, job_id: JobId) -> Result<Summary, FarmError> {
+        let view = self.job(job_id)?;
+        Ok(Summary {
+            started_unix_us: view.started_unix_us,
+            finished_unix_us: view.finished_unix_us,
+            wall: view.wall,
+            shares: view.shares,
+            counters: view.counters,
+            timings: self.jobs[&job_id].timings.clone(),
+            late_results: view.late_results,
+            expired_leases: view.expired_leases,
+            failed_tasks: view.failed_tasks,
+        })
+    }
+
+    /// Record now as the job's finish time unless it has one (the image is being
+    /// written: the stored summary carries the same instant the job shows).
+    pub fn stamp_finished(&mut self, job_id: JobId) {
+        let now = self.clock.unix_now_us();
+        if let Some(job) = self.jobs.get_mut(&job_id) {
+            job.finished_unix_us.get_or_insert(now);
+        }
+    }
+
+    /// The job's start time, if it has one the store does not have yet; marks it stored
+    /// (the caller stores it with the job's next piece).
+    pub fn take_unstored_start(&mut self, job_id: JobId) -> Option<u64> {
+        let job = self.jobs.get_mut(&job_id)?;
+        if job.start_stored {
+            return None;
+        }
+        job.start_stored = job.started_unix_us.is_some();
+        job.started_unix_us
+    }
+
+    /// Keep ids of new jobs at or above `next` (the store's counter: ids are never reused).
+    pub fn start_job_ids_at(&mut self, next: JobId) {
+        self.next_job = self.next_job.max(next);
+    }
+
+    /// The id the next submit gets.
+    pub fn next_job_id(&self) -> JobId {
+        self.next_job
     }
 
     /// Lease and worker ids start at `first` (a restarted durable master picks a fresh
@@ -1183,7 +1362,23 @@ impl Scheduler {
             return Err(FarmError::UnknownJob(id));
         };
         job.policy = stored.policy;
+        job.submitted_unix_us = stored.submitted_unix_us;
+        job.started_unix_us = stored.started_unix_us;
+        job.start_stored = stored.started_unix_us.is_some();
+        if let Some(sum) = stored.summary {
+            job.started_unix_us = job.started_unix_us.or(sum.started_unix_us);
+            job.start_stored = job.started_unix_us.is_some();
+            job.finished_unix_us = sum.finished_unix_us;
+            job.wall_before = sum.wall;
+            job.shares = sum.shares.into_iter().map(|s| (s.worker_id, s)).collect();
+            job.counters = sum.counters;
+            job.timings = sum.timings;
+            job.late_results = sum.late_results;
+            job.expired_leases = sum.expired_leases;
+            job.failed_tasks = sum.failed_tasks;
+        }
         if stored.corrupt {
+            job.corrupt = true;
             job.state = JobState::Failed;
             job.error = Some(format!(
                 "the store's log of this job is corrupt ({}); its pieces were not used",
@@ -1258,6 +1453,10 @@ impl Scheduler {
                 job.pending.clear();
                 Ok(false)
             }
+            None if stored.paused && job.rows_done < job.sub.height => {
+                job.state = JobState::Paused;
+                Ok(false)
+            }
             _ if job.rows_done == job.sub.height => {
                 // Finished, or every row stored before the image was: (re)write it.
                 job.state = JobState::Assembling;
@@ -1306,6 +1505,8 @@ impl Scheduler {
         if job.state != JobState::Assembling {
             return Ok(());
         }
+        job.finished_unix_us
+            .get_or_insert_with(|| self.clock.unix_now_us());
         match result {
             Ok((path, png)) => {
                 job.state = JobState::Finished;
@@ -1398,6 +1599,22 @@ impl Scheduler {
         self.jobs.values().map(|j| self.view(j)).collect()
     }
 
+    /// One page of the jobs `q` selects, oldest first, and whether more follow it.
+    pub fn list(&self, q: &JobQuery) -> (Vec<JobView>, bool) {
+        let mut selected = self
+            .jobs
+            .range(q.after.saturating_add(1)..)
+            .map(|(_, j)| j)
+            .filter(|j| q.matches(j.state, &j.sub.meta));
+        let page: Vec<JobView> = selected
+            .by_ref()
+            .take(q.limit.max(1))
+            .map(|j| self.view(j))
+            .collect();
+        let more = selected.next().is_some();
+        (page, more)
+    }
+
     fn view(&self, job: &Job) -> JobView {
         let now = self.clock.now();
         let active: HashSet<WorkerId> = self
@@ -1434,18 +1651,37 @@ impl Scheduler {
             active_workers: active.len() as u32,
             error: job.error.clone(),
             image_path: job.image_path.clone(),
-            queued_for: now.saturating_sub(job.submitted_at),
-            wall: job
-                .first_lease_at
-                .map(|t| end.saturating_sub(t))
-                .unwrap_or_default(),
+            queued_for: Duration::from_micros(
+                self.clock
+                    .unix_now_us()
+                    .saturating_sub(job.submitted_unix_us),
+            ),
+            wall: job.wall_before
+                + job
+                    .first_lease_at
+                    .map(|t| end.saturating_sub(t))
+                    .unwrap_or_default(),
             shares: job.shares.values().cloned().collect(),
             counters: job.counters.clone(),
             late_results: job.late_results,
             expired_leases: job.expired_leases,
             failed_tasks: job.failed_tasks,
             lost_workers: job.lost.iter().map(|(n, &c)| (n.clone(), c)).collect(),
+            meta: job.sub.meta.clone(),
+            submitted_unix_us: job.submitted_unix_us,
+            started_unix_us: job.started_unix_us,
+            finished_unix_us: job.finished_unix_us,
         }
+    }
+}
+
+/// The state a paused or retried job goes on in: Running once anything of it was leased
+/// or done, else Queued.
+fn resumed_state(job: &Job) -> JobState {
+    if job.first_lease_at.is_some() || job.rows_done > 0 || job.started_unix_us.is_some() {
+        JobState::Running
+    } else {
+        JobState::Queued
     }
 }
 
@@ -1475,6 +1711,7 @@ mod tests {
             width: W,
             height,
             rows_per_task: None,
+            meta: Default::default(),
         }
     }
 
@@ -1755,6 +1992,178 @@ mod tests {
         let w = s.register("w");
         assert_eq!(lease(&mut s, w).job_id, j1);
         assert_eq!(lease(&mut s, w).job_id, j2);
+    }
+
+    fn with_priority(height: u32, priority: i32) -> Submission {
+        Submission {
+            meta: crate::job::JobMeta {
+                priority,
+                ..Default::default()
+            },
+            ..submission(height)
+        }
+    }
+
+    #[test]
+    fn higher_priority_first_then_fifo_within_a_priority() {
+        // Proves: leases come from the highest priority first, and among equal priorities
+        // from the oldest job; a negative priority waits behind the default 0.
+        let (mut s, _) = farm();
+        let low = s.submit(with_priority(1, -1)).unwrap();
+        let a = s.submit(with_priority(1, 0)).unwrap();
+        let b = s.submit(with_priority(1, 0)).unwrap();
+        let high = s.submit(with_priority(1, 5)).unwrap();
+        let w = s.register("w");
+        let order: Vec<JobId> = (0..4).map(|_| lease(&mut s, w).job_id).collect();
+        assert_eq!(order, vec![high, a, b, low]);
+    }
+
+    #[test]
+    fn a_new_priority_orders_new_leases_only() {
+        // Proves: raising a job's priority sends the next lease to it, while the task
+        // already leased from the other job stays leased and is accepted.
+        let (mut s, _) = farm();
+        let first = s.submit(submission(H)).unwrap();
+        let second = s.submit(submission(H)).unwrap();
+        let w = s.register("w");
+        let held = lease(&mut s, w);
+        assert_eq!(held.job_id, first);
+        assert_eq!(s.set_priority(second, 3).unwrap().meta.priority, 3);
+        assert_eq!(lease(&mut s, w).job_id, second);
+        assert!(matches!(done(&mut s, w, &held), Completion::Accepted { .. }));
+        assert_eq!(s.job(first).unwrap().rows_done, 1);
+        // A final job's priority is not changed.
+        s.cancel(first).unwrap();
+        assert!(matches!(
+            s.set_priority(first, 1),
+            Err(FarmError::WrongState { .. })
+        ));
+    }
+
+    #[test]
+    fn a_paused_job_gets_no_leases_but_takes_its_leased_results() {
+        // Proves: pause stops new leases from that job (the other job gets them), a task
+        // leased before the pause is accepted, and resume makes the job lease again.
+        let (mut s, _) = farm();
+        let p = s.submit(submission(H)).unwrap();
+        let other = s.submit(submission(H)).unwrap();
+        let w = s.register("w");
+        let held = lease(&mut s, w);
+        assert_eq!(held.job_id, p);
+        assert_eq!(s.pause(p).unwrap().state, JobState::Paused);
+        assert_eq!(s.pause(p).unwrap().state, JobState::Paused, "idempotent");
+        for _ in 0..H {
+            assert_eq!(lease(&mut s, w).job_id, other);
+        }
+        assert!(matches!(s.lease(w).unwrap(), LeaseOutcome::NoTask));
+        assert!(matches!(done(&mut s, w, &held), Completion::Accepted { .. }));
+        assert_eq!(s.job(p).unwrap().rows_done, 1);
+        assert_eq!(s.resume(p).unwrap().state, JobState::Running);
+        assert_eq!(lease(&mut s, w).job_id, p);
+        // Resuming a never-leased paused job makes it Queued again.
+        let q = s.submit(submission(H)).unwrap();
+        s.pause(q).unwrap();
+        assert_eq!(s.resume(q).unwrap().state, JobState::Queued);
+    }
+
+    #[test]
+    fn an_expired_lease_of_a_paused_job_waits_for_its_resume() {
+        // Proves: a lease of a paused job that expires is not lost: its task is leased
+        // again once the job is resumed, and the job finishes.
+        let (mut s, clock) = farm();
+        let p = s.submit(submission(1)).unwrap();
+        let w = s.register("w");
+        let held = lease(&mut s, w);
+        s.pause(p).unwrap();
+        clock.advance(Duration::from_secs(6));
+        s.expire_due();
+        assert!(matches!(s.lease(w).unwrap(), LeaseOutcome::NoTask));
+        s.resume(p).unwrap();
+        let again = lease(&mut s, w);
+        assert_eq!((again.job_id, again.y0), (p, held.y0));
+        assert!(matches!(
+            done(&mut s, w, &again),
+            Completion::Accepted {
+                job_complete: true,
+                ..
+            }
+        ));
+    }
+
+    #[test]
+    fn retry_queues_only_the_unfinished_rows() {
+        // Proves: a cancelled job retried leases only the rows not done before the cancel
+        // (including the one whose lease the cancel revoked), and finishes with each row
+        // accepted once; retry of a running job is refused.
+        let (mut s, _) = farm();
+        let job = s.submit(submission(H)).unwrap();
+        let w = s.register("w");
+        let first = lease(&mut s, w);
+        done(&mut s, w, &first);
+        let revoked = lease(&mut s, w);
+        assert!(matches!(s.retry(job), Err(FarmError::WrongState { .. })));
+        s.cancel(job).unwrap();
+        assert!(s.job(job).unwrap().finished_unix_us.is_some());
+        assert!(!s.retry(job).unwrap(), "rows are missing");
+        let view = s.job(job).unwrap();
+        assert_eq!((view.state, view.rows_done), (JobState::Running, 1));
+        assert_eq!(view.finished_unix_us, None);
+        let mut rows = Vec::new();
+        while let LeaseOutcome::Task(a) = s.lease(w).unwrap() {
+            rows.push(a.y0);
+            done(&mut s, w, &a);
+        }
+        rows.sort_unstable();
+        assert_eq!(rows, (1..H).collect::<Vec<_>>());
+        assert!(rows.contains(&revoked.y0));
+        let view = s.job(job).unwrap();
+        assert_eq!((view.state, view.rows_done), (JobState::Assembling, H));
+        assert_eq!(view.shares[0].rows, H, "every row accepted once");
+    }
+
+    #[test]
+    fn pages_follow_ids_and_filters() {
+        // Proves: a listing selects by state, name and labels, in pages of `limit` after
+        // the previous page's last id, and says whether more follow.
+        let (mut s, _) = farm();
+        let mut ids = Vec::new();
+        for i in 0..5 {
+            let mut sub = submission(1);
+            sub.meta.name = if i % 2 == 0 { "even" } else { "odd" }.into();
+            sub.meta.labels.insert("i".into(), i.to_string());
+            ids.push(s.submit(sub).unwrap());
+        }
+        s.cancel(ids[4]).unwrap();
+        let page = |s: &Scheduler, q: JobQuery| {
+            let (views, more) = s.list(&q);
+            (views.iter().map(|v| v.id).collect::<Vec<_>>(), more)
+        };
+        let q = JobQuery {
+            limit: 2,
+            ..JobQuery::default()
+        };
+        assert_eq!(page(&s, q.clone()), (vec![ids[0], ids[1]], true));
+        let next = JobQuery { after: ids[1], ..q.clone() };
+        assert_eq!(page(&s, next), (vec![ids[2], ids[3]], true));
+        let last = JobQuery { after: ids[3], ..q.clone() };
+        assert_eq!(page(&s, last), (vec![ids[4]], false));
+        let even = JobQuery {
+            name: Some("even".into()),
+            limit: 10,
+            ..JobQuery::default()
+        };
+        assert_eq!(page(&s, even.clone()), (vec![ids[0], ids[2], ids[4]], false));
+        let queued_even = JobQuery {
+            state: Some(JobState::Queued),
+            ..even
+        };
+        assert_eq!(page(&s, queued_even), (vec![ids[0], ids[2]], false));
+        let label = JobQuery {
+            labels: [("i".to_string(), "3".to_string())].into(),
+            limit: 10,
+            ..JobQuery::default()
+        };
+        assert_eq!(page(&s, label), (vec![ids[3]], false));
     }
 
     #[test]
