@@ -10,7 +10,7 @@
 //! | module | owns |
 //! |---|---|
 //! | [`commands`] | the flag tree ([`Cli`]) and one file per command: `render`, `bench`, `report`, the farm commands (`serve`, `submit`, `jobs`, `watch`, `fetch`, `cancel`, `rm`; `priority`, `pause`, `resume`, `retry`, `resubmit` in `control`), `simulate`, `health` |
-| [`json`] | the `--json` objects of the farm commands (schema in `docs/json.md`) |
+//! | [`json`] | the `--json` objects of the farm commands (schema in `docs/json.md`) |
 //! | [`render_opts`] | the render options every rendering command shares, mapped onto `RenderSettings` |
 //! | [`image_format`] | which image format an `-o FILE` names (`.png`, `.pfm`), refusing others |
 //! | [`scene_upload`] | a scene's size against the master's limit, before sending and when refused |
