@@ -59,16 +59,16 @@ async fn a_finished_jobs_summary_is_the_same_after_a_restart() {
     assert_eq!(s.workers.len(), 1);
     assert_eq!(s.workers[0].rows, 32);
     assert!(s.counters.iter().any(|c| c.value > 0), "counters kept");
-    assert!(before.submitted_unix_us > 1_600_000_000_000_000, "a real instant");
+    assert!(
+        before.submitted_unix_us > 1_600_000_000_000_000,
+        "a real instant"
+    );
     assert!(before.submitted_unix_us <= before.started_unix_us);
     assert!(before.started_unix_us <= before.finished_unix_us);
     for j in [&mut before, &mut after] {
         j.summary.as_mut().unwrap().queued_ms = 0;
     }
-    assert_eq!(
-        after.summary, before.summary,
-        "the summary, field by field"
-    );
+    assert_eq!(after.summary, before.summary, "the summary, field by field");
     assert_eq!(after, before, "the whole job, field by field");
     assert_eq!((after.name.as_str(), after.priority), ("history", 3));
     drop(master);

@@ -39,7 +39,14 @@ async fn metrics_match_the_job_summary() {
         sample(&text, series).unwrap_or_else(|| panic!("no {series} in\n{text}"))
     };
     assert_eq!(m("octofarm_jobs{state=\"finished\"}"), 1.0);
-    for st in ["queued", "running", "paused", "assembling", "cancelled", "failed"] {
+    for st in [
+        "queued",
+        "running",
+        "paused",
+        "assembling",
+        "cancelled",
+        "failed",
+    ] {
         assert_eq!(m(&format!("octofarm_jobs{{state=\"{st}\"}}")), 0.0, "{st}");
     }
     assert_eq!(m("octofarm_rows_rendered_total"), 48.0);

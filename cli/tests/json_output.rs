@@ -11,7 +11,8 @@ use tokio::sync::oneshot;
 
 fn octofarm() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_octofarm"));
-    c.env_remove("OCTOFARM_TOKEN").env_remove("OCTOFARM_TOKEN_FILE");
+    c.env_remove("OCTOFARM_TOKEN")
+        .env_remove("OCTOFARM_TOKEN_FILE");
     c
 }
 
@@ -77,8 +78,19 @@ async fn json_output_parses_line_by_line() {
     let submitted = json_lines(
         &url,
         &[
-            "submit", "--json", "--size", "16x12", "--name", "shot-1", "--label", "team=a",
-            "--label", "take=2", "--priority", "-3", &scene,
+            "submit",
+            "--json",
+            "--size",
+            "16x12",
+            "--name",
+            "shot-1",
+            "--label",
+            "team=a",
+            "--label",
+            "take=2",
+            "--priority",
+            "-3",
+            &scene,
         ],
     );
     assert_eq!(submitted.len(), 1);
@@ -106,13 +118,16 @@ async fn json_output_parses_line_by_line() {
         },
     ));
     let watch_url = url.clone();
-    let watched = tokio::task::spawn_blocking(move || {
-        json_lines(&watch_url, &["watch", "--json", &id_arg])
-    })
-    .await
-    .unwrap();
+    let watched =
+        tokio::task::spawn_blocking(move || json_lines(&watch_url, &["watch", "--json", &id_arg]))
+            .await
+            .unwrap();
     assert!(!watched.is_empty());
-    assert!(watched.iter().all(|j| j["kind"] == "job" && j["job_id"] == id));
+    assert!(
+        watched
+            .iter()
+            .all(|j| j["kind"] == "job" && j["job_id"] == id)
+    );
     let last = watched.last().unwrap();
     assert_eq!(last["state"], "finished");
     assert_eq!(last["rows_done"], 12);
@@ -127,14 +142,24 @@ async fn json_output_parses_line_by_line() {
     assert!(json_lines(&url, &["jobs", "--json", "--label", "team=b"]).is_empty());
     assert!(json_lines(&url, &["jobs", "--json", "--state", "queued"]).is_empty());
     assert_eq!(
-        json_lines(&url, &["jobs", "--json", "--state", "finished", "--name", "shot-1"]).len(),
+        json_lines(
+            &url,
+            &["jobs", "--json", "--state", "finished", "--name", "shot-1"]
+        )
+        .len(),
         1
     );
 
     let out = dir.join("out.png");
     let fetched = json_lines(
         &url,
-        &["fetch", "--json", &id.to_string(), "-o", out.to_str().unwrap()],
+        &[
+            "fetch",
+            "--json",
+            &id.to_string(),
+            "-o",
+            out.to_str().unwrap(),
+        ],
     );
     assert_eq!(fetched.len(), 1);
     assert_eq!(fetched[0]["kind"], "image");

@@ -187,7 +187,11 @@ impl Farm {
     }
 
     /// Set a job's priority; stored before it is acknowledged. Only new leases follow it.
-    pub(crate) async fn set_priority(&self, id: JobId, priority: i32) -> Result<JobView, FarmError> {
+    pub(crate) async fn set_priority(
+        &self,
+        id: JobId,
+        priority: i32,
+    ) -> Result<JobView, FarmError> {
         let view = self.sched().set_priority(id, priority)?;
         self.store_note(id, Note::Priority { priority }).await?;
         self.work.notify_waiters();
@@ -783,7 +787,11 @@ mod tests {
         let r = again.sched().job(retried).unwrap();
         assert_eq!((r.state, r.rows_done), (JobState::Running, 1));
         let (next, _) = again.submit(submission()).unwrap();
-        assert_eq!(next, gone + 1, "the deleted newest job's id is not given again");
+        assert_eq!(
+            next,
+            gone + 1,
+            "the deleted newest job's id is not given again"
+        );
         let _ = std::fs::remove_dir_all(&dir);
     }
 

@@ -71,7 +71,7 @@ pub enum Note {
     /// It was retried: the END before this no longer holds.
     Retried,
     /// Its summary when it reached a final state.
-    Summary(Summary),
+    Summary(Box<Summary>),
 }
 
 /// Largest record accepted on replay (a 4096-pixel-wide image's whole height is far less):
@@ -398,7 +398,7 @@ impl Store {
         payload.extend_from_slice(error.unwrap_or("").as_bytes());
         let mut recs = Vec::new();
         if let Some(summary) = summary {
-            let json = serde_json::to_vec(&Note::Summary(summary))
+            let json = serde_json::to_vec(&Note::Summary(Box::new(summary)))
                 .map_err(|e| FarmError::Other(e.to_string()))?;
             recs.extend(record(KIND_NOTE, &json));
         }
@@ -557,7 +557,7 @@ pub fn replay(id: JobId, bytes: &[u8]) -> Result<(StoredJob, Option<usize>), Str
                 Ok(Note::Paused) => job.paused = true,
                 Ok(Note::Resumed) => job.paused = false,
                 Ok(Note::Retried) => job.end = None,
-                Ok(Note::Summary(s)) => job.summary = Some(s),
+                Ok(Note::Summary(s)) => job.summary = Some(*s),
                 Err(e) => {
                     job.problem = Some(format!("note at byte {here}: {e}"));
                     job.corrupt = true;

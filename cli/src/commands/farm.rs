@@ -6,8 +6,8 @@
 //! `octofarm_master` library (`run`, `client`) and [`crate::local_farm`]. Must not
 //! touch: the local render path (`commands::render`) or scheduling.
 
-use crate::error::CliError;
 use super::control::{self, Control, PriorityArgs};
+use crate::error::CliError;
 use crate::image_format::ImageFormat;
 use crate::json;
 use crate::local_farm::{self, LocalFarm};
@@ -225,7 +225,12 @@ pub struct SubmitArgs {
     #[arg(long = "label", value_name = "KEY=VALUE", value_parser = parse_label)]
     pub labels: Vec<(String, String)>,
     /// Priority: higher runs first, equal priorities oldest first.
-    #[arg(long, value_name = "N", default_value_t = 0, allow_negative_numbers = true)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 0,
+        allow_negative_numbers = true
+    )]
     pub priority: i32,
     /// Print JSON (docs/json.md) instead of text: the queued job; with --wait one object
     /// a line as `watch --json`, then the image written.

@@ -34,9 +34,7 @@ impl From<FarmError> for tonic::Status {
             FarmError::SceneTooLarge { .. } => Status::resource_exhausted(msg),
             FarmError::NotFinished { .. }
             | FarmError::NotFinal { .. }
-            | FarmError::WrongState { .. } => {
-                Status::failed_precondition(msg)
-            }
+            | FarmError::WrongState { .. } => Status::failed_precondition(msg),
             FarmError::ShuttingDown => Status::unavailable(msg),
             FarmError::Rpc { code, message, .. } => Status::new(code, message),
             FarmError::Transport(_)

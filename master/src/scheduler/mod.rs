@@ -2030,7 +2030,10 @@ mod tests {
         assert_eq!(held.job_id, first);
         assert_eq!(s.set_priority(second, 3).unwrap().meta.priority, 3);
         assert_eq!(lease(&mut s, w).job_id, second);
-        assert!(matches!(done(&mut s, w, &held), Completion::Accepted { .. }));
+        assert!(matches!(
+            done(&mut s, w, &held),
+            Completion::Accepted { .. }
+        ));
         assert_eq!(s.job(first).unwrap().rows_done, 1);
         // A final job's priority is not changed.
         s.cancel(first).unwrap();
@@ -2056,7 +2059,10 @@ mod tests {
             assert_eq!(lease(&mut s, w).job_id, other);
         }
         assert!(matches!(s.lease(w).unwrap(), LeaseOutcome::NoTask));
-        assert!(matches!(done(&mut s, w, &held), Completion::Accepted { .. }));
+        assert!(matches!(
+            done(&mut s, w, &held),
+            Completion::Accepted { .. }
+        ));
         assert_eq!(s.job(p).unwrap().rows_done, 1);
         assert_eq!(s.resume(p).unwrap().state, JobState::Running);
         assert_eq!(lease(&mut s, w).job_id, p);
@@ -2143,16 +2149,25 @@ mod tests {
             ..JobQuery::default()
         };
         assert_eq!(page(&s, q.clone()), (vec![ids[0], ids[1]], true));
-        let next = JobQuery { after: ids[1], ..q.clone() };
+        let next = JobQuery {
+            after: ids[1],
+            ..q.clone()
+        };
         assert_eq!(page(&s, next), (vec![ids[2], ids[3]], true));
-        let last = JobQuery { after: ids[3], ..q.clone() };
+        let last = JobQuery {
+            after: ids[3],
+            ..q.clone()
+        };
         assert_eq!(page(&s, last), (vec![ids[4]], false));
         let even = JobQuery {
             name: Some("even".into()),
             limit: 10,
             ..JobQuery::default()
         };
-        assert_eq!(page(&s, even.clone()), (vec![ids[0], ids[2], ids[4]], false));
+        assert_eq!(
+            page(&s, even.clone()),
+            (vec![ids[0], ids[2], ids[4]], false)
+        );
         let queued_even = JobQuery {
             state: Some(JobState::Queued),
             ..even
