@@ -3,49 +3,10 @@
 //! (filtered by label and state), `fetch --json` the image written; every line is one
 //! JSON object of the schema in docs/json.md.
 
+mod common;
+use common::{octofarm, serve, tmp_dir};
 use serde_json::Value;
-use std::io::{BufRead, BufReader};
-use std::path::Path;
-use std::process::{Child, Command, Stdio};
 use tokio::sync::oneshot;
-
-fn octofarm() -> Command {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_octofarm"));
-    c.env_remove("OCTOFARM_TOKEN")
-        .env_remove("OCTOFARM_TOKEN_FILE");
-    c
-}
-
-/// A served master, killed when dropped.
-struct Serve(Child);
-
-impl Drop for Serve {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-/// `octofarm serve` on a free port with `data`; its URL, read from its first line.
-fn serve(data: &Path) -> (Serve, String) {
-    let mut child = octofarm()
-        .args(["serve", "--listen", "127.0.0.1:0", "--data-dir"])
-        .arg(data)
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(child.stderr.take().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    let addr = line
-        .split("listening on ")
-        .nth(1)
-        .and_then(|r| r.split([',', ' ']).next())
-        .unwrap_or_else(|| panic!("no address in {line:?}"))
-        .to_string();
-    (Serve(child), format!("http://{addr}"))
-}
 
 /// Run `octofarm ARGS --master URL`; its stdout lines, each parsed as JSON.
 fn json_lines(url: &str, args: &[&str]) -> Vec<Value> {
@@ -68,9 +29,7 @@ fn json_lines(url: &str, args: &[&str]) -> Vec<Value> {
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn json_output_parses_line_by_line() {
-    let dir = std::env::temp_dir().join(format!("octofarm-json-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = tmp_dir("json");
     let (_master, url) = serve(&dir.join("data"));
     let scene = format!("{}/../scenes/thesis/image1.nff", env!("CARGO_MANIFEST_DIR"));
 

@@ -31,6 +31,9 @@ pub struct MasterConfig {
     /// How workers are asked to send pixels (`serve --results`): 8-bit LZ4 by default (the
     /// image is an 8-bit PNG either way, byte-identical).
     pub results: v1::PixelEncoding,
+    /// Remove finished, cancelled and failed jobs (and their files) this long after they
+    /// ended (`serve --keep-finished`); `None` = keep them until `rm`.
+    pub keep_finished: Option<std::time::Duration>,
 }
 
 /// The master's TLS certificate chain and private key, PEM.
@@ -63,6 +66,7 @@ impl Default for MasterConfig {
             token: None,
             tls: None,
             results: v1::PixelEncoding::Rgb8Lz4,
+            keep_finished: None,
         }
     }
 }

@@ -254,6 +254,27 @@ impl Farm {
         Ok(())
     }
 
+    /// Remove the final jobs that ended more than `keep` ago, with their files (`serve
+    /// --keep-finished`), each logged on stderr; returns their ids.
+    pub(crate) async fn remove_ended(&self, keep: Duration) -> Vec<JobId> {
+        let due = self.sched().ended_before(keep);
+        let mut removed = Vec::new();
+        for (id, ago) in due {
+            match self.delete(id).await {
+                Ok(()) => {
+                    eprintln!(
+                        "octofarm master: removed job {id}, ended {} s ago (--keep-finished {} s)",
+                        ago.as_secs(),
+                        keep.as_secs()
+                    );
+                    removed.push(id);
+                }
+                Err(e) => eprintln!("octofarm master: removing job {id}: {e}"),
+            }
+        }
+        removed
+    }
+
     /// Lease the worker a run of up to `max_rows` rows ([`Scheduler::lease_run`]), in row
     /// order; empty = nothing now. Watchers of the run's job are told.
     pub(crate) fn lease_run(
@@ -792,6 +813,36 @@ mod tests {
             gone + 1,
             "the deleted newest job's id is not given again"
         );
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[tokio::test]
+    async fn retention_removes_only_jobs_ended_longer_ago_than_kept() {
+        // Proves: with a keep of 60 s, a job that ended 61 s ago is removed with its log
+        // and image, one that ended 30 s ago and one still queued stay.
+        let dir = tmp("retention");
+        let clock = ManualClock::default();
+        let config = MasterConfig {
+            data_dir: Some(dir.clone()),
+            ..MasterConfig::default()
+        };
+        let (_stop, stopped) = watch::channel(false);
+        let (farm, _) = Farm::open(config, Arc::new(clock.clone()), stopped).unwrap();
+        let worker = farm.sched().register("w");
+        let (old, _) = farm.submit(submission()).unwrap();
+        render_all(&farm, worker).await;
+        clock.advance(Duration::from_secs(31));
+        let (recent, _) = farm.submit(submission()).unwrap();
+        farm.cancel(recent).await.unwrap();
+        let (queued, _) = farm.submit(submission()).unwrap();
+        clock.advance(Duration::from_secs(30));
+        let log = dir.join("jobs").join(format!("job-{old}.log"));
+        assert!(log.exists() && dir.join(format!("job-{old}.png")).exists());
+        assert_eq!(farm.remove_ended(Duration::from_secs(60)).await, vec![old]);
+        assert!(!log.exists() && !dir.join(format!("job-{old}.png")).exists());
+        assert!(farm.sched().job(old).is_err());
+        assert!(farm.sched().job(recent).is_ok() && farm.sched().job(queued).is_ok());
+        assert!(farm.remove_ended(Duration::from_secs(60)).await.is_empty());
         let _ = std::fs::remove_dir_all(&dir);
     }
 

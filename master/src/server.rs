@@ -84,6 +84,20 @@ pub async fn run_with_clock(
         })
     };
 
+    // Retention: remove jobs that ended longer ago than kept, checked every minute (or
+    // every tenth of the keep, if shorter).
+    let retention = farm.config.keep_finished.map(|keep| {
+        let farm = farm.clone();
+        let period = (keep / 10).clamp(Duration::from_secs(1), Duration::from_secs(60));
+        tokio::spawn(async move {
+            let mut tick = tokio::time::interval(period);
+            loop {
+                tick.tick().await;
+                farm.remove_ended(keep).await;
+            }
+        })
+    });
+
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<JobServiceServer<Jobs>>().await;
     health.set_serving::<WorkerServiceServer<Workers>>().await;
@@ -129,6 +143,9 @@ pub async fn run_with_clock(
         .serve_with_incoming_shutdown(TcpIncoming::from(listener).with_nodelay(Some(true)), signal)
         .await;
     ticker.abort();
+    if let Some(r) = retention {
+        r.abort();
+    }
     if let Some(http) = http {
         // Its event streams end on the same shutdown signal; do not wait on a stuck client.
         if tokio::time::timeout(Duration::from_secs(5), http)

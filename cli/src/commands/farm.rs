@@ -140,6 +140,11 @@ pub struct ServeArgs {
     /// the workers; the queue moves on.
     #[arg(long, env = "OCTOFARM_MAX_TASK_LOSSES", value_name = "K", default_value_t = DEFAULT_MAX_TASK_LOSSES, value_parser = clap::value_parser!(u32).range(1..))]
     pub max_task_losses: u32,
+    /// Remove finished, cancelled and failed jobs, with their stored rows and images, this
+    /// long after they ended: a number and a unit, s, m, h or d (e.g. 7d, 12h, 90m; a bare
+    /// number is seconds). Each removal is logged on stderr. Default: keep them until `rm`.
+    #[arg(long, env = "OCTOFARM_KEEP_FINISHED", value_name = "DURATION", value_parser = parse_duration)]
+    pub keep_finished: Option<Duration>,
     /// Also serve the web dashboard and Prometheus /metrics over HTTP here
     /// (e.g. 127.0.0.1:8080; 0.0.0.0:8080 for other hosts). With --token the pages want
     /// it too: open http://ADDR/?token=TOKEN once, or send Authorization: Bearer.
@@ -283,6 +288,27 @@ pub struct JobArgs {
     /// progress message, the last one final).
     #[arg(long)]
     pub json: bool,
+}
+
+/// A duration of `--keep-finished`: `N` seconds, or `Ns`, `Nm`, `Nh`, `Nd`.
+fn parse_duration(s: &str) -> Result<Duration, String> {
+    let (num, unit) = match s.find(|c: char| !c.is_ascii_digit()) {
+        Some(i) => s.split_at(i),
+        None => (s, "s"),
+    };
+    let n: u64 = num
+        .parse()
+        .map_err(|_| format!("{s:?} is not a duration such as 90s, 30m, 12h or 7d"))?;
+    let secs = match unit {
+        "s" => 1,
+        "m" => 60,
+        "h" => 3600,
+        "d" => 86_400,
+        _ => return Err(format!("{s:?}: the unit must be s, m, h or d")),
+    };
+    n.checked_mul(secs)
+        .map(Duration::from_secs)
+        .ok_or_else(|| format!("{s:?} is too long"))
 }
 
 /// `KEY=VALUE` of `--label`.
@@ -509,6 +535,7 @@ async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
             ..SchedulerConfig::default()
         },
         results: a.results.into(),
+        keep_finished: a.keep_finished,
         token: token(&a.token, &a.token_file)?,
         tls: match (&a.tls_cert, &a.tls_key) {
             (Some(cert), Some(key)) => Some(octofarm_master::TlsIdentity {
@@ -850,4 +877,29 @@ fn show(bar: &ProgressBar, p: &v1::JobProgress) {
 
 fn write_file(path: &Path, bytes: &[u8]) -> Result<(), FarmError> {
     octofarm_shared::image_out::write_atomic(path, bytes).map_err(FarmError::from)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keep_finished_durations_parse_with_units() {
+        assert_eq!(parse_duration("90"), Ok(Duration::from_secs(90)));
+        assert_eq!(parse_duration("90s"), Ok(Duration::from_secs(90)));
+        assert_eq!(parse_duration("30m"), Ok(Duration::from_secs(1800)));
+        assert_eq!(parse_duration("12h"), Ok(Duration::from_secs(43_200)));
+        assert_eq!(parse_duration("7d"), Ok(Duration::from_secs(604_800)));
+        for bad in ["", "d", "7w", "1.5h", "-3s", "99999999999999999999d"] {
+            assert!(parse_duration(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn labels_and_states_parse() {
+        assert_eq!(parse_label("a=b=c"), Ok(("a".into(), "b=c".into())));
+        assert!(parse_label("=b").is_err() && parse_label("ab").is_err());
+        assert_eq!(parse_state("paused"), Ok(v1::JobState::Paused));
+        assert!(parse_state("done").is_err());
+    }
 }

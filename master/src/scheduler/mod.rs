@@ -1286,6 +1286,20 @@ impl Scheduler {
         self.next_job = self.next_job.max(next);
     }
 
+    /// Jobs in a final state that ended more than `keep` ago, oldest id first, with how
+    /// long ago they ended.
+    pub fn ended_before(&self, keep: Duration) -> Vec<(JobId, Duration)> {
+        let now = self.clock.unix_now_us();
+        self.jobs
+            .values()
+            .filter(|j| j.state.is_final())
+            .filter_map(|j| {
+                let ago = Duration::from_micros(now.saturating_sub(j.finished_unix_us?));
+                (ago > keep).then_some((j.id, ago))
+            })
+            .collect()
+    }
+
     /// The id the next submit gets.
     pub fn next_job_id(&self) -> JobId {
         self.next_job
