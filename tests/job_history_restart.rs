@@ -18,7 +18,7 @@ async fn get(client: &mut JobClient, job_id: u64) -> v1::Job {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_finished_jobs_summary_is_the_same_after_a_restart() {
     // Proves: GetJob of a finished job after a SIGKILL and restart equals GetJob before it,
-    // field by field (only queued_ms, the time since submit, goes on), and the instants
+    // field by field (only queued_us, the time since submit, goes on), and the instants
     // are real and in order: submitted <= started <= finished.
     let path = scene("spd/balls-2.nff");
     let settings = sized(48, 32);
@@ -55,7 +55,7 @@ async fn a_finished_jobs_summary_is_the_same_after_a_restart() {
     let mut after = get(&mut client, job).await;
 
     let s = before.summary.clone().unwrap();
-    assert!(s.wall_ms > 0 || s.tasks.iter().any(|t| t.render_us > 0));
+    assert!(s.wall_us > 0 || s.tasks.iter().any(|t| t.render_us > 0));
     assert_eq!(s.workers.len(), 1);
     assert_eq!(s.workers[0].rows, 32);
     assert!(s.counters.iter().any(|c| c.value > 0), "counters kept");
@@ -66,7 +66,7 @@ async fn a_finished_jobs_summary_is_the_same_after_a_restart() {
     assert!(before.submitted_unix_us <= before.started_unix_us);
     assert!(before.started_unix_us <= before.finished_unix_us);
     for j in [&mut before, &mut after] {
-        j.summary.as_mut().unwrap().queued_ms = 0;
+        j.summary.as_mut().unwrap().queued_us = 0;
     }
     assert_eq!(after.summary, before.summary, "the summary, field by field");
     assert_eq!(after, before, "the whole job, field by field");
