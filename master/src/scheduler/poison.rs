@@ -235,6 +235,7 @@ mod tests {
             width: 4,
             height,
             rows_per_task: None,
+            meta: Default::default(),
         })
         .unwrap()
     }
