@@ -1200,7 +1200,7 @@ impl Scheduler {
     }
 
     /// Queue again the unfinished rows of a failed or cancelled job, keeping its finished
-    /// rows, its summary and its id; its error, failure counts and bans are cleared.
+    /// rows, its summary and its id; its error, failure counts, blame and bans are cleared.
     /// Returns whether every row is already in (then the caller must write the image).
     pub fn retry(&mut self, job_id: JobId) -> Result<bool, FarmError> {
         let now = self.clock.now();
@@ -1223,6 +1223,7 @@ impl Scheduler {
         job.pending.clear();
         for (ix, task) in job.tasks.iter_mut().enumerate() {
             task.failures = 0;
+            task.blame = Blame::default();
             if task.state != TaskState::Done {
                 task.state = TaskState::Pending;
                 task.ready_at = now;
