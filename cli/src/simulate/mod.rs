@@ -316,6 +316,7 @@ pub fn simulate(costs: &RowCosts, cfg: &SimConfig) -> SimResult {
             height: costs.height,
             rows_per_task: None,
             output: PixelFormat::Rgb8,
+            meta: Default::default(),
         })
         .expect("a simulated job is valid");
     let latency = cfg.network.latency;
@@ -615,6 +616,7 @@ mod tests {
                 height: 3,
                 rows_per_task: Some(2),
                 output: PixelFormat::Rgb8,
+                meta: Default::default(),
             })
             .unwrap();
         let LeaseOutcome::Task(a) = sched.lease(w).unwrap() else {

@@ -236,6 +236,7 @@ mod tests {
             height,
             rows_per_task: None,
             output: crate::job::PixelFormat::Rgb8,
+            meta: Default::default(),
         })
         .unwrap()
     }
