@@ -68,7 +68,9 @@ async fn the_dashboard_shows_the_farm_at_work() {
     .await
     .unwrap();
     assert_eq!((auth.0, auth.1, auth.2), (401, 401, 200));
-    assert_eq!(auth.3.status, 200);
+    // ?token= sets the cookie and redirects to the URL without the token.
+    assert_eq!(auth.3.status, 303);
+    assert_eq!(auth.3.header("location"), Some("/"));
     assert!(
         auth.3
             .header("set-cookie")

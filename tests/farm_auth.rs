@@ -1,6 +1,6 @@
 //! Token authentication on every RPC: without or with a wrong token, every method of the
 //! proto answers UNAUTHENTICATED and nothing changes; with the token every method is let in;
-//! health stays open; a worker with the token renders, one without never gets a task.
+//! health stays open; a worker with the token renders, one without stops, refused.
 
 mod common;
 use common::*;
@@ -146,7 +146,8 @@ async fn every_rpc_refuses_a_missing_or_wrong_token_and_changes_nothing() {
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
 async fn a_worker_with_the_token_renders_and_one_without_gets_nothing() {
     // Proves: the worker and client send the token end to end (the image matches the local
-    // render), and a worker without it never completes a task.
+    // render), and a worker without it stops at its first call with UNAUTHENTICATED,
+    // having completed no task.
     let path = scene("spd/balls-2.nff");
     let settings = sized(32, 24);
     let expected = local_png(&path, &settings);
@@ -155,7 +156,10 @@ async fn a_worker_with_the_token_renders_and_one_without_gets_nothing() {
         token: Some(TOKEN.into()),
         ca: None,
     };
-    let intruder = Worker::start(&master.url, "intruder", 1);
+    let intruder = tokio::spawn(octofarm_worker::run(
+        Worker::config(&master.url, "intruder", 1),
+        std::future::pending(),
+    ));
     // A client without the token cannot submit.
     let mut anon = master.client().await;
     let refused = octofarm_master::client::submit(
@@ -179,7 +183,20 @@ async fn a_worker_with_the_token_renders_and_one_without_gets_nothing() {
     assert_eq!(rows_by_name(&done), vec![("good".to_string(), 24)]);
     assert!(fetch(&mut client, job).await == expected);
     assert_eq!(good.stop().await.tasks_accepted, 24);
-    assert_eq!(intruder.stop().await.tasks_accepted, 0);
+    let intruder = tokio::time::timeout(TIMEOUT, intruder)
+        .await
+        .expect("the intruder stops by itself")
+        .unwrap();
+    assert!(
+        matches!(
+            intruder,
+            Err(octofarm_worker::WorkerError::Refused {
+                code: tonic::Code::Unauthenticated,
+                ..
+            })
+        ),
+        "{intruder:?}"
+    );
     master.stop().await;
 }
 

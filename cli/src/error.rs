@@ -25,20 +25,10 @@ impl From<String> for CliError {
     }
 }
 
-/// `e` and its causes as one line, `a: b: c`, each cause once: a cause whose text the line
-/// already holds (a message that formats its own source, as most do) is not repeated.
+/// `e` and its causes as one line, `a: b: c`, each cause once (see
+/// [`octofarm_proto::log::chain`], which the worker and the client helpers use too).
 pub fn chain(e: &dyn std::error::Error) -> String {
-    let mut line = e.to_string();
-    let mut cause = e.source();
-    while let Some(c) = cause {
-        let text = c.to_string();
-        if !text.is_empty() && !line.contains(&text) {
-            line.push_str(": ");
-            line.push_str(&text);
-        }
-        cause = c.source();
-    }
-    line
+    octofarm_proto::log::chain(e)
 }
 
 #[cfg(test)]

@@ -35,14 +35,12 @@ pub async fn connect_with(url: &str, access: &Access) -> Result<JobClient, FarmE
         .connect()
         .await
         .map_err(|e| {
-            // The transport's own message is only "transport error": add its causes.
-            let mut msg = format!("cannot reach the master at {url}: {e}");
-            let mut cause = std::error::Error::source(&e);
-            while let Some(c) = cause {
-                msg.push_str(&format!(": {c}"));
-                cause = c.source();
-            }
-            FarmError::Other(msg)
+            // The transport's own message is only "transport error": add its causes, once
+            // each (tonic's connect error prints its source and also returns it).
+            FarmError::Other(format!(
+                "cannot reach the master at {url}: {}",
+                octofarm_proto::log::chain(&e)
+            ))
         })?;
     Ok(JobServiceClient::with_interceptor(channel, bearer)
         .max_decoding_message_size(MAX_MESSAGE_BYTES)

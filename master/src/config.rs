@@ -22,15 +22,39 @@ pub struct MasterConfig {
     pub max_scene_bytes: usize,
     /// The web dashboard and `/metrics` (`serve --http ADDR`); `None` = no HTTP server.
     pub http: Option<HttpConfig>,
-    /// The shared token every gRPC call but health must carry as `authorization: Bearer
-    /// <token>` (`serve --token` / `OCTOFARM_TOKEN`); `None` = no authentication.
-    /// (The dashboard may reuse it.)
+    /// The token of both roles, workers and clients, unless [`MasterConfig::worker_token`]
+    /// or [`MasterConfig::client_token`] gives one its own (`serve --token` /
+    /// `OCTOFARM_TOKEN`); every gRPC call but health carries it as `authorization: Bearer
+    /// <token>` (see `auth`); `None` = no authentication. (The dashboard may reuse it.)
     pub token: Option<String>,
     /// Certificate and key for TLS (`serve --tls-cert/--tls-key`); `None` = plain TCP.
     pub tls: Option<TlsIdentity>,
     /// How workers are asked to send pixels (`serve --results`): 8-bit LZ4 by default (the
     /// image is an 8-bit PNG either way, byte-identical).
     pub results: v1::PixelEncoding,
+    /// The workers' own token (`serve --worker-token`): `WorkerService` wants it, and no
+    /// client call takes it; `None` = [`MasterConfig::token`].
+    pub worker_token: Option<String>,
+    /// The clients' own token (`serve --client-token`): `JobService` and the dashboard want
+    /// it, and no worker call takes it; `None` = [`MasterConfig::token`].
+    pub client_token: Option<String>,
+}
+
+impl MasterConfig {
+    /// The credentials of both roles, as the `auth` door checks them.
+    pub fn credentials(&self) -> crate::auth::Credentials {
+        crate::auth::Credentials::new(self.worker_credential(), self.client_credential())
+    }
+
+    /// What a worker must present (its own token, else the shared one).
+    pub fn worker_credential(&self) -> Option<&str> {
+        self.worker_token.as_deref().or(self.token.as_deref())
+    }
+
+    /// What a client must present (its own token, else the shared one).
+    pub fn client_credential(&self) -> Option<&str> {
+        self.client_token.as_deref().or(self.token.as_deref())
+    }
 }
 
 /// The master's TLS certificate chain and private key, PEM.
@@ -63,6 +87,8 @@ impl Default for MasterConfig {
             token: None,
             tls: None,
             results: v1::PixelEncoding::Rgb8Lz4,
+            worker_token: None,
+            client_token: None,
         }
     }
 }
@@ -81,8 +107,9 @@ pub enum HttpListen {
 pub struct HttpConfig {
     /// Where to listen.
     pub listen: HttpListen,
-    /// When set, every HTTP route wants this token (see the `dashboard` module doc); `None` = the gRPC
-    /// API's token (`MasterConfig::token`, `serve --token`), if any.
+    /// When set, every HTTP route wants this token (see the `dashboard` module doc); `None` = the
+    /// clients' credential (`MasterConfig::client_credential`: `serve --client-token`, else
+    /// `--token`), if any.
     pub token: Option<String>,
 }
 

@@ -139,6 +139,16 @@ impl Farm {
             }
             (id, view)
         };
+        tracing::info!(
+            "job {id} submitted: {:?} ({}x{}, policy {})",
+            view.scene_name,
+            view.width,
+            view.height,
+            match view.rows_per_task {
+                0 => view.policy.to_string(),
+                n => format!("rows:{n}"),
+            }
+        );
         self.work.notify_waiters();
         self.publish(id, None);
         Ok((id, view))
@@ -156,6 +166,7 @@ impl Farm {
                 .await
                 .map_err(|e| FarmError::Other(format!("store task panicked: {e}")))??;
         }
+        tracing::info!("job {id} cancelled ({} of {} rows done)", view.rows_done, view.height);
         self.publish(id, None);
         Ok(view)
     }
@@ -169,6 +180,7 @@ impl Farm {
                 .await
                 .map_err(|e| FarmError::Other(e.to_string()))??;
         }
+        tracing::info!("job {id} deleted");
         self.publish(id, None);
         Ok(())
     }
@@ -219,7 +231,7 @@ impl Farm {
             let events = self.events.clone();
             tokio::task::spawn_blocking(move || {
                 if let Err(e) = store.append_end(job, JobState::Failed, error.as_deref()) {
-                    eprintln!("octofarm master: store: job {job}: {e}");
+                    tracing::error!("job {job}: store: {e}");
                 }
                 let _ = events.send(Event { job, rows: None });
             });
@@ -371,6 +383,15 @@ impl Farm {
                 .collect();
             (job, failed)
         };
+        if reason == ReleaseReason::Failed {
+            tracing::warn!("job {job}: worker {worker} failed a task: {message:?}");
+        }
+        for (id, error) in &failed {
+            tracing::error!(
+                "job {id} failed: {:?}",
+                error.as_deref().unwrap_or("no reason given")
+            );
+        }
         if let Some(store) = &self.store {
             for (id, error) in failed.iter().cloned() {
                 let store = store.clone();
@@ -402,7 +423,12 @@ impl Farm {
         };
         if !touched.is_empty() {
             self.work.notify_waiters();
+            let timeout = self.config.scheduler.lease_timeout.as_secs_f64();
             for job in touched {
+                let expired = self.sched().job(job).map_or(0, |v| v.expired_leases);
+                tracing::warn!(
+                    "job {job}: a worker sent no heartbeat for {timeout:.1} s: its leases expired and their rows go to the others ({expired} expired in this job so far)"
+                );
                 self.publish(job, None);
             }
         }
@@ -436,7 +462,16 @@ impl Farm {
             (None, _) => Ok(()),
         };
         if let Err(e) = stored {
-            eprintln!("octofarm master: store: {e}");
+            tracing::error!("job {job}: store: {e}");
+        }
+        match &result {
+            Ok((Some(path), png)) => tracing::info!(
+                "job {job} finished: {} ({} bytes)",
+                path.display(),
+                png.len()
+            ),
+            Ok((None, png)) => tracing::info!("job {job} finished ({} bytes of PNG)", png.len()),
+            Err(e) => tracing::error!("job {job} failed: its image: {e}"),
         }
         let _ = self.sched().image_written(job, result);
         self.publish(job, None);
@@ -449,16 +484,21 @@ fn restore(dir: &std::path::Path, sched: &mut Scheduler) -> Result<(Store, Vec<J
     let store = Store::open(dir)?;
     let (jobs, unreadable) = store.load()?;
     for bad in unreadable {
-        eprintln!("octofarm master: store: {bad}: left on disk, not loaded");
+        tracing::error!("store: {bad}: left on disk, not loaded");
     }
     let mut to_assemble = Vec::new();
+    let (mut restored, mut unfinished, mut rows) = (0u64, 0u64, 0u64);
     for job in jobs {
         let id = job.id;
         if let Some(p) = &job.problem {
-            eprintln!("octofarm master: store: job {id}: {p}");
+            tracing::warn!("store: job {id}: {p}");
         }
+        restored += 1;
+        unfinished += u64::from(job.end.is_none());
         let finished = matches!(job.end, Some((JobState::Finished, _)));
-        if sched.restore(job)? {
+        let resumes = sched.restore(job)?;
+        rows += sched.job(id).map_or(0, |v| u64::from(v.rows_done));
+        if resumes {
             let path = store.image_path(id);
             match std::fs::read(&path) {
                 Ok(png) if finished => {
@@ -468,12 +508,28 @@ fn restore(dir: &std::path::Path, sched: &mut Scheduler) -> Result<(Store, Vec<J
             }
         }
     }
-    // Ids from this boot never meet a lease or worker id from an earlier one.
-    let boot = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(1, |d| d.as_millis() as u64);
-    sched.start_ids_at(boot << 12);
+    tracing::info!(
+        "restored {restored} jobs from {} ({unfinished} unfinished, {rows} rows done)",
+        dir.display()
+    );
+    sched.start_ids_at(first_id(std::time::SystemTime::now()));
     Ok((store, to_assemble))
+}
+
+/// 2025-01-01T00:00:00Z in milliseconds since the Unix epoch: worker and lease ids count
+/// from it.
+const ID_EPOCH_MS: u64 = 1_735_689_600_000;
+
+/// The first worker and lease id of a master that boots at `now`: milliseconds since
+/// [`ID_EPOCH_MS`] times 4096, so ids from this boot never meet one from an earlier boot
+/// (a boot would have to hand out 4096 ids a millisecond to catch up with the next), and
+/// stay below 2^53, the largest integer JavaScript (the dashboard, JSON tools) holds
+/// exactly, until 2094 (2^41 ms after 2025).
+fn first_id(now: std::time::SystemTime) -> u64 {
+    let ms = now
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_millis() as u64);
+    (ms.saturating_sub(ID_EPOCH_MS).max(1) << 12).min(1 << 53)
 }
 
 #[cfg(test)]
@@ -641,5 +697,17 @@ mod tests {
         stop.send(true).unwrap();
         farm.wake_workers();
         assert!(matches!(waiting.await.unwrap().unwrap(), Leased::Stop));
+    }
+
+    #[test]
+    fn ids_grow_from_boot_to_boot_and_stay_below_javascripts_exact_integers() {
+        use std::time::{Duration, UNIX_EPOCH};
+        let at = |ms: u64| first_id(UNIX_EPOCH + Duration::from_millis(ms));
+        let now = at(1_766_300_000_000); // December 2025
+        assert!(now < 1 << 48, "{now} is far below 2^53");
+        assert!(at(1_766_300_000_001) >= now + 4096, "the next millisecond's boot");
+        // 2^41 ms after 2025 (the year 2094) is still exact in JavaScript.
+        assert!(at(ID_EPOCH_MS + (1 << 41) - 1) < 1 << 53);
+        assert!(at(0) >= 1, "a clock before 2025 still gives ids from 1");
     }
 }

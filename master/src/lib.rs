@@ -19,7 +19,8 @@
 //! | [`config`] | [`MasterConfig`]: how a master runs |
 //! | `farm` | the scheduler behind one lock, the store, change events: submit, lease, complete, cancel, assemble, durable before acknowledged |
 //! | [`grpc`] | `JobService` and `WorkerService` adapters, wire conversions, the `FarmError` <-> `Status` mapping |
-//! | [`auth`] | the token every RPC but health must carry (`serve --token`) |
+//! | [`auth`] | who may call what: the worker and client credentials every RPC but health must carry |
+//! | [`request_faults`] | the codes of requests that cannot be read (too large, undecodable) |
 //! | [`dashboard`] | the web dashboard (live job pages, farm, job list) and `/metrics`, on `serve --http` |
 //! | [`server`] | [`run`]: the farm, gRPC, dashboard and lease-expiry ticker on a bound listener |
 //! | [`client`] | client calls and the job summary text |
@@ -38,6 +39,7 @@ pub mod job;
 pub mod limits;
 pub mod metrics;
 pub mod pixels;
+pub mod request_faults;
 pub mod scheduler;
 pub mod server;
 pub mod store;

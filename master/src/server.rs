@@ -2,16 +2,18 @@
 //! dashboard and the lease-expiry ticker, on a bound listener until a shutdown future
 //! resolves (mini-redis style), and the tokio clock the scheduler runs on.
 //!
-//! Owns: starting and draining those parts, the token check in front of every service but
-//! health, TLS. Must not touch: what the services do (`grpc`, `dashboard`) or the farm's
+//! Owns: starting and draining those parts, the credential check in front of every service
+//! but health (`auth`), the codes of unreadable requests (`request_faults`), TLS, the start
+//! line of the log. Must not touch: what the services do (`grpc`, `dashboard`) or the farm's
 //! operations (`farm`).
 
-use crate::auth::RequireToken;
+use crate::auth::{Credentials, Role};
 use crate::config::MasterConfig;
 use crate::error::FarmError;
 use crate::farm::Farm;
 use crate::grpc::jobs::Jobs;
 use crate::grpc::workers::Workers;
+use crate::request_faults::FaultLayer;
 use crate::scheduler::Clock;
 use octofarm_proto::MAX_MESSAGE_BYTES;
 use octofarm_proto::v1::job_service_server::JobServiceServer;
@@ -87,27 +89,35 @@ pub async fn run_with_clock(
     let (health, health_service) = tonic_health::server::health_reporter();
     health.set_serving::<JobServiceServer<Jobs>>().await;
     health.set_serving::<WorkerServiceServer<Workers>>().await;
-    let reflection = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(octofarm_proto::FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .map_err(|e| FarmError::Other(format!("reflection: {e}")))?;
+    // Reflection in both versions: v1, and v1alpha for the clients that speak only it
+    // (Python's grpcio-reflection, older grpcurl).
+    let reflection = || {
+        tonic_reflection::server::Builder::configure()
+            .register_encoded_file_descriptor_set(octofarm_proto::FILE_DESCRIPTOR_SET)
+            .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+    };
+    let reflection_error = |e| FarmError::Other(format!("reflection: {e}"));
+    let reflection_v1 = reflection().build_v1().map_err(reflection_error)?;
+    let reflection_v1alpha = reflection().build_v1alpha().map_err(reflection_error)?;
 
-    // Every service but health checks the token before anything is decoded.
-    let door = RequireToken::new(farm.config.token.as_deref());
-    let reflection = InterceptedService::new(reflection, door.clone());
+    // Every service but health checks its role's credential before anything is decoded.
+    let credentials = farm.config.credentials();
+    let reflection_v1 = InterceptedService::new(reflection_v1, credentials.door_for_either());
+    let reflection_v1alpha =
+        InterceptedService::new(reflection_v1alpha, credentials.door_for_either());
     let jobs = InterceptedService::new(
         JobServiceServer::new(Jobs(farm.clone()))
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES),
-        door.clone(),
+        credentials.door(Role::Client),
     );
     let workers = InterceptedService::new(
         WorkerServiceServer::new(Workers(farm.clone()))
             .max_decoding_message_size(MAX_MESSAGE_BYTES)
             .max_encoding_message_size(MAX_MESSAGE_BYTES),
-        door,
+        credentials.door(Role::Worker),
     );
+    log_start(&farm.config, &listener, &credentials);
     let mut builder = tonic::transport::Server::builder();
     if let Some(tls) = &farm.config.tls {
         let identity = tonic::transport::Identity::from_pem(&tls.cert_pem, &tls.key_pem);
@@ -122,8 +132,10 @@ pub async fn run_with_clock(
     };
     let served = builder
         .layer(rpc_layer)
+        .layer(FaultLayer)
         .add_service(health_service)
-        .add_service(reflection)
+        .add_service(reflection_v1)
+        .add_service(reflection_v1alpha)
         .add_service(jobs)
         .add_service(workers)
         .serve_with_incoming_shutdown(TcpIncoming::from(listener).with_nodelay(Some(true)), signal)
@@ -139,5 +151,37 @@ pub async fn run_with_clock(
         }
     }
     served?;
+    tracing::info!("stopped serving");
     Ok(())
+}
+
+/// The start line an operator reads first: where, how, with what limits and credentials.
+fn log_start(config: &MasterConfig, listener: &TcpListener, credentials: &Credentials) {
+    let at = listener
+        .local_addr()
+        .map_or_else(|e| format!("? ({e})"), |a| a.to_string());
+    let data = config
+        .data_dir
+        .as_ref()
+        .map_or_else(|| "memory only".to_string(), |d| d.display().to_string());
+    let role = |r: Role| {
+        if credentials.required(r) {
+            "token required"
+        } else {
+            "OPEN: trusted networks only"
+        }
+    };
+    let policy = match config.scheduler.rows_per_task {
+        0 => config.scheduler.policy.to_string(),
+        n => format!("rows:{n}"),
+    };
+    tracing::info!(
+        "serving on {at} ({}), data in {data}; lease timeout {:.1} s, policy {policy}, scenes up to {} MiB, messages up to {} MiB; workers: {}, clients: {}",
+        if config.tls.is_some() { "TLS" } else { "plain TCP" },
+        config.scheduler.lease_timeout.as_secs_f64(),
+        config.max_scene_bytes >> 20,
+        MAX_MESSAGE_BYTES >> 20,
+        role(Role::Worker),
+        role(Role::Client),
+    );
 }

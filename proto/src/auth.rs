@@ -26,14 +26,24 @@ pub fn token_from(
     flag: Option<&str>,
     file: Option<&std::path::Path>,
 ) -> Result<Option<String>, String> {
+    token_from_flags(flag, file, "--token-file")
+}
+
+/// [`token_from`] for a file flag of another name (`serve --worker-token-file`), which
+/// its errors name.
+pub fn token_from_flags(
+    flag: Option<&str>,
+    file: Option<&std::path::Path>,
+    file_flag: &str,
+) -> Result<Option<String>, String> {
     let Some(path) = file else {
         return Ok(flag.filter(|t| !t.is_empty()).map(str::to_string));
     };
-    let at = |e: std::io::Error| format!("--token-file {}: {e}", path.display());
+    let at = |e: std::io::Error| format!("{file_flag} {}: {e}", path.display());
     let size = std::fs::metadata(path).map_err(at)?.len();
     if size > MAX_TOKEN_FILE_BYTES {
         return Err(format!(
-            "--token-file {}: {size} bytes, over the {MAX_TOKEN_FILE_BYTES}-byte limit for a token",
+            "{file_flag} {}: {size} bytes, over the {MAX_TOKEN_FILE_BYTES}-byte limit for a token",
             path.display()
         ));
     }
@@ -41,7 +51,7 @@ pub fn token_from(
     match text.lines().next().map(str::trim) {
         Some(t) if !t.is_empty() => Ok(Some(t.to_string())),
         _ => Err(format!(
-            "--token-file {}: the first line is empty",
+            "{file_flag} {}: the first line is empty",
             path.display()
         )),
     }
@@ -64,7 +74,16 @@ impl Access {
 
     /// An endpoint for `url`: TLS with the CA when one is given (or the URL is
     /// `https://`, then the system's roots are not used: give `--ca`).
+    /// A URL without `http://` or `https://` (`127.0.0.1:50051`) is refused here, with the
+    /// URL it probably meant, rather than failing every connect later.
     pub fn endpoint(&self, url: &str) -> Result<Endpoint, String> {
+        let scheme = url.split_once("://").map(|(s, _)| s.to_ascii_lowercase());
+        if !matches!(scheme.as_deref(), Some("http" | "https")) {
+            return Err(format!(
+                "bad master URL {url:?}: it must start with http:// or https:// (e.g. http://{})",
+                url.split_once("://").map_or(url, |(_, rest)| rest)
+            ));
+        }
         let mut ep = Endpoint::from_shared(url.to_string())
             .map_err(|e| format!("bad master URL {url:?}: {e}"))?;
         if let Some(ca) = &self.ca {
@@ -73,7 +92,7 @@ impl Access {
             ep = ep
                 .tls_config(tls)
                 .map_err(|e| format!("TLS with {}: {e}", ca.display()))?;
-        } else if url.starts_with("https://") {
+        } else if scheme.as_deref() == Some("https") {
             return Err(format!(
                 "{url}: an https:// master needs --ca (the PEM of the CA that signed its certificate)"
             ));
@@ -125,6 +144,17 @@ mod tests {
     #[test]
     fn a_token_with_a_newline_is_refused() {
         assert!(Bearer::new(Some("a\nb")).is_err());
+    }
+
+    #[test]
+    fn a_url_without_http_or_https_is_refused_with_the_url_it_probably_meant() {
+        let e = Access::default().endpoint("127.0.0.1:50051").unwrap_err();
+        assert_eq!(
+            e,
+            "bad master URL \"127.0.0.1:50051\": it must start with http:// or https:// (e.g. http://127.0.0.1:50051)"
+        );
+        assert!(Access::default().endpoint("ftp://x:1").is_err());
+        assert!(Access::default().endpoint("HTTP://x:1").is_ok());
     }
 
     #[test]

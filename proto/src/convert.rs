@@ -11,8 +11,9 @@ use octofarm_shared::{Counters, RenderSettings};
 /// A wire message that does not map onto the domain.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum ConvertError {
-    /// A named choice (`accel`, `aa`, `octree.maps`) names nothing the renderer knows.
-    #[error("unknown {field} {name:?}: {message}")]
+    /// A named choice (`accel`, `aa`, `octree.maps`) names nothing the renderer knows; the
+    /// message is the renderer's, which names the field, the value and the choices.
+    #[error("{message}")]
     UnknownName {
         /// Which field.
         field: &'static str,
@@ -383,10 +384,12 @@ mod tests {
             accel: "no-such-accel".into(),
             ..Default::default()
         };
-        assert!(matches!(
-            RenderSettings::try_from(&w),
-            Err(ConvertError::UnknownName { .. })
-        ));
+        let e = RenderSettings::try_from(&w).unwrap_err();
+        assert!(matches!(e, ConvertError::UnknownName { .. }));
+        // Said once: "unknown accelerator `no-such-accel`: expected one of ...".
+        let text = e.to_string();
+        assert_eq!(text.matches("unknown accelerator").count(), 1, "{text}");
+        assert!(text.contains("no-such-accel") && text.contains("expected one of"), "{text}");
     }
 
     #[test]

@@ -10,10 +10,12 @@
 //! - [`convert`]: `TryFrom`/`From` between wire messages and `octofarm_shared` types,
 //!   pixel packing, the scene content hash.
 //! - [`auth`]: what a client or worker sends to be let in (token, CA), shared by both.
+//! - [`log`]: the operator log that `serve` and `octofarm-worker` install (`-v`/`-q`, `RUST_LOG`).
 //! - [`FILE_DESCRIPTOR_SET`]: for `tonic-reflection`.
 
 pub mod auth;
 pub mod convert;
+pub mod log;
 
 /// Generated code for package `octofarm.v1`.
 #[allow(clippy::all, clippy::pedantic, missing_docs)]

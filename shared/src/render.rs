@@ -32,7 +32,9 @@ pub struct RenderSettings {
     pub max_depth: u32,
     /// Weight under which secondary rays are not cast (0 = no cutoff).
     pub cutoff: f64,
-    /// Ambient intensity; 0.2 matches SPD's POV-Ray export.
+    /// Ambient intensity: the term is `ambient * Kd * colour` (NFF has no ambient
+    /// coefficient). 0.2 is this renderer's own default; SPD's POV-Ray export writes
+    /// `ambient 0` for most materials, which `ambient = 0` reproduces.
     pub ambient: f64,
     /// Which accelerator to build.
     pub accel: AccelKind,

@@ -56,9 +56,50 @@ pub enum WorkerError {
     /// Connecting to the master failed.
     #[error("cannot connect to the master: {0}")]
     Connect(#[from] tonic::transport::Error),
+    /// The master refused this worker's credential: UNAUTHENTICATED (no token or a wrong
+    /// one) or PERMISSION_DENIED (a client's token). Retrying cannot help, so the worker
+    /// stops.
+    #[error("the master refused this worker ({code:?}): {message}")]
+    Refused {
+        /// Unauthenticated or PermissionDenied.
+        code: tonic::Code,
+        /// The master's explanation.
+        message: String,
+    },
     /// The task cannot be rendered (bad scene, size mismatch...).
     #[error("{0}")]
     Task(String),
+}
+
+/// `octofarm-worker`'s exit status: 0 when stopped by a signal, else one per cause, so a
+/// supervisor can tell a worker that must be reconfigured from one that may be restarted.
+pub mod exit {
+    /// Anything else that stopped the worker (the thread pool or runtime failed).
+    pub const FAILURE: u8 = 1;
+    /// A bad command line (clap's own code).
+    pub const USAGE: u8 = 2;
+    /// A configuration that cannot work: a malformed `--master` URL (none of http:// or
+    /// https://), an https:// master without `--ca`, an unreadable `--ca` or `--token-file`.
+    pub const CONFIG: u8 = 3;
+    /// The master answered UNAUTHENTICATED: no token, or not one it knows.
+    pub const UNAUTHENTICATED: u8 = 4;
+    /// The master answered PERMISSION_DENIED: a token, but not a worker's (a client's).
+    pub const PERMISSION_DENIED: u8 = 5;
+}
+
+impl WorkerError {
+    /// The process exit status for this error ([`exit`]).
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            WorkerError::Config(_) => exit::CONFIG,
+            WorkerError::Refused {
+                code: tonic::Code::PermissionDenied,
+                ..
+            } => exit::PERMISSION_DENIED,
+            WorkerError::Refused { .. } => exit::UNAUTHENTICATED,
+            _ => exit::FAILURE,
+        }
+    }
 }
 
 /// How a worker runs.
@@ -177,6 +218,15 @@ pub async fn run(
         max_memory: config.max_memory,
     };
     let mut backoff = config.min_backoff;
+    // Failed attempts in a row (connect, or a session that ended in an error).
+    let mut retries = 0u64;
+    tracing::info!(
+        "worker {:?} ({threads} render threads, runs of up to {} rows, --max-memory {} MB) connecting to {}",
+        config.name,
+        config.run_rows,
+        config.max_memory / 1_000_000,
+        config.master
+    );
     while !worker.stopping() {
         let channel = tokio::select! {
             c = endpoint.connect() => c,
@@ -197,13 +247,49 @@ pub async fn run(
             Err(e) => Err(WorkerError::Connect(e)),
         };
         match ended {
-            Ok(()) => backoff = config.min_backoff,
+            Ok(()) => {
+                backoff = config.min_backoff;
+                retries = 0;
+            }
             Err(WorkerError::Rpc(s)) if s.code() == tonic::Code::NotFound => {
                 // The master forgot us (restarted): register again at once.
+                tracing::info!(
+                    "the master no longer knows this worker (restarted?): registering again"
+                );
                 backoff = config.min_backoff;
+                retries = 0;
                 continue;
             }
-            Err(_) => {}
+            Err(WorkerError::Rpc(s))
+                if matches!(
+                    s.code(),
+                    tonic::Code::Unauthenticated | tonic::Code::PermissionDenied
+                ) =>
+            {
+                let refused = WorkerError::Refused {
+                    code: s.code(),
+                    message: s.message().to_string(),
+                };
+                return Err(refused);
+            }
+            Err(e) => {
+                retries += 1;
+                if worker.stopping() {
+                    break;
+                }
+                let what = match &e {
+                    WorkerError::Connect(c) => format!(
+                        "master {} unreachable: {}",
+                        config.master,
+                        octofarm_proto::log::chain(c)
+                    ),
+                    other => format!("lost the master {}: {other}", config.master),
+                };
+                tracing::warn!(
+                    "{what}; retry {retries} in {:.1} s",
+                    backoff.as_secs_f64()
+                );
+            }
         }
         if worker.stopping() {
             break;
@@ -298,6 +384,10 @@ impl Worker {
             .await?
             .into_inner();
         let id = reg.worker_id;
+        tracing::info!(
+            "registered as worker {id} (lease timeout {:.1} s)",
+            Duration::from_millis(reg.lease_timeout_ms).as_secs_f64()
+        );
         let held: Held = Arc::default();
         let revoked: Held = Arc::default();
         let _beat = AbortOnDrop(tokio::spawn(heartbeats(
@@ -477,9 +567,10 @@ impl Worker {
         let renderer = match self.renderer(client, &tasks[0]).await {
             Ok(r) => r,
             Err(WorkerError::Task(msg)) => {
-                eprintln!(
-                    "octofarm-worker {}: job {} ({}): task failed: {msg}",
-                    self.name, tasks[0].job_id, tasks[0].scene_name
+                tracing::warn!(
+                    "job {} ({:?}): task failed: {msg}",
+                    tasks[0].job_id,
+                    tasks[0].scene_name
                 );
                 for (i, t) in tasks.iter().enumerate() {
                     forget(held, t.lease_id);

@@ -1,12 +1,29 @@
-//! `octofarm-worker`: parse flags, run the worker library until SIGTERM or ctrl-c.
-//! Owns: flags and signals only; the loop is `octofarm_worker::run`.
+//! `octofarm-worker`: parse flags, install the log, run the worker library until SIGTERM or
+//! ctrl-c, exit with the status of `octofarm_worker::exit`.
+//! Owns: flags, signals and the exit status only; the loop is `octofarm_worker::run`.
 
 use clap::Parser;
 use std::process::ExitCode;
 
+/// What `--help` says after the flags: the exit codes (`octofarm_worker::exit`).
+const AFTER_HELP: &str = "\
+Logs go to stderr, one line an event (info by default; -v debug, -q warnings only;
+RUST_LOG, e.g. RUST_LOG=octofarm_worker=debug, overrides both).
+
+An unreachable master is retried with a backoff that doubles up to 2 s, each retry logged.
+
+Exit status:
+  0  stopped by ctrl-c or SIGTERM (the task in hand finished and handed in)
+  1  any other failure (the thread pool or runtime could not start)
+  2  a bad command line
+  3  a configuration that cannot work: a malformed --master URL (it must start with
+     http:// or https://), an https:// master without --ca, an unreadable --ca or --token-file
+  4  the master refused the token (UNAUTHENTICATED: none given, or a wrong one)
+  5  the master refused the token's role (PERMISSION_DENIED: a client's token, not a worker's)";
+
 /// A render worker for an octofarm master: pulls scanline tasks and renders them.
 #[derive(Parser, Debug)]
-#[command(name = "octofarm-worker", version)]
+#[command(name = "octofarm-worker", version, after_help = AFTER_HELP)]
 struct Args {
     /// The master's URL.
     #[arg(long, env = "OCTOFARM_MASTER", value_name = "URL")]
@@ -17,8 +34,9 @@ struct Args {
     /// Name shown in job summaries (default: the host name).
     #[arg(long, env = "OCTOFARM_NAME", value_name = "NAME")]
     name: Option<String>,
-    /// The master's shared token (sent as `authorization: Bearer` on every call). Visible
-    /// to every user in `ps`: prefer --token-file.
+    /// The workers' token of the master (its --worker-token, else its --token), sent as
+    /// `authorization: Bearer` on every call. Visible to every user in `ps`: prefer
+    /// --token-file.
     #[arg(
         long,
         env = "OCTOFARM_TOKEN",
@@ -47,6 +65,12 @@ struct Args {
     /// PEM of the CA that signed the master's TLS certificate (use an https:// --master).
     #[arg(long, env = "OCTOFARM_CA", value_name = "FILE")]
     ca: Option<std::path::PathBuf>,
+    /// More log lines: -v debug, -vv trace (RUST_LOG overrides).
+    #[arg(short, long, action = clap::ArgAction::Count, conflicts_with = "quiet")]
+    verbose: u8,
+    /// Fewer log lines: -q warnings and errors, -qq errors only.
+    #[arg(short, long, action = clap::ArgAction::Count)]
+    quiet: u8,
 }
 
 /// Resolves on ctrl-c or SIGTERM.
@@ -77,12 +101,14 @@ fn token(args: &Args) -> Result<Option<String>, String> {
 }
 
 fn main() -> ExitCode {
+    use octofarm_worker::exit;
     let args = Args::parse();
+    octofarm_proto::log::init(args.verbose, args.quiet);
     let token = match token(&args) {
         Ok(t) => t,
         Err(e) => {
-            eprintln!("octofarm-worker: error: {e}");
-            return ExitCode::FAILURE;
+            tracing::error!("{e}");
+            return ExitCode::from(exit::CONFIG);
         }
     };
     let mut config = octofarm_worker::WorkerConfig::new(&args.master);
@@ -100,21 +126,22 @@ fn main() -> ExitCode {
     {
         Ok(rt) => rt,
         Err(e) => {
-            eprintln!("octofarm-worker: error: {e}");
-            return ExitCode::FAILURE;
+            tracing::error!("tokio runtime: {e}");
+            return ExitCode::from(exit::FAILURE);
         }
     };
     match rt.block_on(octofarm_worker::run(config, signalled())) {
         Ok(report) => {
-            eprintln!(
-                "octofarm-worker: stopped after {} tasks ({} rows)",
-                report.tasks_accepted, report.rows
+            tracing::info!(
+                "stopped after {} tasks ({} rows)",
+                report.tasks_accepted,
+                report.rows
             );
             ExitCode::SUCCESS
         }
         Err(e) => {
-            eprintln!("octofarm-worker: error: {e}");
-            ExitCode::FAILURE
+            tracing::error!("exiting with status {}: {e}", e.exit_code());
+            ExitCode::from(e.exit_code())
         }
     }
 }

@@ -47,8 +47,9 @@ pub struct MasterArg {
     /// The master's URL.
     #[arg(long, env = "OCTOFARM_MASTER", default_value = DEFAULT_MASTER, value_name = "URL")]
     pub master: String,
-    /// The master's shared token (sent as `authorization: Bearer` on every call). Visible
-    /// to every user in `ps`: prefer --token-file.
+    /// The clients' token of the master (its --client-token, else its --token), sent as
+    /// `authorization: Bearer` on every call. Visible to every user in `ps`: prefer
+    /// --token-file.
     #[arg(
         long,
         env = "OCTOFARM_TOKEN",
@@ -132,9 +133,10 @@ pub struct ServeArgs {
     /// it too: open http://ADDR/?token=TOKEN once, or send Authorization: Bearer.
     #[arg(long, env = "OCTOFARM_HTTP", value_name = "ADDR")]
     pub http: Option<SocketAddr>,
-    /// Shared token every worker and client must send (`authorization: Bearer`) on every
-    /// RPC but health; without it anyone who reaches --listen may submit, cancel or work.
-    /// Visible to every user in `ps`: prefer --token-file.
+    /// Token of both roles, workers and clients (`authorization: Bearer`, on every RPC but
+    /// health), unless --worker-token or --client-token gives one its own; without any,
+    /// anyone who reaches --listen may submit, cancel or work. Visible to every user in
+    /// `ps`: prefer --token-file.
     #[arg(
         long,
         env = "OCTOFARM_TOKEN",
@@ -166,6 +168,51 @@ pub struct ServeArgs {
         requires = "tls_cert"
     )]
     pub tls_key: Option<PathBuf>,
+    /// The workers' own token: WorkerService (register, lease, complete...) wants it and
+    /// refuses a client's token with PERMISSION_DENIED. Default: --token. Prefer
+    /// --worker-token-file.
+    #[arg(
+        long,
+        env = "OCTOFARM_WORKER_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
+    pub worker_token: Option<String>,
+    /// Read --worker-token from this file (its first line).
+    #[arg(
+        long,
+        env = "OCTOFARM_WORKER_TOKEN_FILE",
+        value_name = "FILE",
+        conflicts_with = "worker_token"
+    )]
+    pub worker_token_file: Option<PathBuf>,
+    /// The clients' own token: JobService (submit, jobs, watch, fetch, cancel, rm) and the
+    /// dashboard want it and refuse a worker's token with PERMISSION_DENIED; only clients
+    /// may cancel or delete jobs. Default: --token. Prefer --client-token-file.
+    #[arg(
+        long,
+        env = "OCTOFARM_CLIENT_TOKEN",
+        value_name = "TOKEN",
+        hide_env_values = true
+    )]
+    pub client_token: Option<String>,
+    /// Read --client-token from this file (its first line).
+    #[arg(
+        long,
+        env = "OCTOFARM_CLIENT_TOKEN_FILE",
+        value_name = "FILE",
+        conflicts_with = "client_token"
+    )]
+    pub client_token_file: Option<PathBuf>,
+    /// More log lines on stderr: -v debug (every lease and hand-in), -vv trace. The
+    /// default logs start, restored jobs, joins, submits, expired leases, failed tasks,
+    /// finished jobs and refused credentials; RUST_LOG (e.g. octofarm_master=debug)
+    /// overrides -v and -q.
+    #[arg(short, long, action = clap::ArgAction::Count, conflicts_with = "quiet")]
+    pub verbose: u8,
+    /// Fewer log lines: -q warnings and errors only, -qq errors only.
+    #[arg(short, long, action = clap::ArgAction::Count)]
+    pub quiet: u8,
 }
 
 /// `serve --results`: the pixel encoding workers are asked for.
@@ -374,16 +421,13 @@ pub fn render_on_local_farm(
 }
 
 async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
+    octofarm_proto::log::init(a.verbose, a.quiet);
     let listener = tokio::net::TcpListener::bind(a.listen)
         .await
         .map_err(|source| FarmError::Io {
             path: a.listen.to_string().into(),
             source,
         })?;
-    let bound = listener.local_addr().map_err(|source| FarmError::Io {
-        path: a.listen.to_string().into(),
-        source,
-    })?;
     if !(a.lease_timeout.is_finite() && a.lease_timeout > 0.0) {
         return Err(FarmError::InvalidSettings(
             "--lease-timeout must be a positive number of seconds".into(),
@@ -391,18 +435,14 @@ async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
     }
     let http = match a.http {
         Some(addr) => {
+            // Bound here, so a busy port fails before the master starts.
             let l = std::net::TcpListener::bind(addr).map_err(|source| FarmError::Io {
                 path: addr.to_string().into(),
                 source,
             })?;
-            let at = l.local_addr().map_err(|source| FarmError::Io {
-                path: addr.to_string().into(),
-                source,
-            })?;
-            eprintln!("octofarm dashboard on http://{at}/ (metrics at /metrics)");
             Some(octofarm_master::HttpConfig {
                 listen: octofarm_master::HttpListen::Bound(std::sync::Arc::new(l)),
-                // None: the dashboard wants the master's --token, when there is one.
+                // None: the dashboard wants the clients' token, when there is one.
                 token: None,
             })
         }
@@ -410,7 +450,7 @@ async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
     };
     let config = MasterConfig {
         http,
-        data_dir: Some(data_dir.clone()),
+        data_dir: Some(data_dir),
         scheduler: SchedulerConfig {
             lease_timeout: Duration::from_secs_f64(a.lease_timeout),
             rows_per_task: a.rows_per_task.unwrap_or(0),
@@ -420,6 +460,8 @@ async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
         },
         results: a.results.into(),
         token: token(&a.token, &a.token_file)?,
+        worker_token: role_token(&a.worker_token, &a.worker_token_file, "--worker-token-file")?,
+        client_token: role_token(&a.client_token, &a.client_token_file, "--client-token-file")?,
         tls: match (&a.tls_cert, &a.tls_key) {
             (Some(cert), Some(key)) => Some(octofarm_master::TlsIdentity {
                 cert_pem: read_file(cert)?,
@@ -429,22 +471,23 @@ async fn serve(a: &ServeArgs, data_dir: PathBuf) -> Result<(), FarmError> {
         },
         ..MasterConfig::default()
     };
-    eprintln!(
-        "octofarm master listening on {bound}{}{}, data in {}",
-        if config.tls.is_some() { " (TLS)" } else { "" },
-        if config.token.is_some() {
-            ", token required"
-        } else {
-            ", NO token: trusted networks only"
-        },
-        data_dir.display()
-    );
+    // The master logs its start line (address, data, limits, credentials) itself.
     octofarm_master::run(config, listener, signalled()).await
 }
 
 /// The token from `--token` or the first line of `--token-file`.
 fn token(flag: &Option<String>, file: &Option<PathBuf>) -> Result<Option<String>, FarmError> {
     octofarm_proto::auth::token_from(flag.as_deref(), file.as_deref())
+        .map_err(FarmError::InvalidSettings)
+}
+
+/// A role's own token from its flag or the first line of its file flag `file_flag`.
+fn role_token(
+    flag: &Option<String>,
+    file: &Option<PathBuf>,
+    file_flag: &str,
+) -> Result<Option<String>, FarmError> {
+    octofarm_proto::auth::token_from_flags(flag.as_deref(), file.as_deref(), file_flag)
         .map_err(FarmError::InvalidSettings)
 }
 

@@ -19,9 +19,11 @@
 //! | `GET /metrics` | Prometheus text exposition |
 //! | `GET /assets/{file}` | the stylesheet and script |
 //!
-//! When a token is configured every route wants it, as `Authorization: Bearer <token>`,
-//! `?token=<token>` (which also sets a `SameSite=Strict` cookie, so the page's own requests
-//! and event streams carry it) or that cookie.
+//! When a token is configured (the dashboard's own, else the clients' credential) every
+//! route wants it, as `Authorization: Bearer <token>` (the scheme in any case),
+//! `?token=<token>` or the cookie that sets: a `GET` with `?token=` is answered with a
+//! `SameSite=Strict` cookie, so the page's own requests and event streams carry it, and a
+//! 303 redirect to the same URL without the token, which leaves the address bar and history.
 
 pub mod sse;
 pub mod views;
@@ -32,7 +34,7 @@ use crate::farm::Farm;
 use crate::metrics;
 use axum::Router;
 use axum::extract::{Path, Request, State};
-use axum::http::{HeaderMap, HeaderValue, StatusCode, header};
+use axum::http::{HeaderMap, HeaderValue, Method, StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{Html, IntoResponse, Redirect, Response};
 use axum::routing::{get, post};
@@ -74,12 +76,16 @@ pub(crate) async fn start(farm: Arc<Farm>) -> Result<Option<JoinHandle<()>>, Far
     };
     let app = App {
         farm: farm.clone(),
-        // A dashboard token of its own, else the gRPC API's (`serve --token`).
+        // A dashboard token of its own, else the clients' (it cancels jobs, as clients do).
         token: cfg
             .token
-            .or_else(|| farm.config.token.clone())
+            .or_else(|| farm.config.client_credential().map(str::to_string))
             .map(Into::into),
     };
+    match listener.local_addr() {
+        Ok(at) => tracing::info!("dashboard on http://{at}/ (metrics at /metrics)"),
+        Err(e) => tracing::warn!("dashboard listener: {e}"),
+    }
     let router = router(app);
     let mut stop = farm.shutdown.clone();
     Ok(Some(tokio::spawn(async move {
@@ -121,8 +127,8 @@ fn same(a: &[u8], b: &[u8]) -> bool {
 fn offered(headers: &HeaderMap, query: Option<&str>) -> Vec<(String, bool)> {
     let mut out = Vec::new();
     for v in headers.get_all(header::AUTHORIZATION) {
-        if let Some(t) = v.to_str().ok().and_then(|v| v.strip_prefix("Bearer ")) {
-            out.push((t.trim().to_string(), false));
+        if let Some(t) = crate::auth::bearer_token(v.as_bytes()) {
+            out.push((String::from_utf8_lossy(t).trim().to_string(), false));
         }
     }
     for pair in query.unwrap_or("").split('&') {
@@ -188,7 +194,14 @@ async fn auth(State(app): State<App>, req: Request, next: Next) -> Response {
             .into_response();
     };
     let via_query = *via_query;
-    let mut res = next.run(req).await;
+    // A page opened with ?token= is answered with the cookie and a redirect to the same URL
+    // without the token, so the secret leaves the address bar and the history.
+    let clean = (via_query && matches!(*req.method(), Method::GET | Method::HEAD))
+        .then(|| without_token(req.uri().path(), req.uri().query()));
+    let mut res = match clean {
+        Some(to) => Redirect::to(&to).into_response(),
+        None => next.run(req).await,
+    };
     if via_query {
         let cookie = format!(
             "{TOKEN_COOKIE}={}; Path=/; HttpOnly; SameSite=Strict",
@@ -206,6 +219,20 @@ async fn auth(State(app): State<App>, req: Request, next: Next) -> Response {
         }
     }
     res
+}
+
+/// `path?query` without its `token=` pairs (and without `?` when nothing is left).
+fn without_token(path: &str, query: Option<&str>) -> String {
+    let kept: Vec<&str> = query
+        .unwrap_or("")
+        .split('&')
+        .filter(|p| !p.is_empty() && !p.starts_with("token="))
+        .collect();
+    if kept.is_empty() {
+        path.to_string()
+    } else {
+        format!("{path}?{}", kept.join("&"))
+    }
 }
 
 /// A farm error as an HTTP answer.
@@ -368,5 +395,17 @@ mod tests {
         assert!(!same(b"abc", b"abd"));
         assert!(!same(b"abc", b"ab"));
         assert_eq!(percent_decode("100%"), "100%");
+        h.insert(
+            header::AUTHORIZATION,
+            HeaderValue::from_static("bearer low"),
+        );
+        assert_eq!(offered(&h, None)[0], ("low".to_string(), false));
+    }
+
+    #[test]
+    fn the_redirect_after_a_token_visit_keeps_everything_but_the_token() {
+        assert_eq!(without_token("/", Some("token=abc")), "/");
+        assert_eq!(without_token("/jobs/3", Some("a=1&token=x&b=2")), "/jobs/3?a=1&b=2");
+        assert_eq!(without_token("/farm", None), "/farm");
     }
 }

@@ -41,6 +41,7 @@ impl WorkerService for Workers {
         if self.0.shutting_down() {
             return Err(FarmError::ShuttingDown.into());
         }
+        let from = req.remote_addr();
         let req = req.into_inner();
         if req.threads == 0 {
             return Err(FarmError::InvalidSettings("threads must be at least 1".into()).into());
@@ -58,6 +59,14 @@ impl WorkerService for Workers {
         let worker_id = s.register_with(&req.name, req.pid);
         s.set_worker_threads(worker_id, req.threads);
         let timeout = s.config().lease_timeout;
+        drop(s);
+        tracing::info!(
+            "worker {:?} joined as {worker_id} ({} threads, version {:?}) from {}",
+            req.name,
+            req.threads,
+            limits::clip(&req.version),
+            from.map_or_else(|| "?".to_string(), |a| a.to_string())
+        );
         Ok(Response::new(v1::RegisterResponse {
             worker_id,
             lease_timeout_us: us(timeout),
@@ -73,9 +82,21 @@ impl WorkerService for Workers {
         let req = req.into_inner();
         let wait = Duration::from_micros(req.wait_us);
         let outcome = match self.0.lease_wait(req.worker_id, req.max_rows, wait).await? {
-            Leased::Run(run) => Outcome::Run(v1::Run {
-                tasks: self.tasks_to_wire(&run),
-            }),
+            Leased::Run(run) => {
+                if let (Some(first), Some(last)) = (run.first(), run.last()) {
+                    tracing::debug!(
+                        "worker {} leased job {} rows {}..{} ({} tasks)",
+                        req.worker_id,
+                        first.job_id,
+                        first.y0,
+                        last.y1,
+                        run.len()
+                    );
+                }
+                Outcome::Run(v1::Run {
+                    tasks: self.tasks_to_wire(&run),
+                })
+            }
             Leased::NoTask { retry_after } => Outcome::NoTask(v1::NoTask {
                 retry_after_us: us(retry_after),
             }),
@@ -123,6 +144,17 @@ impl WorkerService for Workers {
             .0
             .complete_run(req.worker_id, &leases, &pixels, &counters, report)
             .await?;
+        tracing::debug!(
+            "worker {} handed in {} of {} tasks{}",
+            req.worker_id,
+            handed.accepted,
+            leases.len(),
+            if handed.reason.is_empty() {
+                String::new()
+            } else {
+                format!(" ({})", handed.reason)
+            }
+        );
         let mut reply = v1::CompleteTaskResponse {
             tasks_accepted: handed.accepted,
             reason: handed.reason,
