@@ -35,7 +35,7 @@ async fn channel(master: &Master) -> Channel {
 }
 
 /// An interceptor sending `authorization: <value>` exactly as given.
-fn header(value: &str) -> impl tonic::service::Interceptor + Clone {
+fn header(value: &str) -> impl tonic::service::Interceptor + Clone + use<> {
     let v: MetadataValue<tonic::metadata::Ascii> = value.parse().unwrap();
     move |mut req: tonic::Request<()>| {
         req.metadata_mut().insert("authorization", v.clone());

@@ -1,7 +1,7 @@
 //! Requests the master cannot read get the codes the proto documents, with messages that
-//! name the cause: a 300 MiB scene is RESOURCE_EXHAUSTED naming both sizes (not
-//! OUT_OF_RANGE "decoded message length too large"), bytes that are no message are
-//! INVALID_ARGUMENT (not INTERNAL); neither queues anything.
+//! name the cause: a request over the 256 MiB limit is RESOURCE_EXHAUSTED naming both
+//! sizes (not OUT_OF_RANGE "decoded message length too large"), bytes that are no message
+//! are INVALID_ARGUMENT (not INTERNAL); neither queues anything.
 
 mod common;
 use bytes::{Buf, BufMut};
@@ -50,30 +50,40 @@ impl Codec for RawCodec {
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
-async fn a_300_mib_scene_is_resource_exhausted_with_both_sizes() {
-    // Proves: a SubmitJob of 300 MiB (a client that does not check the size first) gets
-    // RESOURCE_EXHAUSTED and a message with its size and the master's 256 MiB limit.
+async fn a_request_over_the_limit_is_resource_exhausted_with_both_sizes() {
+    // Proves: a SubmitJob whose gRPC frame declares 0x12345678 bytes (291.3 MiB, over the
+    // 256 MiB limit; the client checks nothing) gets RESOURCE_EXHAUSTED with its size and
+    // the master's limit, not OUT_OF_RANGE "decoded message length too large"; nothing is
+    // queued. (The frame declares the size and the body stops there: sent whole, 291 MiB
+    // outrun the HTTP/2 window and the client's own stack resets the stream before it
+    // reads the answer, which is why `octofarm submit` checks the size before sending.)
+    use tonic::codegen::Service as _;
     let master = Master::start(test_config(Duration::from_secs(10))).await;
-    let mut client = master.client().await;
-    let scene = vec![b'#'; 300 << 20];
-    let refused = client
-        .submit_job(v1::SubmitJobRequest {
-            scene,
-            scene_name: "big.nff".into(),
-            settings: None,
-            rows_per_task: 0,
-        })
+    let mut channel = tonic::transport::Channel::from_shared(master.url.clone())
+        .unwrap()
+        .connect()
         .await
-        .unwrap_err();
-    assert_eq!(refused.code(), tonic::Code::ResourceExhausted, "{refused:?}");
-    assert!(
-        refused.message().starts_with("the request is 314572")
-            && refused
-                .message()
-                .contains("(300.0 MiB), over the master's limit of 268435456 bytes (256.0 MiB)"),
-        "{}",
-        refused.message()
+        .unwrap();
+    // Uncompressed, length 0x12345678 (big-endian), then a few bytes of the message.
+    let frame = String::from("\0\x12\x34\x56\x78v 0 0 0");
+    let req = tonic::codegen::http::Request::builder()
+        .method("POST")
+        .uri(format!("{}/octofarm.v1.JobService/SubmitJob", master.url))
+        .header("content-type", "application/grpc")
+        .header("te", "trailers")
+        .body(tonic::body::Body::new(frame))
+        .unwrap();
+    std::future::poll_fn(|cx| channel.poll_ready(cx))
+        .await
+        .unwrap();
+    let resp = channel.call(req).await.expect("an answer");
+    let status = tonic::Status::from_header_map(resp.headers()).expect("a trailers-only status");
+    assert_eq!(status.code(), tonic::Code::ResourceExhausted, "{status:?}");
+    assert_eq!(
+        status.message(),
+        "the request is 305419896 bytes (291.3 MiB), over the master's limit of 268435456 bytes (256.0 MiB)"
     );
+    let mut client = master.client().await;
     let jobs = client.list_jobs(v1::ListJobsRequest {}).await.unwrap();
     assert!(jobs.into_inner().jobs.is_empty());
     master.stop().await;

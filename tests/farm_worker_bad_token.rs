@@ -92,7 +92,10 @@ async fn a_worker_with_a_wrong_token_exits_4_and_says_unauthenticated() {
             && stderr.contains("--worker-token"),
         "stderr:\n{stderr}"
     );
-    assert!(!stderr.contains("not-the-token"), "the secret stays out: {stderr}");
+    assert!(
+        !stderr.contains("not-the-token"),
+        "the secret stays out: {stderr}"
+    );
     master.stop().await;
 }
 
@@ -164,5 +167,8 @@ fn an_unreachable_master_is_retried_and_each_retry_logged() {
         let parts: Vec<&str> = line.split(": ").collect();
         assert!(parts.windows(2).all(|w| w[0] != w[1]), "{line}");
     }
-    assert!(retries[0].contains("in 0.1 s") && retries[2].contains("in 0.4 s"), "{retries:?}");
+    assert!(
+        retries[0].contains("in 0.1 s") && retries[2].contains("in 0.4 s"),
+        "{retries:?}"
+    );
 }

@@ -249,7 +249,11 @@ mod tests {
     #[test]
     fn without_credentials_everyone_is_let_in() {
         let c = Credentials::new(None, Some(""));
-        for d in [c.door(Role::Worker), c.door(Role::Client), c.door_for_either()] {
+        for d in [
+            c.door(Role::Worker),
+            c.door(Role::Client),
+            c.door_for_either(),
+        ] {
             assert!(d.check(None).is_ok());
         }
     }
@@ -257,7 +261,11 @@ mod tests {
     #[test]
     fn one_shared_token_lets_both_roles_in_with_the_exact_bearer_header() {
         let c = Credentials::new(Some("s3cret"), Some("s3cret"));
-        for d in [c.door(Role::Worker), c.door(Role::Client), c.door_for_either()] {
+        for d in [
+            c.door(Role::Worker),
+            c.door(Role::Client),
+            c.door_for_either(),
+        ] {
             assert_eq!(code(&d, b"Bearer s3cret"), Code::Ok);
             for bad in [
                 &b""[..],
@@ -286,8 +294,11 @@ mod tests {
     #[test]
     fn each_role_gets_only_its_service_and_the_other_token_is_permission_denied() {
         let c = Credentials::new(Some("w"), Some("c"));
-        let (workers, clients, either) =
-            (c.door(Role::Worker), c.door(Role::Client), c.door_for_either());
+        let (workers, clients, either) = (
+            c.door(Role::Worker),
+            c.door(Role::Client),
+            c.door_for_either(),
+        );
         assert_eq!(code(&workers, b"Bearer w"), Code::Ok);
         assert_eq!(code(&clients, b"Bearer c"), Code::Ok);
         assert_eq!(code(&workers, b"Bearer c"), Code::PermissionDenied);
@@ -298,7 +309,9 @@ mod tests {
         assert_eq!(code(&either, b"Bearer x"), Code::Unauthenticated);
         let refused = workers.check(Some(b"Bearer c")).unwrap_err();
         assert!(
-            refused.message().contains("client credential may not call WorkerService"),
+            refused
+                .message()
+                .contains("client credential may not call WorkerService"),
             "{}",
             refused.message()
         );
@@ -319,6 +332,9 @@ mod tests {
     fn debug_does_not_print_a_token() {
         let c = Credentials::new(Some("s3cret"), Some("t0ken"));
         let text = format!("{:?} {:?}", c, c.door(Role::Worker));
-        assert!(!text.contains("s3cret") && !text.contains("t0ken"), "{text}");
+        assert!(
+            !text.contains("s3cret") && !text.contains("t0ken"),
+            "{text}"
+        );
     }
 }

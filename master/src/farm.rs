@@ -166,7 +166,11 @@ impl Farm {
                 .await
                 .map_err(|e| FarmError::Other(format!("store task panicked: {e}")))??;
         }
-        tracing::info!("job {id} cancelled ({} of {} rows done)", view.rows_done, view.height);
+        tracing::info!(
+            "job {id} cancelled ({} of {} rows done)",
+            view.rows_done,
+            view.height
+        );
         self.publish(id, None);
         Ok(view)
     }
@@ -223,6 +227,10 @@ impl Farm {
                 .collect()
         };
         for (job, error) in failed {
+            tracing::error!(
+                "job {job} failed: {:?}",
+                error.as_deref().unwrap_or("no reason given")
+            );
             self.work.notify_waiters();
             let Some(store) = self.store.clone() else {
                 self.publish(job, None);
@@ -415,20 +423,17 @@ impl Farm {
     /// Requeue the tasks of expired leases and do the scheduler's upkeep
     /// ([`Scheduler::housekeep`]); store failed jobs, wake waiting workers, tell watchers.
     pub(crate) fn expire_due(&self) {
-        let touched = {
+        let (touched, expired) = {
             let mut s = self.sched();
             let touched = s.expire_due();
             s.housekeep();
-            touched
+            // Also the leases a lease or heartbeat call expired on its way.
+            (touched, s.take_expired())
         };
+        log_expired(&expired, self.config.scheduler.lease_timeout);
         if !touched.is_empty() {
             self.work.notify_waiters();
-            let timeout = self.config.scheduler.lease_timeout.as_secs_f64();
             for job in touched {
-                let expired = self.sched().job(job).map_or(0, |v| v.expired_leases);
-                tracing::warn!(
-                    "job {job}: a worker sent no heartbeat for {timeout:.1} s: its leases expired and their rows go to the others ({expired} expired in this job so far)"
-                );
                 self.publish(job, None);
             }
         }
@@ -475,6 +480,31 @@ impl Farm {
         }
         let _ = self.sched().image_written(job, result);
         self.publish(job, None);
+    }
+}
+
+/// One warning per (worker, job) whose leases expired: who went silent, how many leases.
+fn log_expired(expired: &[crate::scheduler::Expired], timeout: Duration) {
+    let mut groups: Vec<(&crate::scheduler::Expired, usize)> = Vec::new();
+    for e in expired {
+        match groups
+            .iter_mut()
+            .find(|(g, _)| g.worker == e.worker && g.job == e.job)
+        {
+            Some((_, n)) => *n += 1,
+            None => groups.push((e, 1)),
+        }
+    }
+    for (e, n) in groups {
+        tracing::warn!(
+            "job {}: worker {:?} ({}) sent no heartbeat for {:.1} s: {n} lease{} expired, {} rows go to the others",
+            e.job,
+            e.worker_name,
+            e.worker,
+            timeout.as_secs_f64(),
+            if n == 1 { "" } else { "s" },
+            if n == 1 { "its" } else { "their" },
+        );
     }
 }
 
@@ -705,7 +735,10 @@ mod tests {
         let at = |ms: u64| first_id(UNIX_EPOCH + Duration::from_millis(ms));
         let now = at(1_766_300_000_000); // December 2025
         assert!(now < 1 << 48, "{now} is far below 2^53");
-        assert!(at(1_766_300_000_001) >= now + 4096, "the next millisecond's boot");
+        assert!(
+            at(1_766_300_000_001) >= now + 4096,
+            "the next millisecond's boot"
+        );
         // 2^41 ms after 2025 (the year 2094) is still exact in JavaScript.
         assert!(at(ID_EPOCH_MS + (1 << 41) - 1) < 1 << 53);
         assert!(at(0) >= 1, "a clock before 2025 still gives ids from 1");

@@ -43,12 +43,10 @@ pub fn rewrite(status: &Status) -> Option<Status> {
                 mib(limit)
             )))
         }
-        Code::Internal if msg.starts_with(UNDECODABLE) => Some(Status::invalid_argument(
-            format!(
-                "the request does not decode as its message: {}",
-                &msg[UNDECODABLE.len()..]
-            ),
-        )),
+        Code::Internal if msg.starts_with(UNDECODABLE) => Some(Status::invalid_argument(format!(
+            "the request does not decode as its message: {}",
+            &msg[UNDECODABLE.len()..]
+        ))),
         Code::Internal if msg == MISSING => {
             Some(Status::invalid_argument("the request holds no message"))
         }
@@ -172,7 +170,10 @@ mod tests {
         let s = Status::from_header_map(&h).unwrap();
         assert_eq!(s.code(), Code::InvalidArgument);
         let mut ok = http::HeaderMap::new();
-        ok.insert("content-type", http::HeaderValue::from_static("application/grpc"));
+        ok.insert(
+            "content-type",
+            http::HeaderValue::from_static("application/grpc"),
+        );
         fix_headers(&mut ok);
         assert_eq!(ok.len(), 1);
     }

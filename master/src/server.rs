@@ -177,7 +177,11 @@ fn log_start(config: &MasterConfig, listener: &TcpListener, credentials: &Creden
     };
     tracing::info!(
         "serving on {at} ({}), data in {data}; lease timeout {:.1} s, policy {policy}, scenes up to {} MiB, messages up to {} MiB; workers: {}, clients: {}",
-        if config.tls.is_some() { "TLS" } else { "plain TCP" },
+        if config.tls.is_some() {
+            "TLS"
+        } else {
+            "plain TCP"
+        },
         config.scheduler.lease_timeout.as_secs_f64(),
         config.max_scene_bytes >> 20,
         MAX_MESSAGE_BYTES >> 20,

@@ -389,7 +389,10 @@ mod tests {
         // Said once: "unknown accelerator `no-such-accel`: expected one of ...".
         let text = e.to_string();
         assert_eq!(text.matches("unknown accelerator").count(), 1, "{text}");
-        assert!(text.contains("no-such-accel") && text.contains("expected one of"), "{text}");
+        assert!(
+            text.contains("no-such-accel") && text.contains("expected one of"),
+            "{text}"
+        );
     }
 
     #[test]

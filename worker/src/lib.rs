@@ -221,8 +221,9 @@ pub async fn run(
     // Failed attempts in a row (connect, or a session that ended in an error).
     let mut retries = 0u64;
     tracing::info!(
-        "worker {:?} ({threads} render threads, runs of up to {} rows, --max-memory {} MB) connecting to {}",
+        "worker {:?} ({threads} render thread{}, runs of up to {} rows, --max-memory {} MB) connecting to {}",
         config.name,
+        if threads == 1 { "" } else { "s" },
         config.run_rows,
         config.max_memory / 1_000_000,
         config.master
@@ -285,10 +286,7 @@ pub async fn run(
                     ),
                     other => format!("lost the master {}: {other}", config.master),
                 };
-                tracing::warn!(
-                    "{what}; retry {retries} in {:.1} s",
-                    backoff.as_secs_f64()
-                );
+                tracing::warn!("{what}; retry {retries} in {:.1} s", backoff.as_secs_f64());
             }
         }
         if worker.stopping() {

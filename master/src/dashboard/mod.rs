@@ -405,7 +405,10 @@ mod tests {
     #[test]
     fn the_redirect_after_a_token_visit_keeps_everything_but_the_token() {
         assert_eq!(without_token("/", Some("token=abc")), "/");
-        assert_eq!(without_token("/jobs/3", Some("a=1&token=x&b=2")), "/jobs/3?a=1&b=2");
+        assert_eq!(
+            without_token("/jobs/3", Some("a=1&token=x&b=2")),
+            "/jobs/3?a=1&b=2"
+        );
         assert_eq!(without_token("/farm", None), "/farm");
     }
 }

@@ -61,9 +61,10 @@ impl WorkerService for Workers {
         let timeout = s.config().lease_timeout;
         drop(s);
         tracing::info!(
-            "worker {:?} joined as {worker_id} ({} threads, version {:?}) from {}",
+            "worker {:?} joined as {worker_id} ({} thread{}, version {:?}) from {}",
             req.name,
             req.threads,
+            if req.threads == 1 { "" } else { "s" },
             limits::clip(&req.version),
             from.map_or_else(|| "?".to_string(), |a| a.to_string())
         );

@@ -287,6 +287,23 @@ pub struct Scheduler {
     next_job: JobId,
     next_worker: WorkerId,
     next_lease: LeaseId,
+    /// Leases expired since [`Scheduler::take_expired`] last ran, for the master's log (at
+    /// most [`MAX_EXPIRED_KEPT`]; the count goes on in each job's `expired_leases`).
+    expired: Vec<Expired>,
+}
+
+/// Expired leases kept for the log between two [`Scheduler::take_expired`] calls.
+pub const MAX_EXPIRED_KEPT: usize = 1024;
+
+/// A lease that expired without a heartbeat, as the master logs it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Expired {
+    /// Its job.
+    pub job: JobId,
+    /// The worker that held it.
+    pub worker: WorkerId,
+    /// That worker's name.
+    pub worker_name: String,
 }
 
 impl Scheduler {
@@ -304,7 +321,13 @@ impl Scheduler {
             next_job: 1,
             next_worker: 1,
             next_lease: 1,
+            expired: Vec::new(),
         }
+    }
+
+    /// The leases expired since the last call (at most [`MAX_EXPIRED_KEPT`]), oldest first.
+    pub fn take_expired(&mut self) -> Vec<Expired> {
+        std::mem::take(&mut self.expired)
     }
 
     /// The policy in force.
@@ -656,6 +679,17 @@ impl Scheduler {
             let label = self.label(worker);
             if let Some(job) = self.jobs.get_mut(&job_id) {
                 job.expired_leases += 1;
+                if self.expired.len() < MAX_EXPIRED_KEPT {
+                    self.expired.push(Expired {
+                        job: job_id,
+                        worker,
+                        worker_name: self
+                            .workers
+                            .get(&worker)
+                            .map(|w| w.name.clone())
+                            .unwrap_or_default(),
+                    });
+                }
                 requeue(job, task_ix, id, now);
                 touched.push(job.id);
                 let task = &mut job.tasks[task_ix];
@@ -1823,6 +1857,17 @@ mod tests {
         let v = s.job(job).unwrap();
         assert_eq!((v.expired_leases, v.late_results), (1, 1));
         assert_eq!(v.shares.len(), 1);
+        // The expiry (done inside b's lease call) is kept for the master's log, once.
+        let logged = s.take_expired();
+        assert_eq!(
+            logged,
+            vec![Expired {
+                job,
+                worker: a,
+                worker_name: "a".into()
+            }]
+        );
+        assert!(s.take_expired().is_empty());
     }
 
     #[test]
