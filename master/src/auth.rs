@@ -44,8 +44,8 @@ impl Role {
 
     fn flag(self) -> &'static str {
         match self {
-            Role::Worker => "--worker-token / OCTOFARM_WORKER_TOKEN, or --token",
-            Role::Client => "--client-token / OCTOFARM_CLIENT_TOKEN, or --token",
+            Role::Worker => "the master's --worker-token, or its --token",
+            Role::Client => "the master's --client-token, or its --token",
         }
     }
 
@@ -174,7 +174,7 @@ impl Door {
         };
         let Some(header) = header else {
             return Err(Status::unauthenticated(format!(
-                "this master wants {}: authorization: Bearer <token>",
+                "this master wants {}: send it with --token-file or --token (authorization: Bearer <token>)",
                 what(wanted)
             )));
         };

@@ -12,7 +12,9 @@
 //!    the renderer renders them on the worker's own rayon pool, a completer hands results
 //!    in — so no round trip to the master ever waits in front of a render;
 //! 4. heartbeat every held lease meanwhile; drop leases the master revokes;
-//! 5. on a lost master (or "unknown worker" after its restart) go back to 1;
+//! 5. on a lost master (or "unknown worker" after its restart) go back to 1, logging each
+//!    retry; on UNAUTHENTICATED or PERMISSION_DENIED stop ([`WorkerError::Refused`]: a
+//!    retry would be refused again), and the binary exits with its [`exit`] status;
 //! 6. on shutdown: finish the task in hand, hand it in, return queued leases, exit.
 //!
 //! Owns: that loop, the scene/renderer caches. Must not touch: scheduling (the master
@@ -384,7 +386,7 @@ impl Worker {
         let id = reg.worker_id;
         tracing::info!(
             "registered as worker {id} (lease timeout {:.1} s)",
-            Duration::from_millis(reg.lease_timeout_ms).as_secs_f64()
+            Duration::from_micros(reg.lease_timeout_us).as_secs_f64()
         );
         let held: Held = Arc::default();
         let revoked: Held = Arc::default();
