@@ -64,6 +64,8 @@ pub async fn run_with_clock(
     shutdown: impl Future<Output = ()> + Send + 'static,
     clock: Arc<dyn Clock>,
 ) -> Result<(), FarmError> {
+    // First, so an operator (and a script reading the first line) learns the address.
+    log_start(&config, &listener, &config.credentials());
     let (stop_tx, stop_rx) = watch::channel(false);
     let lease_timeout = config.scheduler.lease_timeout;
     let (farm, to_assemble) = Farm::open(config, clock, stop_rx)?;
@@ -117,7 +119,6 @@ pub async fn run_with_clock(
             .max_encoding_message_size(MAX_MESSAGE_BYTES),
         credentials.door(Role::Worker),
     );
-    log_start(&farm.config, &listener, &credentials);
     let mut builder = tonic::transport::Server::builder();
     if let Some(tls) = &farm.config.tls {
         let identity = tonic::transport::Identity::from_pem(&tls.cert_pem, &tls.key_pem);
@@ -176,7 +177,7 @@ fn log_start(config: &MasterConfig, listener: &TcpListener, credentials: &Creden
         n => format!("rows:{n}"),
     };
     tracing::info!(
-        "serving on {at} ({}), data in {data}; lease timeout {:.1} s, policy {policy}, scenes up to {} MiB, messages up to {} MiB; workers: {}, clients: {}",
+        "listening on {at} ({}), data in {data}; lease timeout {:.1} s, policy {policy}, scenes up to {} MiB, messages up to {} MiB; workers: {}, clients: {}",
         if config.tls.is_some() {
             "TLS"
         } else {

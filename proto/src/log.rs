@@ -3,7 +3,7 @@
 //! from both:
 //!
 //! ```text
-//! 2026-12-21T16:20:01.031Z  INFO serving on 127.0.0.1:50051 (plain TCP), data in /var/lib/octofarm, ...
+//! 2026-12-21T16:20:01.031Z  INFO listening on 127.0.0.1:50051 (plain TCP), data in /var/lib/octofarm; ...
 //! 2026-12-21T16:20:03.512Z  WARN master http://m:50051 unreachable (...); retry 3 in 0.4 s
 //! ```
 //!

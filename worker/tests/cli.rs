@@ -38,7 +38,8 @@ fn bad_thread_count_is_a_usage_error() {
 
 #[test]
 fn empty_token_file_is_refused() {
-    // Proves: a --token-file whose first line is empty stops the worker with the file named.
+    // Proves: a --token-file whose first line is empty stops the worker with the file named
+    // and the configuration exit status.
     let path = std::env::temp_dir().join(format!("octofarm-empty-token-{}", std::process::id()));
     std::fs::write(&path, "\n").unwrap();
     let out = worker()
@@ -47,7 +48,8 @@ fn empty_token_file_is_refused() {
         .output()
         .unwrap();
     std::fs::remove_file(&path).unwrap();
-    assert_eq!(out.status.code(), Some(1));
+    // 3: a configuration that cannot work (`octofarm_worker::exit::CONFIG`).
+    assert_eq!(out.status.code(), Some(3));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("the first line is empty"), "{err}");
 }
