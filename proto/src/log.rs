@@ -56,6 +56,10 @@ pub fn init(verbose: u8, quiet: u8) {
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
         .with_target(false)
+        // A closed stderr (a supervisor or a test that read the first line and went away)
+        // loses the log, never the process: without this, a failed write is reported with
+        // eprint!, which panics.
+        .log_internal_errors(false)
         .try_init();
 }
 
