@@ -79,6 +79,7 @@ async fn a_client_credential_calling_lease_task_is_refused() {
             name: "posing".into(),
             threads: 1,
             version: "test".into(),
+            ..Default::default()
         })
         .await
         .unwrap_err();
