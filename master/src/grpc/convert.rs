@@ -6,7 +6,9 @@
 //! [`crate::limits`]), and a list request -> a [`JobQuery`] and its page token. Must not touch: scheduling decisions.
 
 use crate::error::FarmError;
-use crate::job::{JobId, JobMeta, JobQuery, JobState, JobView, PixelFormat, Submission, TaskTiming};
+use crate::job::{
+    JobId, JobMeta, JobQuery, JobState, JobView, PixelFormat, Submission, TaskTiming,
+};
 use crate::limits;
 use crate::pixels::Pixels;
 use crate::scheduler::Assignment;
