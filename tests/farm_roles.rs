@@ -102,6 +102,7 @@ async fn a_worker_credential_calling_submit_job_is_refused_and_queues_nothing() 
             scene_name: "balls-2.nff".into(),
             settings: Some((&sized(8, 8)).into()),
             rows_per_task: 0,
+            ..Default::default()
         })
         .await
         .unwrap_err();
@@ -122,7 +123,7 @@ async fn a_worker_credential_calling_submit_job_is_refused_and_queues_nothing() 
         .await
         .unwrap();
     let jobs = client
-        .list_jobs(v1::ListJobsRequest {})
+        .list_jobs(v1::ListJobsRequest::default())
         .await
         .unwrap()
         .into_inner();
@@ -141,12 +142,12 @@ async fn a_lowercase_bearer_scheme_is_accepted() {
             channel.clone(),
             header(&format!("{scheme} {CLIENT_TOKEN}")),
         );
-        c.list_jobs(v1::ListJobsRequest {})
+        c.list_jobs(v1::ListJobsRequest::default())
             .await
             .unwrap_or_else(|e| panic!("{scheme}: {e:?}"));
         let mut bad =
             JobServiceClient::with_interceptor(channel.clone(), header(&format!("{scheme} nope")));
-        let refused = bad.list_jobs(v1::ListJobsRequest {}).await.unwrap_err();
+        let refused = bad.list_jobs(v1::ListJobsRequest::default()).await.unwrap_err();
         assert_eq!(refused.code(), tonic::Code::Unauthenticated);
     }
     master.stop().await;
