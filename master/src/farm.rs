@@ -860,7 +860,7 @@ mod tests {
         farm.complete_run(
             worker,
             &[run[0].lease_id],
-            vec![[0.0; 3]; run[0].pixels()],
+            &Pixels::Rgb8(vec![0; 3 * run[0].pixels()]),
             &Counters::default(),
             TaskReport::default(),
         )

@@ -792,7 +792,7 @@ mod tests {
         // float job's log is corruption.
         let dir = tmp("formats");
         let s = Store::open(&dir).unwrap();
-        s.create(1, &sub(), TaskPolicy::Rows(1)).unwrap();
+        s.create(1, &sub(), TaskPolicy::Rows(1), 0).unwrap();
         let path = s.log_path(1);
         let before = fs::read(&path).unwrap().len();
         s.append_piece(1, &piece(0, 9)).unwrap();
@@ -815,6 +815,8 @@ mod tests {
             rows_per_task: None,
             policy: "rows:1".into(),
             output: PixelFormat::F32,
+            submitted_unix_us: 0,
+            meta: JobMeta::default(),
         })
         .unwrap();
         header.as_object_mut().unwrap().remove("output");
@@ -836,7 +838,7 @@ mod tests {
             output: PixelFormat::F32,
             ..sub()
         };
-        s.create(3, &floats, TaskPolicy::Rows(1)).unwrap();
+        s.create(3, &floats, TaskPolicy::Rows(1), 0).unwrap();
         s.append_piece(3, &float).unwrap();
         s.append_piece(3, &piece(0, 9)).unwrap();
         let (jobs, _) = s.load().unwrap();
