@@ -147,7 +147,10 @@ async fn a_lowercase_bearer_scheme_is_accepted() {
             .unwrap_or_else(|e| panic!("{scheme}: {e:?}"));
         let mut bad =
             JobServiceClient::with_interceptor(channel.clone(), header(&format!("{scheme} nope")));
-        let refused = bad.list_jobs(v1::ListJobsRequest::default()).await.unwrap_err();
+        let refused = bad
+            .list_jobs(v1::ListJobsRequest::default())
+            .await
+            .unwrap_err();
         assert_eq!(refused.code(), tonic::Code::Unauthenticated);
     }
     master.stop().await;

@@ -84,7 +84,10 @@ async fn a_request_over_the_limit_is_resource_exhausted_with_both_sizes() {
         "the request is 305419896 bytes (291.3 MiB), over the master's limit of 268435456 bytes (256.0 MiB)"
     );
     let mut client = master.client().await;
-    let jobs = client.list_jobs(v1::ListJobsRequest::default()).await.unwrap();
+    let jobs = client
+        .list_jobs(v1::ListJobsRequest::default())
+        .await
+        .unwrap();
     assert!(jobs.into_inner().jobs.is_empty());
     master.stop().await;
 }
@@ -119,7 +122,10 @@ async fn bytes_that_are_no_message_are_invalid_argument() {
         refused.message()
     );
     let mut client = master.client().await;
-    let jobs = client.list_jobs(v1::ListJobsRequest::default()).await.unwrap();
+    let jobs = client
+        .list_jobs(v1::ListJobsRequest::default())
+        .await
+        .unwrap();
     assert!(jobs.into_inner().jobs.is_empty());
     master.stop().await;
 }

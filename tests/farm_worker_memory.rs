@@ -83,7 +83,7 @@ async fn a_scene_over_the_budget_fails_its_job_and_the_worker_renders_the_next()
     let _ = std::fs::remove_file(&log);
     println!("{}  worker log:\n{logged}", at());
     assert!(
-        logged.contains(&format!("job {job_big} (teapot-12.nff): task failed"))
+        logged.contains(&format!("job {job_big} (\"teapot-12.nff\"): task failed"))
             && logged.contains("over this worker's --max-memory 150.0 MB"),
         "{logged}"
     );
